@@ -1,0 +1,219 @@
+//! Fixed-size linear algebra that never allocates or panics: a 6x6 (and general `N x N`) LU with
+//! partial pivoting, the blockwise solve of `J_img = blockdiag(J_X, J_w)` (method.md §7), and
+//! 2-norm condition numbers by SVD.
+
+use crate::error::{Error, Result, finite};
+use crate::{Mat3, Vec3};
+use nalgebra::{SMatrix, SVector};
+
+/// An LU factorisation `P A = L U` of an `N x N` matrix with partial (row) pivoting.
+///
+/// Built by [`Lu::new`]; solving never fails once built. Intended for `N <= 6` (the robot chain).
+#[derive(Debug, Clone, Copy)]
+pub struct Lu<const N: usize> {
+    lu: SMatrix<f64, N, N>,
+    perm: [usize; N],
+}
+
+impl<const N: usize> Lu<N> {
+    /// Factorises `a`. Returns [`Error::NonFinite`] for non-finite input and [`Error::Singular`]
+    /// if a pivot is below `1e-300` or below `1e-14 * max|a_ij|`.
+    pub fn new(a: &SMatrix<f64, N, N>) -> Result<Self> {
+        finite(a)?;
+        let scale = a.abs().max();
+        if scale == 0.0 {
+            return Err(Error::Singular);
+        }
+        let tiny = (scale * 1e-14).max(1e-300);
+        let mut lu = *a;
+        let mut perm = [0usize; N];
+        for (i, p) in perm.iter_mut().enumerate() {
+            *p = i;
+        }
+        for k in 0..N {
+            // pivot search in column k, rows k..N
+            let mut piv = k;
+            let mut best = 0.0;
+            for i in k..N {
+                let v = lu.get((i, k)).map_or(0.0, |x| x.abs());
+                if v > best {
+                    best = v;
+                    piv = i;
+                }
+            }
+            if best < tiny {
+                return Err(Error::Singular);
+            }
+            if piv != k {
+                lu.swap_rows(k, piv);
+                perm.swap(k, piv);
+            }
+            let d = lu.get((k, k)).copied().unwrap_or(1.0);
+            for i in (k + 1)..N {
+                let f = lu.get((i, k)).copied().unwrap_or(0.0) / d;
+                if let Some(x) = lu.get_mut((i, k)) {
+                    *x = f;
+                }
+                for j in (k + 1)..N {
+                    let ukj = lu.get((k, j)).copied().unwrap_or(0.0);
+                    if let Some(x) = lu.get_mut((i, j)) {
+                        *x -= f * ukj;
+                    }
+                }
+            }
+        }
+        Ok(Self { lu, perm })
+    }
+
+    /// Solves `A x = b` with the stored factors.
+    pub fn solve(&self, b: &SVector<f64, N>) -> SVector<f64, N> {
+        let mut x = SVector::<f64, N>::zeros();
+        for (i, &p) in self.perm.iter().enumerate() {
+            if let (Some(xi), Some(bp)) = (x.get_mut(i), b.get(p)) {
+                *xi = *bp;
+            }
+        }
+        // forward substitution with unit-lower L
+        for i in 0..N {
+            let mut s = x.get(i).copied().unwrap_or(0.0);
+            for j in 0..i {
+                s -= self.lu.get((i, j)).copied().unwrap_or(0.0) * x.get(j).copied().unwrap_or(0.0);
+            }
+            if let Some(xi) = x.get_mut(i) {
+                *xi = s;
+            }
+        }
+        // back substitution with U
+        for i in (0..N).rev() {
+            let mut s = x.get(i).copied().unwrap_or(0.0);
+            for j in (i + 1)..N {
+                s -= self.lu.get((i, j)).copied().unwrap_or(0.0) * x.get(j).copied().unwrap_or(0.0);
+            }
+            let d = self.lu.get((i, i)).copied().unwrap_or(1.0);
+            if let Some(xi) = x.get_mut(i) {
+                *xi = s / d;
+            }
+        }
+        x
+    }
+
+    /// Determinant of the factorised matrix.
+    pub fn determinant(&self) -> f64 {
+        let mut d = 1.0;
+        for i in 0..N {
+            d *= self.lu.get((i, i)).copied().unwrap_or(0.0);
+        }
+        // parity of the permutation
+        let mut seen = [false; N];
+        let mut sign = 1.0;
+        for start in 0..N {
+            if seen.get(start).copied().unwrap_or(true) {
+                continue;
+            }
+            let mut len = 0usize;
+            let mut j = start;
+            while let Some(false) = seen.get(j).copied() {
+                if let Some(s) = seen.get_mut(j) {
+                    *s = true;
+                }
+                j = self.perm.get(j).copied().unwrap_or(start);
+                len += 1;
+            }
+            if len.is_multiple_of(2) {
+                sign = -sign;
+            }
+        }
+        d * sign
+    }
+
+    /// Inverse of the factorised matrix, column by column.
+    pub fn inverse(&self) -> SMatrix<f64, N, N> {
+        let mut inv = SMatrix::<f64, N, N>::zeros();
+        for j in 0..N {
+            let mut e = SVector::<f64, N>::zeros();
+            if let Some(x) = e.get_mut(j) {
+                *x = 1.0;
+            }
+            inv.set_column(j, &self.solve(&e));
+        }
+        inv
+    }
+}
+
+/// 2-norm condition number `s_max / s_min` of a 3x3 matrix; `f64::INFINITY` if singular.
+pub fn cond3(a: &Mat3) -> Result<f64> {
+    finite(a)?;
+    let svd = a.try_svd(false, false, 1e-15, 500).ok_or(Error::Singular)?;
+    let s = svd.singular_values;
+    Ok(ratio(s.max(), s.min()))
+}
+
+/// 2-norm condition number of a 6x6 matrix (the robot chain, method.md §7).
+pub fn cond6(a: &nalgebra::Matrix6<f64>) -> Result<f64> {
+    finite(a)?;
+    let svd = a.try_svd(false, false, 1e-15, 500).ok_or(Error::Singular)?;
+    let s = svd.singular_values;
+    Ok(ratio(s.max(), s.min()))
+}
+
+fn ratio(max: f64, min: f64) -> f64 {
+    if min > 0.0 { max / min } else { f64::INFINITY }
+}
+
+/// Solves the 3x3 system `a x = b` by LU with partial pivoting.
+pub fn solve3(a: &Mat3, b: &Vec3) -> Result<Vec3> {
+    finite(b)?;
+    Ok(Lu::<3>::new(a)?.solve(b))
+}
+
+/// Solves `J_img x = b` for the block-diagonal `J_img = blockdiag(j_x, j_w)` (method.md §7, eq 13):
+/// the linear block and the angular block are solved independently, each by 3x3 LU.
+/// `b` and `x` are `[linear; angular]`.
+pub fn solve_block_diag(
+    j_x: &Mat3,
+    j_w: &Mat3,
+    b: &nalgebra::Vector6<f64>,
+) -> Result<nalgebra::Vector6<f64>> {
+    let top = solve3(j_x, &b.fixed_rows::<3>(0).into_owned())?;
+    let bot = solve3(j_w, &b.fixed_rows::<3>(3).into_owned())?;
+    Ok(nalgebra::Vector6::new(
+        top.x, top.y, top.z, bot.x, bot.y, bot.z,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix6, Vector6};
+
+    #[test]
+    fn lu6_solves_and_inverts() {
+        let a = Matrix6::from_fn(|i, j| {
+            let (i, j) = (i as f64, j as f64);
+            libm::sin(1.3 * i + 0.7 * j) + if i == j { 3.0 } else { 0.0 }
+        });
+        let b = Vector6::new(1.0, -2.0, 0.5, 3.0, 0.0, 1.5);
+        let lu = Lu::new(&a).unwrap();
+        let x = lu.solve(&b);
+        assert!((a * x - b).norm() < 1e-12);
+        assert!((a * lu.inverse() - Matrix6::identity()).abs().max() < 1e-12);
+        assert!((lu.determinant() - a.determinant()).abs() < 1e-9 * a.determinant().abs());
+    }
+
+    #[test]
+    fn lu_needs_pivoting_and_reports_singular() {
+        let a = Mat3::new(0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 2.0);
+        let lu = Lu::new(&a).unwrap();
+        assert!((lu.determinant() + 2.0).abs() < 1e-15);
+        let s = Mat3::new(1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 0.0, 1.0);
+        assert_eq!(Lu::new(&s).unwrap_err(), Error::Singular);
+        let n = Mat3::new(f64::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert_eq!(Lu::new(&n).unwrap_err(), Error::NonFinite);
+    }
+
+    #[test]
+    fn cond_of_diag() {
+        let a = Mat3::from_diagonal(&Vec3::new(1.0, 10.0, 100.0));
+        assert!((cond3(&a).unwrap() - 100.0).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,188 @@
+//! The three built-in reference rigs of method.md §9 (`o`, `a`, `tripod`) and the common set-up
+//! type that carries a rig, its virtual-camera rotation and its task frame W.
+
+use crate::camera::{Camera, Distortion, Intrinsics, StereoRig, look_at};
+use crate::error::Result;
+use crate::pose::Pose;
+use crate::so3::{ry, rz};
+use crate::{Mat3, Vec3};
+
+/// Everything that defines a stereo set-up for the VCC model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigSetup {
+    /// The calibrated stereo pair in frame 0.
+    pub rig: StereoRig,
+    /// `R_vl`: the virtual camera's rotation relative to the left camera (method.md §2.1, eqs 4-7);
+    /// default [`default_virtual_rotation`] = `Ry(pi/2)`.
+    pub r_vl: Mat3,
+    /// `T_0W`: the task frame W in frame 0 (`p_0 = R_0W p_W + t_0W`, method.md §1).
+    pub world: Pose,
+}
+
+/// The default virtual rotation `R_vl = Ry(pi/2) = [[0,0,1],[0,1,0],[-1,0,0]]` (method.md §2.1).
+pub fn default_virtual_rotation() -> Mat3 {
+    Mat3::new(0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0)
+}
+
+/// Image width of the reference cameras, px.
+pub const WIDTH: u32 = 640;
+/// Image height of the reference cameras, px.
+pub const HEIGHT: u32 = 480;
+
+/// Left intrinsics of the reference rigs: `fx, fy, cx, cy = 602, 598, 322, 241` px (method.md §9).
+pub fn left_intrinsics() -> Intrinsics {
+    Intrinsics {
+        fx: 602.0,
+        fy: 598.0,
+        cx: 322.0,
+        cy: 241.0,
+        skew: 0.0,
+    }
+}
+
+/// Right (and virtual) intrinsics of the reference rigs: `597, 600, 318, 236` px (method.md §9).
+pub fn right_intrinsics() -> Intrinsics {
+    Intrinsics {
+        fx: 597.0,
+        fy: 600.0,
+        cx: 318.0,
+        cy: 236.0,
+        skew: 0.0,
+    }
+}
+
+fn pair(c_l: Vec3, r_l0: Mat3, c_r: Vec3, r_r0: Mat3) -> Result<StereoRig> {
+    let l = Camera::new(
+        left_intrinsics(),
+        Distortion::NONE,
+        r_l0,
+        c_l,
+        WIDTH,
+        HEIGHT,
+    )?;
+    let r = Camera::new(
+        right_intrinsics(),
+        Distortion::NONE,
+        r_r0,
+        c_r,
+        WIDTH,
+        HEIGHT,
+    )?;
+    StereoRig::new(l, r)
+}
+
+/// Rig O (the default, the paper's configuration): left at `(0,0,-1.5)` with `R_l0 = I`, right at
+/// `(1.5,0,0)` with `R_r0 = Rz(2 deg) look_at(c_r, (0,0,0.3))`; `z_l = z_rv = 1.5` m;
+/// `R_0W = Ry(-45 deg)`, `t_0W = -R_0W (0.4, 0.6, 1.25)`.
+pub fn rig_o() -> Result<RigSetup> {
+    let c_r = Vec3::new(1.5, 0.0, 0.0);
+    let r_r0 = rz(2f64.to_radians()) * look_at(&c_r, &Vec3::new(0.0, 0.0, 0.3))?;
+    let rig = pair(Vec3::new(0.0, 0.0, -1.5), Mat3::identity(), c_r, r_r0)?;
+    let r_0w = ry(-45f64.to_radians());
+    let t_0w = -(r_0w * Vec3::new(0.4, 0.6, 1.25));
+    Ok(RigSetup {
+        rig,
+        r_vl: default_virtual_rotation(),
+        world: Pose::new(r_0w, t_0w)?,
+    })
+}
+
+/// Rig A: left at `(0,0,-1)` with `R_l0 = I`, right at `(1,0,0)` looking at `(0.4,0.6,1.25)`;
+/// `z_l = z_rv = 1` m; W = frame 0.
+pub fn rig_a() -> Result<RigSetup> {
+    let c_r = Vec3::new(1.0, 0.0, 0.0);
+    let r_r0 = look_at(&c_r, &Vec3::new(0.4, 0.6, 1.25))?;
+    let rig = pair(Vec3::new(0.0, 0.0, -1.0), Mat3::identity(), c_r, r_r0)?;
+    Ok(RigSetup {
+        rig,
+        r_vl: default_virtual_rotation(),
+        world: Pose::IDENTITY,
+    })
+}
+
+/// Tripod rig: a 0.30 m bar with 8 deg toe-in; frame 0 = the left frame, right at `(0.30,0,0)`
+/// with `R_r0 = Ry(8 deg)`; `z_l = 0` so there is no paper frame; `R_0W = I`,
+/// `t_0W = (-0.5,-0.6,0.25)`.
+pub fn rig_tripod() -> Result<RigSetup> {
+    let rig = pair(
+        Vec3::zeros(),
+        Mat3::identity(),
+        Vec3::new(0.30, 0.0, 0.0),
+        ry(8f64.to_radians()),
+    )?;
+    Ok(RigSetup {
+        rig,
+        r_vl: default_virtual_rotation(),
+        world: Pose::new(Mat3::identity(), Vec3::new(-0.5, -0.6, 0.25))?,
+    })
+}
+
+/// Names of the built-in rigs, in the order of method.md §9.
+pub const BUILTIN_NAMES: [&str; 3] = ["o", "a", "tripod"];
+
+/// A built-in rig by name (`"o"`, `"a"` or `"tripod"`), or `None`.
+pub fn builtin(name: &str) -> Option<RigSetup> {
+    match name {
+        "o" => rig_o().ok(),
+        "a" => rig_a().ok(),
+        "tripod" => rig_tripod().ok(),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rig_o_matches_the_reference_rotation() {
+        let s = rig_o().unwrap();
+        let expect = Mat3::new(
+            0.1959966665,
+            -0.0348994967,
+            0.9799833324,
+            0.0068443544,
+            0.9993908270,
+            0.0342217721,
+            -0.9805806757,
+            0.0,
+            0.1961161351,
+        );
+        assert!((s.rig.right.r_c0 - expect).abs().max() < 1e-9);
+        assert!((s.world.t - Vec3::new(0.6010407640, -0.6, -1.1667261890)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn rig_a_and_tripod_match_reference_rotations() {
+        let a = rig_a().unwrap();
+        let ea = Mat3::new(
+            0.9015230575,
+            0.0,
+            0.4327310676,
+            0.1718556970,
+            0.9177571595,
+            -0.3580327020,
+            -0.3971420354,
+            0.3971420354,
+            0.8273792404,
+        );
+        assert!((a.rig.right.r_c0 - ea).abs().max() < 1e-9);
+        let t = rig_tripod().unwrap();
+        let et = Mat3::new(
+            0.9902680687,
+            0.0,
+            0.1391731010,
+            0.0,
+            1.0,
+            0.0,
+            -0.1391731010,
+            0.0,
+            0.9902680687,
+        );
+        assert!((t.rig.right.r_c0 - et).abs().max() < 1e-9);
+        assert!(builtin("nope").is_none());
+        for n in BUILTIN_NAMES {
+            assert!(builtin(n).is_some());
+        }
+    }
+}
