@@ -1,1 +1,286 @@
-//! placeholder
+//! Visual orientation (paper eqs 14-16; method.md §4.2, §4.3): frames built from three marker
+//! corners in composite-feature space (or, for the metric variants, in frame 0), ZYZ or log-map
+//! orientation errors, and the stability diagnostic of the visual-space frames.
+
+use crate::error::{Error, Result, finite};
+use crate::marker::{SquareMarker, StereoObservation};
+use crate::so3::{exp, log, paper_printed_b, wrap_angle, zyz_from_rotation, zyz_rate_matrix};
+use crate::vcc::{MarkerFeatures, VccModel};
+use crate::{Mat3, Vec3};
+
+/// How the visual orientation `R_s` is built from the corners (method.md §4.2 table).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FrameKind {
+    /// Eq (15) as printed: `[a, b, a x b]`, not a rotation (for Euler variants only).
+    PaperPrintedRaw,
+    /// Gram-Schmidt on `a`, `b` in composite-feature space.
+    Gs,
+    /// The nearest rotation (polar factor) to the raw matrix.
+    Polar,
+    /// Gram-Schmidt on `Y_j = J_X(p_o)^-1 (X_sj - X_s(o))` (metric to first order).
+    Undist,
+    /// Gram-Schmidt on the triangulated corners `p_1 - p_2`, `p_3 - p_2` (exact metric; default).
+    #[default]
+    Tri,
+}
+
+/// How the orientation error `e_w` (rad) is formed (method.md §4.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ErrorKind {
+    /// `e_w = T(a_s) wrap(a_s - a_sd)` with the correct ZYZ rate matrix `T`.
+    EulerT,
+    /// As printed: `B(a_s) wrap(a_s - a_sd)` (eq 14; `B` is `T` with columns 1 and 3 swapped).
+    PaperPrintedB,
+    /// `e_w = log(R_s R_sd^T)^vee` (default).
+    #[default]
+    Log,
+}
+
+fn unit(a: &Vec3) -> Result<Vec3> {
+    let n = a.norm();
+    if !(n > 1e-12) {
+        return Err(Error::DegenerateFrame);
+    }
+    Ok(a / n)
+}
+
+/// Gram-Schmidt frame: `c1 = n(a)`, `c2 = n(b - (b.c1) c1)`, `c3 = c1 x c2` (method.md §4.2 `gs`).
+/// [`Error::DegenerateFrame`] if `a` and `b` are (nearly) parallel or zero.
+pub fn gram_schmidt(a: &Vec3, b: &Vec3) -> Result<Mat3> {
+    finite(a)?;
+    finite(b)?;
+    let c1 = unit(a)?;
+    let bn = unit(b)?;
+    let r = bn - c1 * bn.dot(&c1);
+    let rn = r.norm();
+    if !(rn > 1e-9) {
+        return Err(Error::DegenerateFrame);
+    }
+    let c2 = r / rn;
+    Ok(Mat3::from_columns(&[c1, c2, c1.cross(&c2)]))
+}
+
+/// The raw eq (15) matrix `[n(a), n(b), n(a) x n(b)]`: its columns are not orthogonal and column 3
+/// has norm `sin(angle(a, b))` (method.md §3 item 8).
+pub fn raw_frame(a: &Vec3, b: &Vec3) -> Result<Mat3> {
+    finite(a)?;
+    finite(b)?;
+    let na = unit(a)?;
+    let nb = unit(b)?;
+    Ok(Mat3::from_columns(&[na, nb, na.cross(&nb)]))
+}
+
+/// Nearest rotation to `m` in the Frobenius norm: `U diag(1, 1, sign det(U V^T)) V^T`.
+pub fn polar(m: &Mat3) -> Result<Mat3> {
+    finite(m)?;
+    let svd = m.try_svd(true, true, 1e-15, 500).ok_or(Error::DegenerateFrame)?;
+    let (u, vt) = match (svd.u, svd.v_t) {
+        (Some(u), Some(vt)) => (u, vt),
+        _ => return Err(Error::DegenerateFrame),
+    };
+    let s = if (u * vt).determinant() < 0.0 { -1.0 } else { 1.0 };
+    Ok(u * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, s)) * vt)
+}
+
+/// The corner differences `(dX_1, dX_3) = (X_s1 - X_s2, X_s3 - X_s2)` (px).
+fn differences(f: &MarkerFeatures) -> (Vec3, Vec3) {
+    let [x1, x2, x3, _] = f.corners;
+    (x1 - x2, x3 - x2)
+}
+
+/// The visual orientation `R_s` of a marker (method.md §4.2). `a = n(dX_1)` and
+/// `b = ysign n(dX_3)`; `ysign = -1` reproduces eq (15)'s `-y`. For [`FrameKind::Undist`] and
+/// [`FrameKind::Tri`] the differences are first mapped to metric space (m) by the model.
+pub fn visual_frame(
+    model: &VccModel,
+    f: &MarkerFeatures,
+    kind: FrameKind,
+    ysign: f64,
+) -> Result<Mat3> {
+    let (d1, d3) = match kind {
+        FrameKind::PaperPrintedRaw | FrameKind::Gs | FrameKind::Polar => differences(f),
+        FrameKind::Undist => {
+            let p_o = model.triangulate(&f.centre)?;
+            let lu = crate::linalg::Lu::<3>::new(&model.jacobian(&p_o)?)?;
+            let [x1, x2, x3, _] = f.corners;
+            let y = |x: Vec3| lu.solve(&(x - f.centre));
+            let y2 = y(x2);
+            (y(x1) - y2, y(x3) - y2)
+        }
+        FrameKind::Tri => {
+            let [x1, x2, x3, _] = f.corners;
+            let p2 = model.triangulate(&x2)?;
+            (model.triangulate(&x1)? - p2, model.triangulate(&x3)? - p2)
+        }
+    };
+    let b = d3 * ysign;
+    match kind {
+        FrameKind::PaperPrintedRaw => raw_frame(&d1, &b),
+        FrameKind::Polar => polar(&raw_frame(&d1, &b)?),
+        _ => gram_schmidt(&d1, &b),
+    }
+}
+
+/// The orientation error `e_w` (rad, frame-0 axes for the log map) between the current visual
+/// frame `r_s` and the desired `r_sd` (method.md §4.3).
+pub fn orientation_error(kind: ErrorKind, r_s: &Mat3, r_sd: &Mat3) -> Result<Vec3> {
+    finite(r_s)?;
+    finite(r_sd)?;
+    match kind {
+        ErrorKind::Log => log(&(r_s * r_sd.transpose())),
+        ErrorKind::EulerT | ErrorKind::PaperPrintedB => {
+            let a = zyz_from_rotation(r_s);
+            let ad = zyz_from_rotation(r_sd);
+            let da = a - ad;
+            let da = Vec3::new(wrap_angle(da.x), wrap_angle(da.y), wrap_angle(da.z));
+            let m = if kind == ErrorKind::EulerT { zyz_rate_matrix(&a) } else { paper_printed_b(&a) };
+            Ok(m * da)
+        }
+    }
+}
+
+/// `sin theta_s` of the ZYZ angles of a visual frame: near 0 the Euler errors are ill-defined
+/// (method.md §4.3; the paper's start pose is on this singularity).
+pub fn zyz_sin_theta(r_s: &Mat3) -> f64 {
+    libm::sin(zyz_from_rotation(r_s).y)
+}
+
+/// Angle (rad) between the visual x and y axes `dX_1` and `dX_3` in composite-feature space: 90 deg
+/// for a conformal rig, far from it on ordinary rigs (method.md §4.2 diagnostic).
+pub fn visual_axis_angle(f: &MarkerFeatures) -> f64 {
+    let (d1, d3) = differences(f);
+    let c = d1.dot(&d3) / (d1.norm() * d3.norm());
+    libm::acos(c.clamp(-1.0, 1.0))
+}
+
+/// The orientation stability matrix `G = de/dw_0` of method.md §4.2 at the pose `(p, R_0o)` with
+/// desired frame `r_sd`: central differences (step 1e-6 rad) of `e = log(R_s R_sd^T)` under a
+/// spatial rotation `R_0o <- exp(S(h e_k)) R_0o`, the marker seen through the model's own rig.
+/// The goal attracts the loop `w = -lambda J_w^-1 e` only if every eigenvalue of `G J_w^-1` has a
+/// positive real part (see [`stability_eigenvalues`]).
+pub fn orientation_gain_matrix(
+    model: &VccModel,
+    marker: &SquareMarker,
+    p: &Vec3,
+    r_0o: &Mat3,
+    kind: FrameKind,
+    ysign: f64,
+    r_sd: &Mat3,
+) -> Result<Mat3> {
+    let h = 1e-6;
+    let e_at = |w: Vec3| -> Result<Vec3> {
+        let r = exp(&w) * r_0o;
+        let obs = StereoObservation::project(model.rig(), marker, p, &r)?;
+        let f = model.marker_features(&obs)?;
+        let rs = visual_frame(model, &f, kind, ysign)?;
+        log(&(rs * r_sd.transpose()))
+    };
+    let mut g = Mat3::zeros();
+    for k in 0..3 {
+        let mut d = Vec3::zeros();
+        if let Some(x) = d.get_mut(k) {
+            *x = h;
+        }
+        g.set_column(k, &((e_at(d)? - e_at(-d)?) / (2.0 * h)));
+    }
+    Ok(g)
+}
+
+/// Eigenvalues (real, imaginary parts) of a real 3x3 matrix, e.g. `G J_w^-1`; computed from the
+/// characteristic cubic. The loop is locally stable iff all real parts are positive.
+pub fn stability_eigenvalues(m: &Mat3) -> Result<[(f64, f64); 3]> {
+    finite(m)?;
+    // characteristic polynomial  l^3 - c2 l^2 + c1 l - c0
+    let c2 = m.trace();
+    let c1 = m.m11 * m.m22 - m.m12 * m.m21 + m.m11 * m.m33 - m.m13 * m.m31 + m.m22 * m.m33
+        - m.m23 * m.m32;
+    let c0 = m.determinant();
+    // depressed cubic t^3 + p t + q with l = t + c2/3
+    let a = -c2;
+    let b = c1;
+    let c = -c0;
+    let p = b - a * a / 3.0;
+    let q = 2.0 * a * a * a / 27.0 - a * b / 3.0 + c;
+    let shift = -a / 3.0;
+    let disc = q * q / 4.0 + p * p * p / 27.0;
+    if disc > 0.0 {
+        let sd = libm::sqrt(disc);
+        let u = libm::cbrt(-q / 2.0 + sd);
+        let v = libm::cbrt(-q / 2.0 - sd);
+        let re = -(u + v) / 2.0 + shift;
+        let im = (u - v) * libm::sqrt(3.0) / 2.0;
+        Ok([(u + v + shift, 0.0), (re, im), (re, -im)])
+    } else {
+        // three real roots (trigonometric form)
+        let r = libm::sqrt((-p / 3.0).max(0.0));
+        let arg = if r > 0.0 { (-q / (2.0 * r * r * r)).clamp(-1.0, 1.0) } else { 0.0 };
+        let phi = libm::acos(arg) / 3.0;
+        let tp = 2.0 * core::f64::consts::PI / 3.0;
+        Ok([
+            (2.0 * r * libm::cos(phi) + shift, 0.0),
+            (2.0 * r * libm::cos(phi - tp) + shift, 0.0),
+            (2.0 * r * libm::cos(phi + tp) + shift, 0.0),
+        ])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::so3::{rotation_from_zyz, rz};
+
+    #[test]
+    fn gram_schmidt_is_a_rotation_keeping_column_one() {
+        let a = Vec3::new(1.0, 0.2, -0.1);
+        let b = Vec3::new(0.3, 1.0, 0.4);
+        let r = gram_schmidt(&a, &b).unwrap();
+        crate::so3::check_rotation(&r, 1e-12).unwrap();
+        assert!((r.column(0) - a.normalize()).norm() < 1e-12);
+        assert_eq!(gram_schmidt(&a, &(a * 2.0)), Err(Error::DegenerateFrame));
+    }
+
+    #[test]
+    fn raw_frame_is_not_a_rotation_and_polar_is() {
+        let a = Vec3::new(1.0, 0.0, 0.0);
+        let b = Vec3::new(1.0, 1.0, 0.0);
+        let raw = raw_frame(&a, &b).unwrap();
+        assert!((raw.column(2).norm() - libm::sin(core::f64::consts::FRAC_PI_4)).abs() < 1e-12);
+        let p = polar(&raw).unwrap();
+        crate::so3::check_rotation(&p, 1e-10).unwrap();
+    }
+
+    #[test]
+    fn log_error_is_the_relative_rotation() {
+        let rd = rotation_from_zyz(&Vec3::new(0.3, 1.0, -0.5));
+        let w = Vec3::new(0.1, -0.2, 0.05);
+        let r = exp(&w) * rd;
+        let e = orientation_error(ErrorKind::Log, &r, &rd).unwrap();
+        assert!((e - w).norm() < 1e-12);
+    }
+
+    #[test]
+    fn euler_t_error_is_first_order_the_rotation_vector() {
+        let rd = rotation_from_zyz(&Vec3::new(0.3, 1.0, -0.5));
+        let w = Vec3::new(1e-5, -2e-5, 0.5e-5);
+        let r = exp(&w) * rd;
+        let e = orientation_error(ErrorKind::EulerT, &r, &rd).unwrap();
+        assert!((e - w).norm() < 1e-9, "{e} vs {w}");
+        // the printed B is not: it mixes the axes
+        let eb = orientation_error(ErrorKind::PaperPrintedB, &r, &rd).unwrap();
+        assert!((eb - w).norm() > 1e-6);
+    }
+
+    #[test]
+    fn eigenvalues_of_known_matrices() {
+        let d = Mat3::from_diagonal(&Vec3::new(1.0, 2.0, 3.0));
+        let mut re: [f64; 3] = stability_eigenvalues(&d).unwrap().map(|e| e.0);
+        re.sort_by(f64::total_cmp);
+        assert!((re[0] - 1.0).abs() < 1e-9 && (re[1] - 2.0).abs() < 1e-9 && (re[2] - 3.0).abs() < 1e-9);
+        // rotation by 90 deg about z scaled: eigenvalues 2, +-2i
+        let m = rz(core::f64::consts::FRAC_PI_2) * 2.0;
+        let ev = stability_eigenvalues(&m).unwrap();
+        let mut ims: [f64; 3] = ev.map(|e| e.1.abs());
+        ims.sort_by(f64::total_cmp);
+        assert!((ims[2] - 2.0).abs() < 1e-9);
+    }
+}

@@ -1,1 +1,436 @@
-//! placeholder
+//! Kinematic P control laws (method.md §5, §6; paper eq 13 and Sec IV-A). Each law turns a
+//! stereo marker observation into the **object twist** `[v; w]` in frame 0 (`v` = velocity of the
+//! marker centre o in m/s, `w` spatial angular velocity in rad/s).
+//!
+//! Every law is a fixed-size value with `step(&obs) -> Result<Twist>`; nothing allocates. On an
+//! error the caller must command [`Twist::ZERO`] and report the error (method.md §2.4).
+
+use crate::camera::StereoRig;
+use crate::error::{Error, Result, finite};
+use crate::ibvs::{self, LhatVariant};
+use crate::linalg::solve3;
+use crate::marker::{CORNERS, StereoObservation};
+use crate::orientation::{ErrorKind, FrameKind, orientation_error, visual_frame, zyz_sin_theta};
+use crate::vcc::{JwOption, MarkerFeatures, VccModel};
+use crate::{Mat3, Vec2, Vec3, Vec6};
+use nalgebra::{SMatrix, SVector};
+
+/// An object twist in frame 0: `v` (m/s) of the reference point o and spatial `w` (rad/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Twist {
+    /// Linear velocity of o, m/s, frame 0.
+    pub v: Vec3,
+    /// Angular velocity, rad/s, frame 0 (spatial).
+    pub w: Vec3,
+}
+
+impl Twist {
+    /// The zero twist (commanded on any error).
+    pub const ZERO: Twist = Twist { v: Vec3::new(0.0, 0.0, 0.0), w: Vec3::new(0.0, 0.0, 0.0) };
+
+    /// `[v; w]` as a 6-vector.
+    pub fn to_vec6(&self) -> Vec6 {
+        Vec6::new(self.v.x, self.v.y, self.v.z, self.w.x, self.w.y, self.w.z)
+    }
+
+    /// True if all six components are finite.
+    pub fn is_finite(&self) -> bool {
+        self.v.iter().chain(self.w.iter()).all(|x| x.is_finite())
+    }
+}
+
+/// Configuration of a VCC law (method.md §6): frame construction, orientation error, `J_w` and
+/// gains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VccConfig {
+    /// How `R_s` is built (§4.2).
+    pub frame: FrameKind,
+    /// How `e_w` is formed (§4.3).
+    pub error: ErrorKind,
+    /// The angular Jacobian (§4.1).
+    pub jw: JwOption,
+    /// If true and the rig has no paper frame, `J_w` falls back to `I` (presets that use the
+    /// printed eq 12 do this, labelled in [`VccLaw::jw_fell_back`]); if false it is an error.
+    pub jw_fallback_identity: bool,
+    /// Sign of the visual y axis (`-1` = eq 15's `-y`).
+    pub ysign: f64,
+    /// Position gain `lambda`, 1/s.
+    pub lambda: f64,
+    /// Orientation gain `lambda_w`, 1/s (method.md: `lambda_w = lambda`).
+    pub lambda_w: f64,
+}
+
+/// The named presets of method.md §6 (all with `ysign = -1`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum VccPreset {
+    /// Raw eq (15) frame, printed `B`, printed eq (12) `J_w`: the paper as printed.
+    PaperPrinted,
+    /// Gram-Schmidt frame, correct `T`, printed eq (12) `J_w`.
+    PaperT,
+    /// Gram-Schmidt frame, log error, `J_w = I`.
+    Log,
+    /// Undistorted (first-order metric) frame, log error, `J_w = I`.
+    UndistLog,
+    /// Triangulated frame, `T` error, `J_w = I`.
+    TriEulerT,
+    /// Triangulated frame, log error, `J_w = I` (the default).
+    #[default]
+    TriLog,
+}
+
+impl VccPreset {
+    /// All presets, in the order of method.md §6.
+    pub const ALL: [VccPreset; 6] = [
+        VccPreset::PaperPrinted,
+        VccPreset::PaperT,
+        VccPreset::Log,
+        VccPreset::UndistLog,
+        VccPreset::TriEulerT,
+        VccPreset::TriLog,
+    ];
+
+    /// The preset's name as used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            VccPreset::PaperPrinted => "vcc_paper_printed",
+            VccPreset::PaperT => "vcc_paper_T",
+            VccPreset::Log => "vcc_log",
+            VccPreset::UndistLog => "vcc_undist_log",
+            VccPreset::TriEulerT => "vcc_tri_eulerT",
+            VccPreset::TriLog => "vcc_tri_log",
+        }
+    }
+
+    /// The preset of a name (see [`VccPreset::name`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// The configuration with gain `lambda` (1/s) for both channels.
+    pub fn config(self, lambda: f64) -> VccConfig {
+        let (frame, error, jw) = match self {
+            VccPreset::PaperPrinted => {
+                (FrameKind::PaperPrintedRaw, ErrorKind::PaperPrintedB, JwOption::PaperPrintedJw)
+            }
+            VccPreset::PaperT => (FrameKind::Gs, ErrorKind::EulerT, JwOption::PaperPrintedJw),
+            VccPreset::Log => (FrameKind::Gs, ErrorKind::Log, JwOption::Identity),
+            VccPreset::UndistLog => (FrameKind::Undist, ErrorKind::Log, JwOption::Identity),
+            VccPreset::TriEulerT => (FrameKind::Tri, ErrorKind::EulerT, JwOption::Identity),
+            VccPreset::TriLog => (FrameKind::Tri, ErrorKind::Log, JwOption::Identity),
+        };
+        VccConfig {
+            frame,
+            error,
+            jw,
+            jw_fallback_identity: true,
+            ysign: -1.0,
+            lambda,
+            lambda_w: lambda,
+        }
+    }
+}
+
+/// What the last successful [`VccLaw::step`] measured.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VccDiagnostics {
+    /// `cond(J_X(p_o))`.
+    pub cond: f64,
+    /// `cond > warn_cond` (method.md §2.4).
+    pub near_singular: bool,
+    /// Smallest left depth `Z` over o and the corners, m.
+    pub min_depth: f64,
+    /// Smallest virtual depth `D` over o and the corners, m.
+    pub min_virtual_depth: f64,
+    /// Visual error `[X_s(o) - X_sd(o); e_w]` (px, px, px, rad, rad, rad).
+    pub error: Vec6,
+    /// `sin theta_s` of the current visual frame's ZYZ angles (method.md §4.3).
+    pub sin_theta: f64,
+    /// Triangulated centre `p_o`, m, frame 0.
+    pub p_o: Vec3,
+}
+
+/// The VCC kinematic P-law (eq 13): `v = -lambda J_X(p_o)^-1 (X_s(o) - X_sd(o))`,
+/// `w = -lambda_w J_w^-1 e_w`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VccLaw {
+    model: VccModel,
+    cfg: VccConfig,
+    j_w: Mat3,
+    jw_fell_back: bool,
+    xs_d: Vec3,
+    r_sd: Mat3,
+    diag: VccDiagnostics,
+}
+
+fn check_gains(lambda: f64, lambda_w: f64) -> Result<()> {
+    if !(lambda.is_finite() && lambda_w.is_finite()) {
+        return Err(Error::NonFinite);
+    }
+    if !(lambda > 0.0 && lambda_w > 0.0) {
+        return Err(Error::InvalidParameter);
+    }
+    Ok(())
+}
+
+impl VccLaw {
+    /// A law for the model, configuration and desired (taught) observation.
+    pub fn new(model: VccModel, cfg: VccConfig, desired: &StereoObservation) -> Result<Self> {
+        let f = model.marker_features(desired)?;
+        Self::from_features(model, cfg, &f)
+    }
+
+    /// A law from the desired composite features directly.
+    pub fn from_features(model: VccModel, cfg: VccConfig, desired: &MarkerFeatures) -> Result<Self> {
+        check_gains(cfg.lambda, cfg.lambda_w)?;
+        if !(cfg.ysign == 1.0 || cfg.ysign == -1.0) {
+            return Err(Error::InvalidParameter);
+        }
+        let (j_w, jw_fell_back) = match model.j_w(cfg.jw) {
+            Ok(j) => (j, false),
+            Err(Error::NoPaperFrame) if cfg.jw_fallback_identity => (Mat3::identity(), true),
+            Err(e) => return Err(e),
+        };
+        let r_sd = visual_frame(&model, desired, cfg.frame, cfg.ysign)?;
+        Ok(Self {
+            model,
+            cfg,
+            j_w,
+            jw_fell_back,
+            xs_d: desired.centre,
+            r_sd,
+            diag: VccDiagnostics::default(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &VccConfig {
+        &self.cfg
+    }
+
+    /// The VCC model used by the law.
+    pub fn model(&self) -> &VccModel {
+        &self.model
+    }
+
+    /// The `J_w` in use.
+    pub fn j_w(&self) -> &Mat3 {
+        &self.j_w
+    }
+
+    /// True if the configured `J_w` needed a paper frame the rig lacks and `I` is used instead.
+    pub fn jw_fell_back(&self) -> bool {
+        self.jw_fell_back
+    }
+
+    /// Desired centre feature `X_sd(o)`, px.
+    pub fn desired_centre(&self) -> &Vec3 {
+        &self.xs_d
+    }
+
+    /// Desired visual frame `R_sd`.
+    pub fn desired_frame(&self) -> &Mat3 {
+        &self.r_sd
+    }
+
+    /// Diagnostics of the last successful step.
+    pub fn diagnostics(&self) -> &VccDiagnostics {
+        &self.diag
+    }
+
+    /// One control step from measured pixels. Checks `Z` and `D` of o and every corner and the
+    /// conditioning of `J_X` (method.md §2.4) before inverting; returns the twist, never a
+    /// non-finite one.
+    pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
+        let f = self.model.marker_features(obs)?;
+        self.step_features(&f)
+    }
+
+    /// One control step from composite features.
+    pub fn step_features(&mut self, f: &MarkerFeatures) -> Result<Twist> {
+        let p_o = self.model.triangulate(&f.centre)?;
+        let (j_x, chk) = self.model.jacobian_checked(&p_o)?;
+        let mut min_z = chk.z;
+        let mut min_d = chk.d;
+        for c in &f.corners {
+            let p = self.model.triangulate(c)?;
+            self.model.check_depths(&p)?;
+            min_z = min_z.min(self.model.left_depth(&p));
+            min_d = min_d.min(self.model.virtual_depth(&p));
+        }
+        let e_p = f.centre - self.xs_d;
+        let v = -(solve3(&j_x, &e_p)? * self.cfg.lambda);
+        let r_s = visual_frame(&self.model, f, self.cfg.frame, self.cfg.ysign)?;
+        let e_w = orientation_error(self.cfg.error, &r_s, &self.r_sd)?;
+        let w = -(solve3(&self.j_w, &e_w)? * self.cfg.lambda_w);
+        let t = Twist { v, w };
+        if !t.is_finite() {
+            return Err(Error::NonFinite);
+        }
+        self.diag = VccDiagnostics {
+            cond: chk.cond,
+            near_singular: chk.near_singular,
+            min_depth: min_z,
+            min_virtual_depth: min_d,
+            error: Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z),
+            sin_theta: zyz_sin_theta(&r_s),
+            p_o,
+        };
+        Ok(t)
+    }
+}
+
+/// What the last successful [`ClassicalLaw::step_points`] measured.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ClassicalDiagnostics {
+    /// `cond(L_hat)` (`s_max / s_min`).
+    pub cond: f64,
+    /// `|s - s_d|`, px.
+    pub error_norm: f64,
+    /// Triangulated centre o (mean of the corners), m, frame 0.
+    pub o: Vec3,
+}
+
+/// The classical stereo IBVS law (method.md §5, Sec IV-A.1): `u = -lambda pinv(L_hat)(s - s_d)`
+/// over `N` points seen by both cameras (`R = 4 N` feature rows, `(u_l, v_l, u_r, v_r)` per point).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClassicalLaw<const N: usize, const R: usize> {
+    rig: StereoRig,
+    lambda: f64,
+    variant: LhatVariant,
+    pinv_threshold: f64,
+    s_d: SVector<f64, R>,
+    l_d: SMatrix<f64, R, 6>,
+    diag: ClassicalDiagnostics,
+}
+
+/// The classical law on the four marker corners (16 x 6 interaction matrix).
+pub type ClassicalLaw4 = ClassicalLaw<CORNERS, { 4 * CORNERS }>;
+
+/// Default relative singular-value threshold of the pseudo-inverse.
+pub const PINV_THRESHOLD: f64 = 1e-9;
+
+impl<const N: usize, const R: usize> ClassicalLaw<N, R>
+where
+    nalgebra::Const<R>: nalgebra::DimMin<nalgebra::Const<6>, Output = nalgebra::Const<6>>,
+{
+    /// A law for the estimated rig from desired measured pixels (`desired_left/right`, px).
+    /// The desired interaction matrix uses the triangulated desired corners.
+    pub fn new(
+        rig: StereoRig,
+        lambda: f64,
+        variant: LhatVariant,
+        desired_left: &[Vec2; N],
+        desired_right: &[Vec2; N],
+    ) -> Result<Self> {
+        check_gains(lambda, lambda)?;
+        let (l, r) = undistort_all(&rig, desired_left, desired_right)?;
+        let (corners, o) = ibvs::triangulate_corners(&rig, &l, &r)?;
+        let l_d = ibvs::stack::<N, R>(&rig, &corners, &o)?;
+        let s_d = ibvs::feature_vector::<N, R>(&l, &r);
+        Ok(Self {
+            rig,
+            lambda,
+            variant,
+            pinv_threshold: PINV_THRESHOLD,
+            s_d,
+            l_d,
+            diag: ClassicalDiagnostics::default(),
+        })
+    }
+
+    /// The `L_hat` variant.
+    pub fn variant(&self) -> LhatVariant {
+        self.variant
+    }
+
+    /// Diagnostics of the last successful step.
+    pub fn diagnostics(&self) -> &ClassicalDiagnostics {
+        &self.diag
+    }
+
+    /// One control step from measured pixels of the `N` points in both images.
+    pub fn step_points(&mut self, left: &[Vec2; N], right: &[Vec2; N]) -> Result<Twist> {
+        let (l, r) = undistort_all(&self.rig, left, right)?;
+        let s = ibvs::feature_vector::<N, R>(&l, &r);
+        let e = s - self.s_d;
+        let l_hat = if self.variant == LhatVariant::Desired {
+            self.l_d
+        } else {
+            let (corners, o) = ibvs::triangulate_corners(&self.rig, &l, &r)?;
+            let l_c = ibvs::stack::<N, R>(&self.rig, &corners, &o)?;
+            self.diag.o = o;
+            ibvs::lhat(self.variant, &l_c, &self.l_d)
+        };
+        let (u, cond) = ibvs::pinv_solve(&l_hat, &e, self.pinv_threshold)?;
+        let u = -(u * self.lambda);
+        let t = Twist { v: Vec3::new(u.x, u.y, u.z), w: Vec3::new(u.w, u.a, u.b) };
+        if !t.is_finite() {
+            return Err(Error::NonFinite);
+        }
+        self.diag.cond = cond;
+        self.diag.error_norm = e.norm();
+        Ok(t)
+    }
+}
+
+impl ClassicalLaw4 {
+    /// A four-corner law from a desired marker observation.
+    pub fn from_observation(
+        rig: StereoRig,
+        lambda: f64,
+        variant: LhatVariant,
+        desired: &StereoObservation,
+    ) -> Result<Self> {
+        Self::new(rig, lambda, variant, &desired.left, &desired.right)
+    }
+
+    /// One control step from a marker observation.
+    pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
+        self.step_points(&obs.left, &obs.right)
+    }
+}
+
+fn undistort_all<const N: usize>(
+    rig: &StereoRig,
+    left: &[Vec2; N],
+    right: &[Vec2; N],
+) -> Result<([Vec2; N], [Vec2; N])> {
+    let mut l = *left;
+    let mut r = *right;
+    for (x, y) in l.iter_mut().zip(r.iter_mut()) {
+        finite(x)?;
+        finite(y)?;
+        *x = rig.left.undistort_pixel(x)?;
+        *y = rig.right.undistort_pixel(y)?;
+    }
+    Ok((l, r))
+}
+
+/// Any of the kinematic laws, as one fixed-size value (no boxing), for simulators and the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+// vcc-core has no heap, so the large variant cannot be boxed; a `Law` is built once per run.
+#[allow(clippy::large_enum_variant)]
+pub enum Law {
+    /// The classical stereo IBVS baseline on four corners.
+    Classical(ClassicalLaw4),
+    /// A VCC law.
+    Vcc(VccLaw),
+}
+
+impl Law {
+    /// One control step; see [`VccLaw::step`] and [`ClassicalLaw::step_points`].
+    pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
+        match self {
+            Law::Classical(l) => l.step(obs),
+            Law::Vcc(l) => l.step(obs),
+        }
+    }
+
+    /// Condition number of the matrix inverted at the last successful step (`L_hat` or `J_X`).
+    pub fn last_cond(&self) -> f64 {
+        match self {
+            Law::Classical(l) => l.diagnostics().cond,
+            Law::Vcc(l) => l.diagnostics().cond,
+        }
+    }
+}

@@ -1,1 +1,11 @@
-//! placeholder
+//! # vcc-sim
+//!
+//! The `std` side of vcc-servo: rig files ([`rig_file`]) and, later, the object, stereo-camera
+//! and robot simulators and the scenarios of method.md §9.
+//!
+//! Units and frames follow method.md §1 (m, rad, s, px; everything in frame 0 unless stated).
+
+pub mod error;
+pub mod rig_file;
+
+pub use error::{Error, Result};

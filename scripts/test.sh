@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The project's test command (README "Tests"): formatting, lints, the whole test suite and the
+# no_std build of vcc-core for a Cortex-M4F target. Needs only the pinned toolchain
+# (rust-toolchain.toml); run `.ci/run` on a fresh machine to install its components first.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+echo "== cargo clippy (all targets, warnings denied)"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+echo "== cargo test"
+cargo test --workspace --locked
+echo "== no_std build of vcc-core for thumbv7em-none-eabihf"
+cargo build -p vcc-core --target thumbv7em-none-eabihf --release --locked
+echo "== all checks passed"

@@ -1,0 +1,129 @@
+//! The `vcc` command line: argument definitions (clap derive), dispatch and exit codes.
+//!
+//! One module per subcommand. Later subcommands (scenario, montecarlo, map, demo, ...) are added
+//! as new [`Command`] variants with their own module; only working commands are listed.
+
+pub mod jacobian;
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use vcc_sim::rig_file::{RigDocument, resolve_rig_document};
+
+const ABOUT: &str = "Stereo visual servoing with the Virtual Composite Camera (VCC) model";
+
+const LONG_ABOUT: &str = "\
+Stereo visual servoing with the Virtual Composite Camera (VCC) model.
+
+Units: m for positions, px for pixels and intrinsics, px/m for the linear Jacobian J_X; degrees \
+appear only in configuration files (keys ending in _deg) and reports.
+
+Frames: frame 0 is the rig reference (the paper's 0_w); everything is in frame 0 unless a \
+subcommand says otherwise. W is the task frame of the rig: p_0 = R_0W p_W + t_0W. Cameras have \
+x right, y down, z forward, and p_c = R_c0 (p - c_c).
+
+Rigs: the built-in rigs of method.md §9 are `o` (the default, the paper's), `a` and `tripod`; \
+any other value of --rig is read as a rig file (TOML, see configs/*.toml).
+
+Exit codes: 0 success (an invalid point is a result, not a failure), 2 bad arguments or rig \
+file, 1 other failures.";
+
+/// The `vcc` command line.
+#[derive(Debug, Parser)]
+#[command(name = "vcc", version, about = ABOUT, long_about = LONG_ABOUT)]
+pub struct Cli {
+    /// The subcommand to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// X_s, the linear Jacobian J_X and its determinant, conditioning and validity at one point.
+    #[command(long_about = jacobian::LONG_ABOUT)]
+    Jacobian(jacobian::JacobianArgs),
+}
+
+/// The `--rig` option shared by the subcommands that work on a rig.
+#[derive(Debug, Clone, Args)]
+pub struct RigArg {
+    /// Rig: a built-in (`o` = the paper's rig O, `a`, `tripod`; method.md §9) or a rig file
+    /// (TOML; see configs/o.toml). A built-in name wins over a file of the same name: write
+    /// `./o` for the file.
+    #[arg(long, value_name = "o|a|tripod|FILE", default_value = "o")]
+    pub rig: String,
+}
+
+impl RigArg {
+    /// Resolves the rig; a failure is a usage error (exit code 2).
+    pub fn load(&self) -> Result<RigDocument, Failure> {
+        resolve_rig_document(&self.rig)
+            .map_err(|e| Failure::usage(anyhow::anyhow!("--rig {}: {e}", self.rig)))
+    }
+
+    /// Where the rig came from: `built-in` or the file path.
+    pub fn source(&self) -> String {
+        if vcc_core::rigs::builtin(&self.rig).is_some() {
+            "built-in".to_owned()
+        } else {
+            self.rig.clone()
+        }
+    }
+}
+
+/// A failed command: the error to print and the process exit code.
+#[derive(Debug)]
+pub struct Failure {
+    code: u8,
+    error: anyhow::Error,
+}
+
+impl Failure {
+    /// Exit code of bad arguments and unreadable or invalid input files (as clap's own).
+    pub const USAGE: u8 = 2;
+    /// Exit code of other failures.
+    pub const OTHER: u8 = 1;
+
+    /// A usage error (bad argument, unreadable or invalid rig file): exit code 2.
+    pub fn usage(error: anyhow::Error) -> Self {
+        Self {
+            code: Self::USAGE,
+            error,
+        }
+    }
+
+    /// Any other failure: exit code 1.
+    pub fn other(error: anyhow::Error) -> Self {
+        Self {
+            code: Self::OTHER,
+            error,
+        }
+    }
+
+    /// Prints the error to standard error and returns the exit code. A closed standard output
+    /// (`vcc ... | head`) ends the program quietly with code 0.
+    pub fn report(self) -> ExitCode {
+        if let Some(io) = self.error.downcast_ref::<std::io::Error>()
+            && io.kind() == std::io::ErrorKind::BrokenPipe
+        {
+            return ExitCode::SUCCESS;
+        }
+        eprintln!("error: {:#}", self.error);
+        ExitCode::from(self.code)
+    }
+}
+
+impl From<std::io::Error> for Failure {
+    fn from(e: std::io::Error) -> Self {
+        Self::other(e.into())
+    }
+}
+
+/// Runs a parsed command line, writing its output to `out`.
+pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
+    match cli.command {
+        Command::Jacobian(args) => jacobian::run(&args, out),
+    }
+}
