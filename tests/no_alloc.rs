@@ -4,12 +4,10 @@
 //! reports how many there were.
 
 use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
-use vcc_core::ibvs::LhatVariant;
 use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::rigs::rig_o;
-use vcc_core::servo::{ClassicalLaw4, Law, VccLaw, VccPreset};
+use vcc_core::servo::{Law, Method};
 use vcc_core::so3::{exp, rotation_from_zyz};
-use vcc_core::vcc::VccModel;
 use vcc_core::{Vec2, Vec3};
 
 #[global_allocator]
@@ -22,16 +20,10 @@ fn no_law_allocates_in_step() {
     let pd = Vec3::new(-0.0353553391, 0.1, 0.3181980515);
     let rd = s.world.r * rotation_from_zyz(&Vec3::new(-2.44, -0.52, -0.35));
     let desired = StereoObservation::project(&s.rig, &m, &pd, &rd).unwrap();
-    let model = VccModel::from_setup(&s).unwrap();
-    let mut laws: Vec<Law> = VccPreset::ALL
+    let mut laws: Vec<Law> = Method::ALL
         .iter()
-        .map(|p| Law::Vcc(VccLaw::new(model, p.config(5.0), &desired).unwrap()))
+        .map(|m| m.build(&s, 5.0, &desired).unwrap())
         .collect();
-    for v in [LhatVariant::Mean, LhatVariant::Current, LhatVariant::Desired] {
-        laws.push(Law::Classical(
-            ClassicalLaw4::from_observation(s.rig, 5.0, v, &desired).unwrap(),
-        ));
-    }
     // 100 observations along a path, plus bad inputs on the error paths.
     let obs: Vec<StereoObservation> = (0..100)
         .map(|k| {
@@ -49,7 +41,11 @@ fn no_law_allocates_in_step() {
         let mut ok = 0usize;
         assert_no_alloc(|| {
             for k in 0..10_000 {
-                let o = if k % 97 == 0 { &bad } else { &obs[k % obs.len()] };
+                let o = if k % 97 == 0 {
+                    &bad
+                } else {
+                    &obs[k % obs.len()]
+                };
                 if law.step(o).is_ok() {
                     ok += 1;
                 }

@@ -14,8 +14,6 @@
 //! [`Error`].
 #![no_std]
 #![forbid(unsafe_code)]
-// NaN-safe range checks are written `!(x >= min)` on purpose: they reject NaN too.
-#![allow(clippy::neg_cmp_op_on_partial_ord)]
 #![cfg_attr(
     not(test),
     deny(
@@ -34,6 +32,7 @@ pub mod marker;
 pub mod orientation;
 pub mod pose;
 pub mod rigs;
+pub mod robot;
 pub mod servo;
 pub mod so3;
 pub mod vcc;

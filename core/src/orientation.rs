@@ -73,12 +73,18 @@ pub fn raw_frame(a: &Vec3, b: &Vec3) -> Result<Mat3> {
 /// Nearest rotation to `m` in the Frobenius norm: `U diag(1, 1, sign det(U V^T)) V^T`.
 pub fn polar(m: &Mat3) -> Result<Mat3> {
     finite(m)?;
-    let svd = m.try_svd(true, true, 1e-15, 500).ok_or(Error::DegenerateFrame)?;
+    let svd = m
+        .try_svd(true, true, 1e-15, 500)
+        .ok_or(Error::DegenerateFrame)?;
     let (u, vt) = match (svd.u, svd.v_t) {
         (Some(u), Some(vt)) => (u, vt),
         _ => return Err(Error::DegenerateFrame),
     };
-    let s = if (u * vt).determinant() < 0.0 { -1.0 } else { 1.0 };
+    let s = if (u * vt).determinant() < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
     Ok(u * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, s)) * vt)
 }
 
@@ -133,7 +139,11 @@ pub fn orientation_error(kind: ErrorKind, r_s: &Mat3, r_sd: &Mat3) -> Result<Vec
             let ad = zyz_from_rotation(r_sd);
             let da = a - ad;
             let da = Vec3::new(wrap_angle(da.x), wrap_angle(da.y), wrap_angle(da.z));
-            let m = if kind == ErrorKind::EulerT { zyz_rate_matrix(&a) } else { paper_printed_b(&a) };
+            let m = if kind == ErrorKind::EulerT {
+                zyz_rate_matrix(&a)
+            } else {
+                paper_printed_b(&a)
+            };
             Ok(m * da)
         }
     }
@@ -213,7 +223,11 @@ pub fn stability_eigenvalues(m: &Mat3) -> Result<[(f64, f64); 3]> {
     } else {
         // three real roots (trigonometric form)
         let r = libm::sqrt((-p / 3.0).max(0.0));
-        let arg = if r > 0.0 { (-q / (2.0 * r * r * r)).clamp(-1.0, 1.0) } else { 0.0 };
+        let arg = if r > 0.0 {
+            (-q / (2.0 * r * r * r)).clamp(-1.0, 1.0)
+        } else {
+            0.0
+        };
         let phi = libm::acos(arg) / 3.0;
         let tp = 2.0 * core::f64::consts::PI / 3.0;
         Ok([
@@ -275,7 +289,9 @@ mod tests {
         let d = Mat3::from_diagonal(&Vec3::new(1.0, 2.0, 3.0));
         let mut re: [f64; 3] = stability_eigenvalues(&d).unwrap().map(|e| e.0);
         re.sort_by(f64::total_cmp);
-        assert!((re[0] - 1.0).abs() < 1e-9 && (re[1] - 2.0).abs() < 1e-9 && (re[2] - 3.0).abs() < 1e-9);
+        assert!(
+            (re[0] - 1.0).abs() < 1e-9 && (re[1] - 2.0).abs() < 1e-9 && (re[2] - 3.0).abs() < 1e-9
+        );
         // rotation by 90 deg about z scaled: eigenvalues 2, +-2i
         let m = rz(core::f64::consts::FRAC_PI_2) * 2.0;
         let ev = stability_eigenvalues(&m).unwrap();

@@ -26,7 +26,10 @@ pub struct Twist {
 
 impl Twist {
     /// The zero twist (commanded on any error).
-    pub const ZERO: Twist = Twist { v: Vec3::new(0.0, 0.0, 0.0), w: Vec3::new(0.0, 0.0, 0.0) };
+    pub const ZERO: Twist = Twist {
+        v: Vec3::new(0.0, 0.0, 0.0),
+        w: Vec3::new(0.0, 0.0, 0.0),
+    };
 
     /// `[v; w]` as a 6-vector.
     pub fn to_vec6(&self) -> Vec6 {
@@ -109,9 +112,11 @@ impl VccPreset {
     /// The configuration with gain `lambda` (1/s) for both channels.
     pub fn config(self, lambda: f64) -> VccConfig {
         let (frame, error, jw) = match self {
-            VccPreset::PaperPrinted => {
-                (FrameKind::PaperPrintedRaw, ErrorKind::PaperPrintedB, JwOption::PaperPrintedJw)
-            }
+            VccPreset::PaperPrinted => (
+                FrameKind::PaperPrintedRaw,
+                ErrorKind::PaperPrintedB,
+                JwOption::PaperPrintedJw,
+            ),
             VccPreset::PaperT => (FrameKind::Gs, ErrorKind::EulerT, JwOption::PaperPrintedJw),
             VccPreset::Log => (FrameKind::Gs, ErrorKind::Log, JwOption::Identity),
             VccPreset::UndistLog => (FrameKind::Undist, ErrorKind::Log, JwOption::Identity),
@@ -180,7 +185,11 @@ impl VccLaw {
     }
 
     /// A law from the desired composite features directly.
-    pub fn from_features(model: VccModel, cfg: VccConfig, desired: &MarkerFeatures) -> Result<Self> {
+    pub fn from_features(
+        model: VccModel,
+        cfg: VccConfig,
+        desired: &MarkerFeatures,
+    ) -> Result<Self> {
         check_gains(cfg.lambda, cfg.lambda_w)?;
         if !(cfg.ysign == 1.0 || cfg.ysign == -1.0) {
             return Err(Error::InvalidParameter);
@@ -363,7 +372,10 @@ where
         };
         let (u, cond) = ibvs::pinv_solve(&l_hat, &e, self.pinv_threshold)?;
         let u = -(u * self.lambda);
-        let t = Twist { v: Vec3::new(u.x, u.y, u.z), w: Vec3::new(u.w, u.a, u.b) };
+        let t = Twist {
+            v: Vec3::new(u.x, u.y, u.z),
+            w: Vec3::new(u.w, u.a, u.b),
+        };
         if !t.is_finite() {
             return Err(Error::NonFinite);
         }
@@ -431,6 +443,69 @@ impl Law {
         match self {
             Law::Classical(l) => l.diagnostics().cond,
             Law::Vcc(l) => l.diagnostics().cond,
+        }
+    }
+}
+
+/// Every kinematic law by name: the classical baseline in its three `L_hat` variants and the VCC
+/// presets (method.md §5, §6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Classical stereo IBVS with the given `L_hat`.
+    Classical(LhatVariant),
+    /// A VCC preset.
+    Vcc(VccPreset),
+}
+
+impl Method {
+    /// All methods: `classical` (mean), `classical_current`, `classical_desired`, then the VCC
+    /// presets in the order of method.md §6.
+    pub const ALL: [Method; 9] = [
+        Method::Classical(LhatVariant::Mean),
+        Method::Classical(LhatVariant::Current),
+        Method::Classical(LhatVariant::Desired),
+        Method::Vcc(VccPreset::PaperPrinted),
+        Method::Vcc(VccPreset::PaperT),
+        Method::Vcc(VccPreset::Log),
+        Method::Vcc(VccPreset::UndistLog),
+        Method::Vcc(VccPreset::TriEulerT),
+        Method::Vcc(VccPreset::TriLog),
+    ];
+
+    /// The method's name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Classical(LhatVariant::Mean) => "classical",
+            Method::Classical(LhatVariant::Current) => "classical_current",
+            Method::Classical(LhatVariant::Desired) => "classical_desired",
+            Method::Vcc(p) => p.name(),
+        }
+    }
+
+    /// The method of a name (see [`Method::name`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == name)
+    }
+
+    /// Builds the law for the controller's (estimated) set-up, gain `lambda` (1/s) and the taught
+    /// observation of the goal.
+    pub fn build(
+        self,
+        estimated: &crate::rigs::RigSetup,
+        lambda: f64,
+        desired: &StereoObservation,
+    ) -> Result<Law> {
+        match self {
+            Method::Classical(v) => Ok(Law::Classical(ClassicalLaw4::from_observation(
+                estimated.rig,
+                lambda,
+                v,
+                desired,
+            )?)),
+            Method::Vcc(p) => {
+                let model = VccModel::from_setup(estimated)?;
+                Ok(Law::Vcc(VccLaw::new(model, p.config(lambda), desired)?))
+            }
         }
     }
 }

@@ -3,12 +3,10 @@
 //! T = 4 s, lambda = 5 1/s). The assertions are the outcomes measured with this code; see the
 //! closing notes of the core issue for the numbers.
 
-use vcc_core::ibvs::LhatVariant;
 use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::rigs::{RigSetup, rig_o};
-use vcc_core::servo::{ClassicalLaw4, Law, VccLaw, VccPreset};
+use vcc_core::servo::{Law, Method};
 use vcc_core::so3::{angle, exp, orthonormalize, rotation_from_zyz};
-use vcc_core::vcc::VccModel;
 use vcc_core::{Error, Mat3, Vec3};
 
 struct Outcome {
@@ -26,23 +24,10 @@ fn paper_poses(s: &RigSetup) -> ((Vec3, Mat3), (Vec3, Mat3)) {
 }
 
 fn build(name: &str, s: &RigSetup, desired: &StereoObservation) -> Law {
-    let lambda = 5.0;
-    match name {
-        "classical" => Law::Classical(
-            ClassicalLaw4::from_observation(s.rig, lambda, LhatVariant::Mean, desired).unwrap(),
-        ),
-        "classical_current" => Law::Classical(
-            ClassicalLaw4::from_observation(s.rig, lambda, LhatVariant::Current, desired).unwrap(),
-        ),
-        "classical_desired" => Law::Classical(
-            ClassicalLaw4::from_observation(s.rig, lambda, LhatVariant::Desired, desired).unwrap(),
-        ),
-        other => {
-            let preset = VccPreset::from_name(other).unwrap();
-            let model = VccModel::from_setup(s).unwrap();
-            Law::Vcc(VccLaw::new(model, preset.config(lambda), desired).unwrap())
-        }
-    }
+    Method::from_name(name)
+        .unwrap()
+        .build(s, 5.0, desired)
+        .unwrap()
 }
 
 fn run(name: &str, dt: f64, t_end: f64) -> Outcome {
@@ -101,7 +86,13 @@ fn run(name: &str, dt: f64, t_end: f64) -> Outcome {
 fn vcc_presets_converge_on_the_paper_scenario() {
     // Measured: every corrected preset converges (1 mm, 0.5 deg) at 1.32-1.58 s; the position
     // channel alone would take ln(|e0|/1mm)/lambda, about 1.3 s.
-    for name in ["vcc_log", "vcc_undist_log", "vcc_tri_eulerT", "vcc_tri_log", "vcc_paper_T"] {
+    for name in [
+        "vcc_log",
+        "vcc_undist_log",
+        "vcc_tri_eulerT",
+        "vcc_tri_log",
+        "vcc_paper_T",
+    ] {
         let o = run(name, 1e-3, 4.0);
         assert!(o.error.is_none(), "{name}: {:?}", o.error);
         assert!(o.pos_err < 1e-6 && o.ang_err_deg < 1e-2, "{name}");

@@ -26,12 +26,19 @@ fn raw_features(m: &VccModel, p: &Vec3) -> Vec3 {
     let k = m.rig().left.intrinsics;
     let pv = m.r_v0() * (p - m.rig().right.centre);
     let kv = m.k_v();
-    Vec3::new(k.fx * l.x / l.z + k.cx, k.fy * l.y / l.z + k.cy, kv.fx * pv.x / pv.z + kv.cx)
+    Vec3::new(
+        k.fx * l.x / l.z + k.cx,
+        k.fy * l.y / l.z + k.cy,
+        kv.fx * pv.x / pv.z + kv.cx,
+    )
 }
 
 fn marker_at(m: &VccModel, p: &Vec3) -> MarkerFeatures {
     let c = SquareMarker::default().corners(p, &Mat3::identity());
-    MarkerFeatures { corners: c.map(|q| raw_features(m, &q)), centre: raw_features(m, p) }
+    MarkerFeatures {
+        corners: c.map(|q| raw_features(m, &q)),
+        centre: raw_features(m, p),
+    }
 }
 
 #[test]
@@ -86,6 +93,12 @@ fn degenerate_marker_and_bad_gains() {
     o.left = [o.left[0]; 4];
     o.right = [o.right[0]; 4];
     assert_eq!(law.step(&o), Err(Error::DegenerateFrame));
-    assert_eq!(VccLaw::new(m, VccPreset::Log.config(-1.0), &d), Err(Error::InvalidParameter));
-    assert_eq!(VccLaw::new(m, VccPreset::Log.config(f64::NAN), &d), Err(Error::NonFinite));
+    assert_eq!(
+        VccLaw::new(m, VccPreset::Log.config(-1.0), &d),
+        Err(Error::InvalidParameter)
+    );
+    assert_eq!(
+        VccLaw::new(m, VccPreset::Log.config(f64::NAN), &d),
+        Err(Error::NonFinite)
+    );
 }

@@ -15,8 +15,16 @@ use vcc_core::{Error, Vec2, Vec3};
 fn setup(i: usize) -> (RigSetup, Vec3, Vec3) {
     match i {
         0 => (rig_o().unwrap(), Vec3::zeros(), Vec3::new(0.25, 0.20, 0.25)),
-        1 => (rig_a().unwrap(), Vec3::new(0.4, 0.6, 1.25), Vec3::new(0.30, 0.25, 0.35)),
-        _ => (rig_tripod().unwrap(), Vec3::new(0.15, 0.0, 1.5), Vec3::new(0.45, 0.35, 0.50)),
+        1 => (
+            rig_a().unwrap(),
+            Vec3::new(0.4, 0.6, 1.25),
+            Vec3::new(0.30, 0.25, 0.35),
+        ),
+        _ => (
+            rig_tripod().unwrap(),
+            Vec3::new(0.15, 0.0, 1.5),
+            Vec3::new(0.45, 0.35, 0.50),
+        ),
     }
 }
 
@@ -120,7 +128,12 @@ fn general_jacobian_reduces_to_eq_9_in_the_paper_frame() {
     let pf = m.paper_frame().unwrap();
     assert!((pf.z_l - 1.5).abs() < 1e-12 && (pf.z_rv - 1.5).abs() < 1e-12);
     let f = Matrix3::from_diagonal(&Vector3::new(602.0, 598.0, 597.0));
-    for &(x0, y0, z0) in &[(0.1, -0.1, 0.2), (-0.2, 0.15, -0.1), (0.0, 0.0, 0.0), (0.3, 0.2, 0.4)] {
+    for &(x0, y0, z0) in &[
+        (0.1, -0.1, 0.2),
+        (-0.2, 0.15, -0.1),
+        (0.0, 0.0, 0.0),
+        (0.3, 0.2, 0.4),
+    ] {
         let zl = z0 + pf.z_l;
         let jv = Matrix3::new(
             1.0 / zl,
@@ -162,21 +175,39 @@ fn rank_loss_plane_and_poles() {
     assert!(m.determinant(&p).abs() < 1e-6);
     // beyond the virtual focal plane: typed error, never a division by ~0
     let beyond = c_r + m.r_v0().row(2).transpose() * -0.01 + Vec3::new(0.0, 0.0, 0.5);
-    assert!(matches!(m.jacobian_checked(&beyond), Err(Error::BeyondVirtualFocalPlane { .. })));
+    assert!(matches!(
+        m.jacobian_checked(&beyond),
+        Err(Error::BeyondVirtualFocalPlane { .. })
+    ));
     let behind = c_l - Vec3::new(0.0, 0.0, 0.2);
-    assert!(matches!(m.jacobian_checked(&behind), Err(Error::BehindCamera { camera: 0, .. })));
+    assert!(matches!(
+        m.jacobian_checked(&behind),
+        Err(Error::BehindCamera { camera: 0, .. })
+    ));
     let nan = Vec3::new(f64::NAN, 0.0, 0.0);
     assert_eq!(m.jacobian_checked(&nan), Err(Error::NonFinite));
-    assert_eq!(m.features_from_pixels(&Vec2::new(f64::INFINITY, 1.0), &Vec2::zeros()), Err(Error::NonFinite));
-    assert_eq!(m.triangulate(&Vec3::new(1.0, f64::NAN, 2.0)), Err(Error::NonFinite));
+    assert_eq!(
+        m.features_from_pixels(&Vec2::new(f64::INFINITY, 1.0), &Vec2::zeros()),
+        Err(Error::NonFinite)
+    );
+    assert_eq!(
+        m.triangulate(&Vec3::new(1.0, f64::NAN, 2.0)),
+        Err(Error::NonFinite)
+    );
 }
 
 #[test]
 fn vertical_baseline_is_rejected() {
     let s = rig_o().unwrap();
-    let right = Camera { centre: s.rig.left.centre + Vec3::new(0.0, 0.3, 0.0), ..s.rig.right };
+    let right = Camera {
+        centre: s.rig.left.centre + Vec3::new(0.0, 0.3, 0.0),
+        ..s.rig.right
+    };
     let rig = StereoRig::new(s.rig.left, right).unwrap();
-    assert_eq!(VccModel::new(rig, s.r_vl, Default::default()), Err(Error::DegenerateRig));
+    assert_eq!(
+        VccModel::new(rig, s.r_vl, Default::default()),
+        Err(Error::DegenerateRig)
+    );
 }
 
 #[test]
@@ -184,9 +215,15 @@ fn reference_test_vector_of_rig_o() {
     let s = rig_o().unwrap();
     let m = VccModel::from_setup(&s).unwrap();
     let h = Matrix3::new(
-        0.8755830980, 0.0304231554, 143.2906977,
-        -0.1125542903, 0.9966987143, 31.98840721,
-        -0.0003283026, -0.0000114073, 1.087673023,
+        0.8755830980,
+        0.0304231554,
+        143.2906977,
+        -0.1125542903,
+        0.9966987143,
+        31.98840721,
+        -0.0003283026,
+        -0.0000114073,
+        1.087673023,
     );
     assert!((m.homography() - h).abs().max() < 1e-6);
     let p_o = Vec3::new(-0.0353553391, 0.1, 0.3181980515);
@@ -194,9 +231,15 @@ fn reference_test_vector_of_rig_o() {
     assert!((xs - Vec3::new(310.2939518, 273.8897063, 441.7265615)).norm() < 1e-6);
     let j = m.jacobian(&p_o).unwrap();
     let jr = Matrix3::new(
-        331.0970439, 0.0, 6.438269053,
-        0.0, 328.8970635, -18.08917699,
-        80.58496841, 0.0, 388.8350695,
+        331.0970439,
+        0.0,
+        6.438269053,
+        0.0,
+        328.8970635,
+        -18.08917699,
+        80.58496841,
+        0.0,
+        388.8350695,
     );
     assert!((j - jr).abs().max() < 1e-6);
     // corner 1 of the goal pose R = R_0W R_W
@@ -205,7 +248,10 @@ fn reference_test_vector_of_rig_o() {
     let obs = StereoObservation::project(&s.rig, &SquareMarker::default(), &p_o, &r).unwrap();
     assert!((obs.left[0] - Vec2::new(282.5578639, 291.2530493)).norm() < 1e-6);
     assert!((obs.right[0] - Vec2::new(296.8636839, 289.7762235)).norm() < 1e-6);
-    let u_rv = m.features_from_pixels(&obs.left[0], &obs.right[0]).unwrap().z;
+    let u_rv = m
+        .features_from_pixels(&obs.left[0], &obs.right[0])
+        .unwrap()
+        .z;
     assert!((u_rv - 417.5020569).abs() < 1e-6);
     // the centre's feature by the diagonal intersection equals the direct projection of o
     let f = m.marker_features(&obs).unwrap();
@@ -216,16 +262,28 @@ fn reference_test_vector_of_rig_o() {
 fn reference_homographies_of_rig_a_and_tripod() {
     let a = VccModel::from_setup(&rig_a().unwrap()).unwrap();
     let ha = Matrix3::new(
-        -0.0474771942, -0.4473260579, 740.9032712,
-        -0.3563809741, 0.8501605853, 244.7019932,
-        -0.0015100889, -0.0002864262, 0.9449468713,
+        -0.0474771942,
+        -0.4473260579,
+        740.9032712,
+        -0.3563809741,
+        0.8501605853,
+        244.7019932,
+        -0.0015100889,
+        -0.0002864262,
+        0.9449468713,
     );
     assert!((a.homography() - ha).abs().max() < 1e-6);
     let t = VccModel::from_setup(&rig_tripod().unwrap()).unwrap();
     let ht = Matrix3::new(
-        -0.3883063728, 0.0, 758.9285097,
-        -0.3914627541, 1.0, -78.66999236,
-        -0.0016587405, 0.0, 0.6666525748,
+        -0.3883063728,
+        0.0,
+        758.9285097,
+        -0.3914627541,
+        1.0,
+        -78.66999236,
+        -0.0016587405,
+        0.0,
+        0.6666525748,
     );
     assert!((t.homography() - ht).abs().max() < 1e-6);
 }

@@ -37,7 +37,7 @@ pub enum Error {
     },
     /// `vcc-core` refused the rig built from the file (for example a degenerate rig for the VCC
     /// model, method.md §2.4).
-    #[error("{field}: {message} ({cause})")]
+    #[error("{field}: {message}: {cause}")]
     Rejected {
         /// Dotted key path of the field (or section) responsible.
         field: String,
@@ -55,6 +55,13 @@ pub enum Error {
         /// The name or path that was given.
         name: String,
     },
+    /// Writing CSV output failed (I/O error or a malformed record).
+    #[error("CSV output: {0}")]
+    Csv(csv::Error),
+    /// A simulation could not start because `vcc-core` refused its inputs (for example the goal
+    /// pose is not visible to both cameras).
+    #[error("simulation set-up: {0}")]
+    Core(vcc_core::Error),
     /// An error found in a particular file; the message starts with the file's path.
     #[error("{}: {inner}", path.display())]
     InFile {
@@ -63,6 +70,20 @@ pub enum Error {
         /// The error itself.
         inner: Box<Error>,
     },
+}
+
+// Manual conversions (not `#[from]`): the wrapped error is part of the message, not a `source()`,
+// so that printing the chain does not repeat it (see the module documentation).
+impl From<csv::Error> for Error {
+    fn from(e: csv::Error) -> Self {
+        Error::Csv(e)
+    }
+}
+
+impl From<vcc_core::Error> for Error {
+    fn from(e: vcc_core::Error) -> Self {
+        Error::Core(e)
+    }
 }
 
 impl Error {

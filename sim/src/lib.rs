@@ -5,7 +5,10 @@
 //!
 //! Units and frames follow method.md §1 (m, rad, s, px; everything in frame 0 unless stated).
 
+pub mod csv_out;
 pub mod error;
+pub mod outcome;
 pub mod rig_file;
+pub mod scenario;
 
 pub use error::{Error, Result};

@@ -368,7 +368,7 @@ impl PoseToml {
             let base = look_at(&centre, &target).map_err(|cause| Error::Rejected {
                 field,
                 message: "the target coincides with the centre or the view direction is \
-                          vertical (look_at needs a non-vertical view)"
+                          vertical"
                     .to_owned(),
                 cause,
             })?;
@@ -530,15 +530,19 @@ fn stereo(left: Camera, right: Camera) -> Result<StereoRig> {
 fn check_model(setup: &RigSetup) -> Result<()> {
     VccModel::from_setup(setup).map(|_| ()).map_err(|cause| {
         let b = setup.rig.baseline_left();
+        let message = if cause == vcc_core::Error::DegenerateRig {
+            format!(
+                "degenerate rig for the VCC model (baseline b = ({:.6}, {:.6}, {:.6}) m in \
+                 left coordinates; a vertical pair under the default virtual_camera.R_vl; use \
+                 a side-by-side pair or another R_vl)",
+                b.x, b.y, b.z
+            )
+        } else {
+            "the VCC model cannot be built for this rig".to_owned()
+        };
         Error::Rejected {
             field: "extrinsics".to_owned(),
-            message: format!(
-                "degenerate rig for the VCC model: the baseline (right centre in left \
-                 coordinates b = ({:.6}, {:.6}, {:.6}) m) is parallel to the virtual y axis \
-                 (the left y axis under the default virtual_camera.R_vl), so det J_X = 0 \
-                 everywhere; use a side-by-side pair or another R_vl",
-                b.x, b.y, b.z
-            ),
+            message,
             cause,
         }
     })

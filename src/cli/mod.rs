@@ -4,6 +4,7 @@
 //! as new [`Command`] variants with their own module; only working commands are listed.
 
 pub mod jacobian;
+pub mod scenario;
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -44,6 +45,9 @@ pub enum Command {
     /// X_s, the linear Jacobian J_X and its determinant, conditioning and validity at one point.
     #[command(long_about = jacobian::LONG_ABOUT)]
     Jacobian(jacobian::JacobianArgs),
+    /// Closed-loop runs of the servo laws on the built-in simulator (the paper scenario).
+    #[command(long_about = scenario::LONG_ABOUT, subcommand)]
+    Scenario(scenario::ScenarioCommand),
 }
 
 /// The `--rig` option shared by the subcommands that work on a rig.
@@ -59,8 +63,7 @@ pub struct RigArg {
 impl RigArg {
     /// Resolves the rig; a failure is a usage error (exit code 2).
     pub fn load(&self) -> Result<RigDocument, Failure> {
-        resolve_rig_document(&self.rig)
-            .map_err(|e| Failure::usage(anyhow::anyhow!("--rig {}: {e}", self.rig)))
+        resolve_rig_document(&self.rig).map_err(|e| Failure::usage(anyhow::anyhow!("--rig: {e}")))
     }
 
     /// Where the rig came from: `built-in` or the file path.
@@ -125,5 +128,6 @@ impl From<std::io::Error> for Failure {
 pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
     match cli.command {
         Command::Jacobian(args) => jacobian::run(&args, out),
+        Command::Scenario(cmd) => scenario::run_command(&cmd, out),
     }
 }

@@ -1,0 +1,1 @@
+//! placeholder: the robot model (issue 4) is in progress.

@@ -1,0 +1,166 @@
+//! `vcc scenario`: closed-loop runs of the kinematic laws on the built-in simulator
+//! (method.md §9, Sec IV-A).
+
+use std::io::Write;
+
+use anyhow::Context as _;
+use clap::{Args, Subcommand};
+use vcc_core::servo::Method;
+use vcc_sim::scenario::{Run, RunConfig, paper_poses, run};
+
+use super::{Failure, RigArg};
+
+/// Long help of `vcc scenario`.
+pub const LONG_ABOUT: &str = "\
+Closed-loop runs of the kinematic servo laws on the built-in kinematic simulator (method.md §9).
+
+The marker (a 0.15 m square) is the plant: p <- p + v dt, R <- exp(S(w) dt) R, with the object \
+twist [v; w] (m/s, rad/s, frame 0) that the law computes from the stereo pixels at each step. \
+The goal is taught as the noise-free projection of the goal pose. A law error (for example a \
+point beyond the virtual focal plane) commands a zero twist for that step and is counted.
+
+Converged means: the centre stays within 1 mm and the orientation within 0.5 deg of the goal \
+from some time until the end. The other outcome flags are those of method.md §9.";
+
+/// `vcc scenario` subcommands.
+#[derive(Debug, Clone, Subcommand)]
+pub enum ScenarioCommand {
+    /// The paper scenario (Sec IV-A): start (0.2, 0.5, 1.0) m, ZYZ (0,0,0); goal (0.6, 0.7, 1.5) m,
+    /// ZYZ (-140, -30, -20) deg, both in the rig's task frame W.
+    Paper(PaperArgs),
+}
+
+/// Arguments of `vcc scenario paper`.
+#[derive(Debug, Clone, Args)]
+pub struct PaperArgs {
+    #[command(flatten)]
+    rig: RigArg,
+    /// Method: one of classical, classical_current, classical_desired, vcc_paper_printed,
+    /// vcc_paper_T, vcc_log, vcc_undist_log, vcc_tri_eulerT, vcc_tri_log, or `all`.
+    #[arg(long, default_value = "vcc_tri_log", value_parser = parse_methods)]
+    method: MethodList,
+    /// Control period and integration step, s.
+    #[arg(long, default_value_t = 1e-3, value_parser = positive)]
+    dt: f64,
+    /// Duration, s.
+    #[arg(long, default_value_t = 4.0, value_parser = positive)]
+    duration: f64,
+    /// Gain lambda for position and orientation, 1/s.
+    #[arg(long, default_value_t = 5.0, value_parser = positive)]
+    lambda: f64,
+    /// Write every step of every method to this CSV file (time in s, poses in frame 0 and W,
+    /// X_s(o) in px, visual errors, twist, errors).
+    #[arg(long, value_name = "FILE")]
+    csv: Option<std::path::PathBuf>,
+}
+
+/// The methods selected by `--method`.
+#[derive(Debug, Clone)]
+pub struct MethodList(Vec<Method>);
+
+fn parse_methods(s: &str) -> Result<MethodList, String> {
+    if s == "all" {
+        return Ok(MethodList(Method::ALL.to_vec()));
+    }
+    s.split(',')
+        .map(|n| {
+            Method::from_name(n.trim()).ok_or_else(|| {
+                let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+                format!(
+                    "unknown method `{n}`; expected `all` or one of {}",
+                    names.join(", ")
+                )
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(MethodList)
+}
+
+fn positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a positive number, got `{s}`")),
+    }
+}
+
+/// Runs `vcc scenario ...`.
+pub fn run_command(cmd: &ScenarioCommand, out: &mut dyn Write) -> Result<(), Failure> {
+    match cmd {
+        ScenarioCommand::Paper(args) => paper(args, out),
+    }
+}
+
+fn paper(args: &PaperArgs, out: &mut dyn Write) -> Result<(), Failure> {
+    let doc = args.rig.load()?;
+    let setup = doc.setup;
+    let (start, goal) = paper_poses(&setup);
+    let cfg = RunConfig {
+        dt: args.dt,
+        duration: args.duration,
+        lambda: args.lambda,
+        record_samples: args.csv.is_some(),
+        ..RunConfig::default()
+    };
+    let mut runs: Vec<Run> = Vec::new();
+    writeln!(
+        out,
+        "paper scenario on rig `{}`: dt = {} s, T = {} s, lambda = {} 1/s",
+        doc.name, args.dt, args.duration, args.lambda
+    )?;
+    writeln!(
+        out,
+        "{:<20} {:>9} {:>8} {:>11} {:>11} {:>9} {:>6}  flags",
+        "method", "converged", "time_s", "final_mm", "final_deg", "max_cond", "errors"
+    )?;
+    for &m in &args.method.0 {
+        let r = run(&setup, &setup, m, start, goal, &cfg).map_err(|e| {
+            Failure::usage(anyhow::anyhow!(
+                "cannot run {} on rig `{}`: {e}",
+                m.name(),
+                doc.name
+            ))
+        })?;
+        let o = &r.outcome;
+        let mut flags = Vec::new();
+        for (on, name) in [
+            (o.stuck, "stuck"),
+            (o.left_fov, "left-fov"),
+            (o.crossed_virtual_plane, "crossed-virtual-plane"),
+            (o.near_singular, "near-singular"),
+            (o.diverged, "diverged"),
+        ] {
+            if on {
+                flags.push(name);
+            }
+        }
+        if r.first_error.is_some() {
+            flags.push("law-error");
+        }
+        writeln!(
+            out,
+            "{:<20} {:>9} {:>8} {:>11.4} {:>11.4} {:>9.1} {:>6}  {}",
+            m.name(),
+            if o.converged { "yes" } else { "no" },
+            o.convergence_time
+                .map_or("-".to_owned(), |t| format!("{t:.3}")),
+            o.final_pos_err * 1e3,
+            o.final_ang_err_deg,
+            o.max_cond,
+            r.law_errors,
+            flags.join(",")
+        )?;
+        if let Some((t, e)) = r.first_error {
+            writeln!(out, "{:<20} first law error at t = {t:.3} s: {e}", "")?;
+        }
+        runs.push(r);
+    }
+    if let Some(path) = &args.csv {
+        let f = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))
+            .map_err(Failure::other)?;
+        vcc_sim::csv_out::write_runs(std::io::BufWriter::new(f), &setup, &runs)
+            .map_err(|e| Failure::other(anyhow::anyhow!("{}: {e}", path.display())))?;
+        writeln!(out, "wrote {}", path.display())?;
+    }
+    Ok(())
+}
