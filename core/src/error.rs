@@ -58,6 +58,25 @@ pub enum Error {
     /// The option needs the paper's frame `0_w` (`b_y = 0`, `z_l > 0`, `z_rv > 0`, method.md §2.1,
     /// §4.1) and this rig has none.
     NoPaperFrame,
+    /// A link of a robot chain has a negative mass (kg) (method.md §7, §8). `link` is the DH link
+    /// number, 1-based (link i moves with DH frame {i}).
+    NegativeMass {
+        /// DH link number, 1..=6.
+        link: u8,
+        /// The offending mass in kg.
+        mass: f64,
+    },
+    /// A link's inertia is not that of a physical rigid body (method.md §7, §8): the tensor about
+    /// the CoM (kg m^2, {i} axes) is not symmetric, a principal moment is negative or violates the
+    /// triangle inequality `I_a + I_b >= I_c`, or a massless link has a non-zero first moment
+    /// `m c`. `link` is the DH link number, 1-based.
+    InvalidInertia {
+        /// DH link number, 1..=6.
+        link: u8,
+    },
+    /// The joint-space mass matrix `M(q)` (kg m^2) is not numerically positive definite, so its
+    /// Cholesky factorisation and the forward dynamics fail (method.md §7, §8).
+    NotPositiveDefinite,
 }
 
 impl fmt::Display for Error {
@@ -85,6 +104,13 @@ impl fmt::Display for Error {
             Error::NoPaperFrame => {
                 f.write_str("this rig has no paper frame (needs b_y = 0, z_l > 0)")
             }
+            Error::NegativeMass { link, mass } => {
+                write!(f, "link {link} has a negative mass ({mass} kg)")
+            }
+            Error::InvalidInertia { link } => {
+                write!(f, "link {link} has a physically inconsistent inertia")
+            }
+            Error::NotPositiveDefinite => f.write_str("mass matrix not positive definite"),
         }
     }
 }

@@ -269,16 +269,17 @@ where
     if rel_threshold < 0.0 {
         return Err(Error::InvalidParameter);
     }
+    // Only V and the singular values are computed (U of a 16x6 matrix costs as much again):
+    // pinv(L) e = V S^+ U^T e, and V^T (L^T e) = S U^T e, so component k of S^+ U^T e is
+    // (V^T L^T e)_k / s_k^2 for the retained s_k.
     let svd = l
-        .try_svd(true, true, SVD_EPS, SVD_MAX_ITER)
+        .try_svd(false, true, SVD_EPS, SVD_MAX_ITER)
         .ok_or(Error::Singular)?;
     let s = svd.singular_values;
-    let (u, v_t) = match (svd.u, svd.v_t) {
-        (Some(u), Some(v_t)) => (u, v_t),
-        _ => return Err(Error::Singular),
+    let Some(v_t) = svd.v_t else {
+        return Err(Error::Singular);
     };
     finite(&s)?;
-    finite(&u)?;
     finite(&v_t)?;
     let s_max = s.max();
     let s_min = s.min();
@@ -288,11 +289,11 @@ where
         f64::INFINITY
     };
     let threshold = rel_threshold * s_max;
-    let ute: Vec6 = u.transpose() * e;
+    let vtlte: Vec6 = v_t * (l.transpose() * e);
     let mut y = Vec6::zeros();
-    for ((yk, &sk), &ck) in y.iter_mut().zip(s.iter()).zip(ute.iter()) {
+    for ((yk, &sk), &ck) in y.iter_mut().zip(s.iter()).zip(vtlte.iter()) {
         if sk > threshold && sk > 0.0 {
-            *yk = ck / sk;
+            *yk = ck / (sk * sk);
         }
     }
     let x: Vec6 = v_t.transpose() * y;

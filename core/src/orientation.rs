@@ -115,8 +115,8 @@ pub fn visual_frame(
         }
         FrameKind::Tri => {
             let [x1, x2, x3, _] = f.corners;
-            let p2 = model.triangulate(&x2)?;
-            (model.triangulate(&x1)? - p2, model.triangulate(&x3)? - p2)
+            let p = [model.triangulate(&x1)?, model.triangulate(&x2)?, model.triangulate(&x3)?];
+            return metric_frame(&p, ysign);
         }
     };
     let b = d3 * ysign;
@@ -125,6 +125,13 @@ pub fn visual_frame(
         FrameKind::Polar => polar(&raw_frame(&d1, &b)?),
         _ => gram_schmidt(&d1, &b),
     }
+}
+
+/// The triangulated (`tri`) frame from metric corner positions `p_1, p_2, p_3` (m, frame 0):
+/// Gram-Schmidt on `p_1 - p_2` and `ysign (p_3 - p_2)` (method.md §4.2).
+pub fn metric_frame(p: &[Vec3; 3], ysign: f64) -> Result<Mat3> {
+    let [p1, p2, p3] = p;
+    gram_schmidt(&(p1 - p2), &((p3 - p2) * ysign))
 }
 
 /// The orientation error `e_w` (rad, frame-0 axes for the log map) between the current visual

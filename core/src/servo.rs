@@ -10,7 +10,9 @@ use crate::error::{Error, Result, finite};
 use crate::ibvs::{self, LhatVariant};
 use crate::linalg::solve3;
 use crate::marker::{CORNERS, StereoObservation};
-use crate::orientation::{ErrorKind, FrameKind, orientation_error, visual_frame, zyz_sin_theta};
+use crate::orientation::{
+    ErrorKind, FrameKind, metric_frame, orientation_error, visual_frame, zyz_sin_theta,
+};
 use crate::vcc::{JwOption, MarkerFeatures, VccModel};
 use crate::{Mat3, Vec2, Vec3, Vec6};
 use nalgebra::{SMatrix, SVector};
@@ -260,15 +262,23 @@ impl VccLaw {
         let (j_x, chk) = self.model.jacobian_checked(&p_o)?;
         let mut min_z = chk.z;
         let mut min_d = chk.d;
-        for c in &f.corners {
-            let p = self.model.triangulate(c)?;
-            self.model.check_depths(&p)?;
-            min_z = min_z.min(self.model.left_depth(&p));
-            min_d = min_d.min(self.model.virtual_depth(&p));
+        let mut p = [Vec3::zeros(); CORNERS];
+        for (pi, c) in p.iter_mut().zip(f.corners.iter()) {
+            *pi = self.model.triangulate(c)?;
+            self.model.check_depths(pi)?;
+            min_z = min_z.min(self.model.left_depth(pi));
+            min_d = min_d.min(self.model.virtual_depth(pi));
         }
         let e_p = f.centre - self.xs_d;
         let v = -(solve3(&j_x, &e_p)? * self.cfg.lambda);
-        let r_s = visual_frame(&self.model, f, self.cfg.frame, self.cfg.ysign)?;
+        let r_s = match self.cfg.frame {
+            // the corners are triangulated already: reuse them
+            FrameKind::Tri => {
+                let [p1, p2, p3, _] = p;
+                metric_frame(&[p1, p2, p3], self.cfg.ysign)?
+            }
+            kind => visual_frame(&self.model, f, kind, self.cfg.ysign)?,
+        };
         let e_w = orientation_error(self.cfg.error, &r_s, &self.r_sd)?;
         let w = -(solve3(&self.j_w, &e_w)? * self.cfg.lambda_w);
         let t = Twist { v, w };

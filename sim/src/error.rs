@@ -62,6 +62,14 @@ pub enum Error {
     /// pose is not visible to both cameras).
     #[error("simulation set-up: {0}")]
     Core(vcc_core::Error),
+    /// Drawing or writing a plot failed (for example the directory does not exist).
+    #[error("plot `{}`: {message}", path.display())]
+    Plot {
+        /// The image that was being written.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
     /// An error found in a particular file; the message starts with the file's path.
     #[error("{}: {inner}", path.display())]
     InFile {

@@ -11,7 +11,7 @@ use vcc_core::rigs::RigSetup;
 use vcc_core::servo::{Method, Twist};
 use vcc_core::so3::{angle, exp, log, orthonormalize, rotation_from_zyz};
 use vcc_core::vcc::VccModel;
-use vcc_core::{Error as CoreError, Mat3, Vec3, Vec6};
+use vcc_core::{Error as CoreError, Mat3, Vec2, Vec3, Vec6};
 
 /// An object pose in frame 0: centre `p` (m) and orientation `R_0o`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -120,24 +120,51 @@ pub struct Run {
     pub goal: ObjectPose,
 }
 
-/// Visibility of the true corners: (all in both images with depth >= 0.05 m, min depth, min D).
-fn visibility(truth: &RigSetup, model: &VccModel, corners: &[Vec3; 4]) -> (bool, f64, f64) {
+/// What the true cameras see of the marker at one instant.
+struct View {
+    /// The measured pixels, or why there are none (a corner behind a camera).
+    obs: Result<StereoObservation, CoreError>,
+    /// Every corner inside both images with depth >= 0.05 m.
+    in_fov: bool,
+    /// Smallest corner depth over both cameras, m.
+    min_depth: f64,
+    /// Smallest corner virtual depth `D` (true rig), m.
+    min_d: f64,
+}
+
+/// Projects the true corners once and derives the visibility flags from the same pixels.
+fn view(truth: &RigSetup, model: &VccModel, corners: &[Vec3; 4]) -> View {
     let mut in_fov = true;
     let mut min_depth = f64::INFINITY;
     let mut min_d = f64::INFINITY;
-    for c in corners {
-        for cam in [&truth.rig.left, &truth.rig.right] {
-            let z = cam.depth(c);
-            min_depth = min_depth.min(z);
-            let ok = z >= MIN_DEPTH
-                && cam
-                    .project(c)
-                    .is_ok_and(|px| cam.in_image(&px, 0.0) && px.iter().all(|v| v.is_finite()));
-            in_fov &= ok;
+    let mut px = [[Vec2::zeros(); 4]; 2];
+    let mut err = None;
+    for (k, c) in corners.iter().enumerate() {
+        for (ci, cam) in [&truth.rig.left, &truth.rig.right].into_iter().enumerate() {
+            min_depth = min_depth.min(cam.depth(c));
+            match cam.project(c) {
+                Ok(p) => {
+                    in_fov &= cam.in_image(&p, 0.0) && p.iter().all(|v| v.is_finite());
+                    if let Some(slot) = px.get_mut(ci).and_then(|row| row.get_mut(k)) {
+                        *slot = p;
+                    }
+                }
+                Err(e) => {
+                    in_fov = false;
+                    err.get_or_insert(e);
+                }
+            }
         }
         min_d = min_d.min(model.virtual_depth(c));
     }
-    (in_fov, min_depth, min_d)
+    in_fov &= min_depth >= MIN_DEPTH;
+    let [left, right] = px;
+    View {
+        obs: err.map_or(Ok(StereoObservation { left, right }), Err),
+        in_fov,
+        min_depth,
+        min_d,
+    }
 }
 
 /// Runs one method from `start` to `goal`. `truth` images the marker; `estimated` is what the law
@@ -176,9 +203,8 @@ pub fn run(
     for k in 0..=steps {
         let t = k as f64 * cfg.dt;
         let corners = marker.corners(&pose.p, &pose.r);
-        let (in_fov, min_depth, min_d) = visibility(truth, &true_model, &corners);
-        let obs = StereoObservation::project(&truth.rig, &marker, &pose.p, &pose.r)
-            .map(|o| noise.apply(o));
+        let View { obs, in_fov, min_depth, min_d } = view(truth, &true_model, &corners);
+        let obs = obs.map(|o| noise.apply(o));
         let diverged = frozen || min_depth < MIN_DEPTH || obs.is_err();
         frozen = diverged;
         let mut twist = Twist::ZERO;

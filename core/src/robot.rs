@@ -1,1 +1,0 @@
-//! placeholder: the robot model (issue 4) is in progress.

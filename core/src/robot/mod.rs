@@ -1,0 +1,243 @@
+//! The robot model (method.md §7, §8; paper eqs 17-20): a 6-joint revolute serial chain with
+//! standard DH parameters, 10 inertial parameters and viscous/Coulomb friction per joint.
+//!
+//! **Frames.** The base frame b is DH frame {0}; link i moves with DH frame {i}; the flange is DH
+//! frame {6}. `A_i = Rz(q_i + offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)` maps {i} to {i-1} ([`dh`]).
+//! Everything returned is in the base frame b unless stated; inertial parameters are in the
+//! frame of their link.
+//!
+//! **Units.** Joint angles rad, speeds rad/s, accelerations rad/s^2, torques N m, lengths m,
+//! masses kg, inertias kg m^2, gravity m/s^2.
+//!
+//! **What is here.**
+//! * [`kinematics`]: all link frames, the flange's geometric Jacobian (linear rows first), its
+//!   derivative `Jdot` and `Jdot qdot`.
+//! * [`dynamics`]: the recursive Newton-Euler inverse dynamics of method.md §7, `M(q)`, the
+//!   Christoffel `C(q, qdot)`, `g(q)`, friction, energies and forward dynamics (Cholesky).
+//! * [`regressor`]: the Slotine-Li regressor `Y_r(q, qdot, qdot_r, qddot_r)` (6 x 60, or 6 x 72
+//!   with friction) and the parameter vector `Theta` in the order of method.md §7.
+//! * [`ur5`]: the UR5 constants of method.md §8.
+//!
+//! The chain accepts any arm's parameters. Nothing allocates; bad numbers give [`Error`].
+
+pub mod dh;
+pub mod dynamics;
+pub mod inertia;
+pub mod kinematics;
+pub mod regressor;
+pub mod ur5;
+
+pub use dh::DhJoint;
+pub use dynamics::Gravity;
+pub use inertia::{CylinderAxis, InertialParams, LinkInertia, PARAMS_PER_LINK};
+pub use regressor::{
+    N_FRICTION, N_RIGID, N_WITH_FRICTION, Regressor, RegressorFriction, Theta, ThetaFriction,
+};
+
+use crate::error::{Error, Result, finite};
+use crate::{Vec3, Vec6};
+use dh::JointConst;
+
+/// Number of joints of a [`Chain`].
+pub const JOINTS: usize = 6;
+
+/// The Coulomb smoothing speed `eps` of `Fc tanh(qdot/eps)`, rad/s (method.md §7).
+pub const COULOMB_EPS: f64 = 0.01;
+
+/// Standard gravity in the base frame b, m/s^2 (method.md §8): `(0, 0, -9.81)`.
+pub const STANDARD_GRAVITY: Vec3 = Vec3::new(0.0, 0.0, -9.81);
+
+/// Joint friction (method.md §7): torque `Fv qdot + Fc tanh(qdot/0.01)` per joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Friction {
+    /// Viscous coefficients `Fv`, N m s/rad (`>= 0`).
+    pub viscous: Vec6,
+    /// Coulomb levels `Fc`, N m (`>= 0`).
+    pub coulomb: Vec6,
+}
+
+impl Friction {
+    /// No friction (the §8 default).
+    pub const ZERO: Friction = Friction {
+        viscous: Vec6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        coulomb: Vec6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+}
+
+/// Joint limits (method.md §8). Informational for the model; controllers clamp to them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointLimits {
+    /// Torque limits `|tau_i| <= torque_i`, N m (`> 0`).
+    pub torque: Vec6,
+    /// Speed limits `|qdot_i| <= speed_i`, rad/s (`> 0`).
+    pub speed: Vec6,
+}
+
+/// Everything that defines a [`Chain`], in the form a datasheet gives it (method.md §7, §8).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChainParams {
+    /// Standard DH parameters of joints 1..6.
+    pub dh: [DhJoint; JOINTS],
+    /// Mass properties of links 1..6, each in its DH frame {i}.
+    pub links: [LinkInertia; JOINTS],
+    /// Joint friction.
+    pub friction: Friction,
+    /// Gravity in the base frame b, m/s^2 (default [`STANDARD_GRAVITY`]).
+    pub gravity: Vec3,
+    /// Joint torque and speed limits.
+    pub limits: JointLimits,
+}
+
+/// A validated 6-joint revolute serial chain (method.md §7, §8).
+///
+/// Built by [`Chain::new`] from a [`ChainParams`], by [`Chain::from_inertial`] from 10-parameter
+/// links, or by [`Chain::ur5`]. Immutable; [`Chain::with_theta`] makes a copy with other
+/// parameters (for example a perturbed plant).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chain {
+    dh: [DhJoint; JOINTS],
+    joints: [JointConst; JOINTS],
+    body: [InertialParams; JOINTS],
+    friction: Friction,
+    gravity: Vec3,
+    limits: JointLimits,
+}
+
+impl Chain {
+    /// Validates and builds a chain. Errors: [`Error::NonFinite`] for any non-finite number,
+    /// [`Error::NegativeMass`] / [`Error::InvalidInertia`] for an unphysical link (see
+    /// [`InertialParams::from_link`]), [`Error::InvalidParameter`] for negative friction or
+    /// non-positive limits.
+    pub fn new(p: &ChainParams) -> Result<Self> {
+        let mut body = [InertialParams::ZERO; JOINTS];
+        for (k, (b, l)) in body.iter_mut().zip(p.links.iter()).enumerate() {
+            *b = InertialParams::from_link(l, link_number(k))?;
+        }
+        Self::from_inertial(&p.dh, &body, &p.friction, &p.gravity, &p.limits)
+    }
+
+    /// Builds a chain from already validated 10-parameter links (about each {i} origin).
+    /// Errors as [`Chain::new`].
+    pub fn from_inertial(
+        dh: &[DhJoint; JOINTS],
+        body: &[InertialParams; JOINTS],
+        friction: &Friction,
+        gravity: &Vec3,
+        limits: &JointLimits,
+    ) -> Result<Self> {
+        if !dh.iter().all(DhJoint::is_finite) {
+            return Err(Error::NonFinite);
+        }
+        finite(gravity)?;
+        for v in [
+            &friction.viscous,
+            &friction.coulomb,
+            &limits.torque,
+            &limits.speed,
+        ] {
+            finite(v)?;
+        }
+        if friction
+            .viscous
+            .iter()
+            .chain(friction.coulomb.iter())
+            .any(|x| *x < 0.0)
+            || limits
+                .torque
+                .iter()
+                .chain(limits.speed.iter())
+                .any(|x| *x <= 0.0)
+        {
+            return Err(Error::InvalidParameter);
+        }
+        Ok(Self::build(dh, body, friction, gravity, limits))
+    }
+
+    /// The constructor proper, without validation.
+    pub(crate) fn build(
+        dh: &[DhJoint; JOINTS],
+        body: &[InertialParams; JOINTS],
+        friction: &Friction,
+        gravity: &Vec3,
+        limits: &JointLimits,
+    ) -> Self {
+        let mut joints = [JointConst::from_dh(&DhJoint::new(0.0, 0.0, 0.0, 0.0)); JOINTS];
+        for (c, d) in joints.iter_mut().zip(dh.iter()) {
+            *c = JointConst::from_dh(d);
+        }
+        Self {
+            dh: *dh,
+            joints,
+            body: *body,
+            friction: *friction,
+            gravity: *gravity,
+            limits: *limits,
+        }
+    }
+
+    /// A copy with the 60 rigid-body parameters `theta` (method.md §7 order, see
+    /// [`Chain::theta`]); each link is validated by [`InertialParams::from_vector`].
+    pub fn with_theta(&self, theta: &Theta) -> Result<Self> {
+        let mut body = [InertialParams::ZERO; JOINTS];
+        for (k, b) in body.iter_mut().enumerate() {
+            let v = theta
+                .fixed_rows::<PARAMS_PER_LINK>(PARAMS_PER_LINK * k)
+                .into_owned();
+            *b = InertialParams::from_vector(&v, link_number(k))?;
+        }
+        Ok(Self { body, ..*self })
+    }
+
+    /// A copy with the 72 parameters `[rigid body (60); Fv_1..6; Fc_1..6]` (method.md §7).
+    /// Errors as [`Chain::with_theta`]; negative friction is [`Error::InvalidParameter`].
+    pub fn with_theta_friction(&self, theta: &ThetaFriction) -> Result<Self> {
+        let rigid = theta.fixed_rows::<N_RIGID>(0).into_owned();
+        let fv = theta.fixed_rows::<JOINTS>(N_RIGID).into_owned();
+        let fc = theta.fixed_rows::<JOINTS>(N_RIGID + JOINTS).into_owned();
+        let c = self.with_theta(&rigid)?;
+        let friction = Friction {
+            viscous: fv,
+            coulomb: fc,
+        };
+        Self::from_inertial(&c.dh, &c.body, &friction, &c.gravity, &c.limits)
+    }
+
+    /// A copy with another gravity vector (m/s^2, base frame b), e.g. zero for a space arm.
+    pub fn with_gravity(&self, gravity: &Vec3) -> Result<Self> {
+        finite(gravity)?;
+        Ok(Self {
+            gravity: *gravity,
+            ..*self
+        })
+    }
+
+    /// The DH table.
+    pub fn dh(&self) -> &[DhJoint; JOINTS] {
+        &self.dh
+    }
+
+    /// The 10-parameter form of each link (about the {i} origin, {i} axes).
+    pub fn inertial(&self) -> &[InertialParams; JOINTS] {
+        &self.body
+    }
+
+    /// Joint friction coefficients.
+    pub fn friction_params(&self) -> &Friction {
+        &self.friction
+    }
+
+    /// Gravity in the base frame b, m/s^2.
+    pub fn gravity_vector(&self) -> Vec3 {
+        self.gravity
+    }
+
+    /// Joint torque (N m) and speed (rad/s) limits.
+    pub fn limits(&self) -> &JointLimits {
+        &self.limits
+    }
+}
+
+/// 1-based DH link number of array index `k` (for error labels).
+fn link_number(k: usize) -> u8 {
+    u8::try_from(k + 1).unwrap_or(u8::MAX)
+}

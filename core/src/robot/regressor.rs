@@ -1,0 +1,199 @@
+//! The Slotine-Li regressor (method.md §7, paper eq 17):
+//! `Y_r(q, qdot, qdot_r, qddot_r) Theta = M(q) qddot_r + C(q, qdot) qdot_r + g(q) [+ friction]`,
+//! with `C` the Christoffel matrix, and the parameter vector `Theta` in the order of method.md §7.
+//!
+//! **Parameter order.** Link i (1..6) owns columns `10(i-1) .. 10(i-1)+9`:
+//! `[m, m cx, m cy, m cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]` (kg, kg m, kg m^2; about the {i} origin,
+//! {i} axes). With friction, columns 60..65 are `Fv_1..6` (regressor `diag(qdot_r)`) and 66..71
+//! are `Fc_1..6` (regressor `diag(tanh(qdot/0.01))`).
+//!
+//! **Evaluation (exact).** Column k is the RNEA of [`Chain::rnea`] with `Theta = e_k`, combining
+//! three sweeps as method.md §7 writes: `M qddot_r + g = RNEA(q, 0, qddot_r)` (gravity on) and
+//! `C qdot_r = (RNEA(q, qdot + qdot_r, 0) - RNEA(q, qdot - qdot_r, 0))/4` (gravity off). The
+//! link wrench is linear in the link's 10 parameters with coefficients that depend only on the
+//! link's `(w, dw, acc)`, so each sweep's kinematics is computed once, the three are combined per
+//! link, and each link's 6 x 10 wrench block is projected on the joints `j <= i` through the
+//! transpose of the link origin's Jacobian (`tau_j = z_{j-1} . (n + (p_i - p_{j-1}) x f)`).
+
+use super::dynamics::{Gravity, LinkKin};
+use super::inertia::PARAMS_PER_LINK;
+use super::{COULOMB_EPS, Chain, JOINTS};
+use crate::error::{Result, finite};
+use crate::so3::skew;
+use crate::{Mat3, Vec3, Vec6};
+use nalgebra::{SMatrix, SVector};
+
+/// Number of rigid-body parameters (6 links x 10).
+pub const N_RIGID: usize = JOINTS * PARAMS_PER_LINK;
+/// Number of friction parameters (`Fv_1..6`, `Fc_1..6`).
+pub const N_FRICTION: usize = 2 * JOINTS;
+/// Number of parameters with friction (72).
+pub const N_WITH_FRICTION: usize = N_RIGID + N_FRICTION;
+
+/// The 6 x 60 rigid-body regressor (rows: joint torques in N m per unit parameter).
+pub type Regressor = SMatrix<f64, JOINTS, N_RIGID>;
+/// The 6 x 72 regressor with the friction columns.
+pub type RegressorFriction = SMatrix<f64, JOINTS, N_WITH_FRICTION>;
+/// The 60 rigid-body parameters (method.md §7 order).
+pub type Theta = SVector<f64, N_RIGID>;
+/// The 72 parameters: rigid body, then `Fv_1..6` (N m s/rad), then `Fc_1..6` (N m).
+pub type ThetaFriction = SVector<f64, N_WITH_FRICTION>;
+
+/// Coefficients of a link's inertial wrench in its 10 parameters (in {i} axes):
+/// `F = acc m + K h`, `N = -S(acc) h + L I6`, `K = S(dw) + S(w)^2`, `L = L(dw) + S(w) L(w)`, where
+/// `L(v) I6 = I v` for `I6 = [Ixx, Ixy, Iyy, Ixz, Iyz, Izz]`.
+#[derive(Clone, Copy)]
+struct Features {
+    acc: Vec3,
+    k: Mat3,
+    l: SMatrix<f64, 3, 6>,
+}
+
+impl Features {
+    #[inline]
+    fn of(kin: &LinkKin) -> Self {
+        let sw = skew(&kin.w);
+        Self {
+            acc: kin.acc,
+            k: skew(&kin.dw) + sw * sw,
+            l: lmat(&kin.dw) + sw * lmat(&kin.w),
+        }
+    }
+}
+
+/// `L(v)` with `L(v) [Ixx, Ixy, Iyy, Ixz, Iyz, Izz] = I v`.
+#[inline]
+fn lmat(v: &Vec3) -> SMatrix<f64, 3, 6> {
+    SMatrix::<f64, 3, 6>::new(
+        v.x, v.y, 0.0, v.z, 0.0, 0.0, //
+        0.0, v.x, v.y, 0.0, v.z, 0.0, //
+        0.0, 0.0, 0.0, v.x, v.y, v.z,
+    )
+}
+
+impl Chain {
+    /// The rigid-body regressor `Y_r(q, qdot, qdot_r, qddot_r)`, 6 x 60 (method.md §7), with
+    /// `Y_r Theta = M(q) qddot_r + C(q, qdot) qdot_r + g(q)` (N m) for the chain's own
+    /// [`theta`](Chain::theta) and the Christoffel `C`. Inputs in rad, rad/s, rad/s, rad/s^2.
+    /// Depends on the DH table and gravity only, not on the inertial parameters.
+    pub fn regressor(
+        &self,
+        q: &Vec6,
+        qdot: &Vec6,
+        qdot_r: &Vec6,
+        qddot_r: &Vec6,
+    ) -> Result<Regressor> {
+        for v in [q, qdot, qdot_r, qddot_r] {
+            finite(v)?;
+        }
+        let locals = self.locals(q);
+        let frames = Self::frames_from_locals(&locals);
+        let zero = Vec6::zeros();
+        let ka = self.kinematic_sweep(&locals, &zero, qddot_r, &self.base_acc(Gravity::On));
+        let a0 = Vec3::zeros();
+        let kp = self.kinematic_sweep(&locals, &(qdot + qdot_r), &zero, &a0);
+        let km = self.kinematic_sweep(&locals, &(qdot - qdot_r), &zero, &a0);
+        let mut y = Regressor::zeros();
+        for (i, (((a, p), m), fi)) in ka
+            .iter()
+            .zip(kp.iter())
+            .zip(km.iter())
+            .zip(frames.iter().skip(1))
+            .enumerate()
+        {
+            let (fa, fp, fm) = (Features::of(a), Features::of(p), Features::of(m));
+            let acc = fa.acc + (fp.acc - fm.acc) * 0.25;
+            let k = fa.k + (fp.k - fm.k) * 0.25;
+            let l = fa.l + (fp.l - fm.l) * 0.25;
+            let rt = fi.r.transpose();
+            // joints j = 1..=i turn about z_{j-1} through p_{j-1} (frames[j-1])
+            for (j, fj) in frames.iter().take(i + 1).enumerate() {
+                let zb = fj.r.column(2).into_owned();
+                let z = rt * zb; // z_{j-1} in {i}
+                let zr = rt * zb.cross(&(fi.t - fj.t)); // z_{j-1} x (p_i - p_{j-1}) in {i}
+                // tau_j = zr . F + z . N
+                let kh = k.transpose() * zr + acc.cross(&z);
+                let li = l.transpose() * z;
+                let row = SMatrix::<f64, 1, PARAMS_PER_LINK>::from_row_slice(&[
+                    zr.dot(&acc),
+                    kh.x,
+                    kh.y,
+                    kh.z,
+                    li.x,
+                    li.y,
+                    li.z,
+                    li.w,
+                    li.a,
+                    li.b,
+                ]);
+                y.fixed_view_mut::<1, PARAMS_PER_LINK>(j, PARAMS_PER_LINK * i)
+                    .copy_from(&row);
+            }
+        }
+        Ok(y)
+    }
+
+    /// The regressor with friction, 6 x 72 (method.md §7): [`regressor`](Chain::regressor) then
+    /// `diag(qdot_r)` (the `Fv` columns) and `diag(tanh(qdot/0.01))` (the `Fc` columns), so that
+    /// `Y_r Theta = M qddot_r + C qdot_r + g + Fv qdot_r + Fc tanh(qdot/0.01)`.
+    pub fn regressor_friction(
+        &self,
+        q: &Vec6,
+        qdot: &Vec6,
+        qdot_r: &Vec6,
+        qddot_r: &Vec6,
+    ) -> Result<RegressorFriction> {
+        let rigid = self.regressor(q, qdot, qdot_r, qddot_r)?;
+        let mut y = RegressorFriction::zeros();
+        y.fixed_view_mut::<JOINTS, N_RIGID>(0, 0).copy_from(&rigid);
+        y.fixed_view_mut::<JOINTS, JOINTS>(0, N_RIGID)
+            .set_diagonal(qdot_r);
+        y.fixed_view_mut::<JOINTS, JOINTS>(0, N_RIGID + JOINTS)
+            .set_diagonal(&qdot.map(|v| libm::tanh(v / COULOMB_EPS)));
+        Ok(y)
+    }
+
+    /// The chain's 60 rigid-body parameters in the order of method.md §7 (see the module docs).
+    pub fn theta(&self) -> Theta {
+        let mut t = Theta::zeros();
+        for (i, b) in self.body.iter().enumerate() {
+            t.fixed_rows_mut::<PARAMS_PER_LINK>(PARAMS_PER_LINK * i)
+                .copy_from(&b.to_vector());
+        }
+        t
+    }
+
+    /// The chain's 72 parameters: [`theta`](Chain::theta), `Fv_1..6` (N m s/rad), `Fc_1..6`
+    /// (N m).
+    pub fn theta_friction(&self) -> ThetaFriction {
+        let mut t = ThetaFriction::zeros();
+        t.fixed_rows_mut::<N_RIGID>(0).copy_from(&self.theta());
+        t.fixed_rows_mut::<JOINTS>(N_RIGID)
+            .copy_from(&self.friction.viscous);
+        t.fixed_rows_mut::<JOINTS>(N_RIGID + JOINTS)
+            .copy_from(&self.friction.coulomb);
+        t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn regressor_reproduces_rnea() {
+        let c = Chain::ur5();
+        let q = Vec6::new(0.1, -0.9, 1.3, -0.4, 0.7, 2.0);
+        let qd = Vec6::new(0.5, -1.0, 0.8, 1.5, -2.0, 3.0);
+        let qdd = Vec6::new(1.0, 2.0, -3.0, 0.5, -0.5, 4.0);
+        let y = c.regressor(&q, &qd, &qd, &qdd).unwrap();
+        let tau = c.rnea(&q, &qd, &qdd, Gravity::On).unwrap();
+        assert!((y * c.theta() - tau).norm() < 1e-10 * tau.norm().max(1.0));
+        // upper-triangular block structure: joint j only sees links i >= j
+        for j in 1..6 {
+            for col in 0..10 * j {
+                assert_eq!(y[(j, col)], 0.0);
+            }
+        }
+    }
+}

@@ -1,0 +1,154 @@
+//! `vcc montecarlo`: the Monte Carlo study of method.md §9 across methods and conditions.
+
+use std::io::Write;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use vcc_core::servo::Method;
+use vcc_sim::montecarlo::{Condition, PoseBox, StudyConfig, markdown_table, run_study};
+
+use super::{Failure, RigArg};
+
+/// Long help of `vcc montecarlo`.
+pub const LONG_ABOUT: &str = "\
+The Monte Carlo study of method.md §9: n random start/goal pairs per rig, each run by every \
+method under every condition, on the kinematic simulator (dt = 10 ms, T = 6 s, lambda = 5 1/s).
+
+Poses: positions uniform in a frame-0 box (built in for rigs o, a and tripod; give --box for a \
+rig file), orientations F Rz(psi) exp(S(tau (cos b, sin b, 0))) with tau <= 35 deg. A pose is kept \
+only if every corner is inside both images (10 px margin, depth > 0.05 m) with D > 0.10 m and the \
+marker faces both cameras within 75 deg.
+
+Conditions: nominal; calib (the controller uses one of 20 rigs with focal lengths off by up to \
+5 % and the right camera rotated by 1 deg; the plant and the taught goal use the truth); noise \
+(0.5 px Gaussian on every corner coordinate at every step); both.
+
+Results are identical for a seed whatever the number of threads (--threads or RAYON_NUM_THREADS).";
+
+/// Arguments of `vcc montecarlo`.
+#[derive(Debug, Clone, Args)]
+pub struct MonteCarloArgs {
+    #[command(flatten)]
+    rig: RigArg,
+    /// Number of start/goal pairs.
+    #[arg(long, default_value_t = 1000)]
+    n: usize,
+    /// Master seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Conditions, comma-separated: nominal, calib, noise, both (or all).
+    #[arg(long, default_value = "all")]
+    conditions: String,
+    /// Methods, comma-separated (see `vcc scenario paper --help`), or all.
+    #[arg(long, default_value = "all")]
+    methods: String,
+    /// Pose box for rig files: cx,cy,cz,hx,hy,hz (centre and half-widths, m, frame 0).
+    #[arg(long, value_name = "CX,CY,CZ,HX,HY,HZ", allow_hyphen_values = true)]
+    r#box: Option<String>,
+    /// Facing rotation F of the sampled orientations as ZYZ angles in deg (default: the rig's
+    /// built-in value, identity for files).
+    #[arg(long, value_name = "PHI,THETA,PSI", allow_hyphen_values = true)]
+    facing: Option<String>,
+    /// Control period, s.
+    #[arg(long, default_value_t = 0.01)]
+    dt: f64,
+    /// Duration of each run, s.
+    #[arg(long, default_value_t = 6.0)]
+    duration: f64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Write the full results (settings, statistics, every run) as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<std::path::PathBuf>,
+    /// Write the statistics table as Markdown.
+    #[arg(long, value_name = "FILE")]
+    table: Option<std::path::PathBuf>,
+    /// Do not draw a progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn numbers<const N: usize>(s: &str, what: &str) -> Result<[f64; N], Failure> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| Failure::usage(anyhow::anyhow!("{what}: expected {N} numbers, got `{s}`")))?;
+    let arr: [f64; N] = v
+        .try_into()
+        .map_err(|_| Failure::usage(anyhow::anyhow!("{what}: expected {N} numbers, got `{s}`")))?;
+    if arr.iter().any(|x| !x.is_finite()) {
+        return Err(Failure::usage(anyhow::anyhow!("{what}: numbers must be finite")));
+    }
+    Ok(arr)
+}
+
+fn list<T: Copy>(s: &str, all: &[T], parse: impl Fn(&str) -> Option<T>, what: &str) -> Result<Vec<T>, Failure> {
+    if s == "all" {
+        return Ok(all.to_vec());
+    }
+    s.split(',')
+        .map(|n| parse(n.trim()).ok_or_else(|| Failure::usage(anyhow::anyhow!("{what}: unknown `{n}`"))))
+        .collect()
+}
+
+/// Runs `vcc montecarlo`.
+pub fn run(args: &MonteCarloArgs, out: &mut dyn Write) -> Result<(), Failure> {
+    let doc = args.rig.load()?;
+    let mut pose_box = match (&args.r#box, PoseBox::builtin(&doc.name)) {
+        (Some(b), _) => {
+            let [cx, cy, cz, hx, hy, hz] = numbers::<6>(b, "--box")?;
+            PoseBox { centre: [cx, cy, cz], half: [hx, hy, hz], facing_zyz_deg: [0.0; 3] }
+        }
+        (None, Some(b)) => b,
+        (None, None) => {
+            return Err(Failure::usage(anyhow::anyhow!(
+                "--box is required for rig `{}` (no built-in pose box)",
+                doc.name
+            )));
+        }
+    };
+    if let Some(f) = &args.facing {
+        pose_box.facing_zyz_deg = numbers::<3>(f, "--facing")?;
+    }
+    if !(args.dt > 0.0 && args.duration > 0.0 && args.n > 0) {
+        return Err(Failure::usage(anyhow::anyhow!("--n, --dt and --duration must be positive")));
+    }
+    let methods = list(&args.methods, &Method::ALL, Method::from_name, "--methods")?;
+    let conditions = list(&args.conditions, &Condition::ALL, Condition::from_name, "--conditions")?;
+    let mut cfg = StudyConfig::protocol(args.n, args.seed, pose_box);
+    cfg.dt = args.dt;
+    cfg.duration = args.duration;
+    let total = (args.n * methods.len() * conditions.len()) as u64;
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(total) };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Failure::other(e.into()))?;
+    let t0 = Instant::now();
+    let res = pool
+        .install(|| run_study(&doc.name, &doc.setup, &cfg, &methods, &conditions, &|| bar.inc(1)))
+        .map_err(|e| Failure::usage(anyhow::anyhow!("{e}")))?;
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    let table = markdown_table(&res);
+    writeln!(out, "{table}")?;
+    writeln!(out, "{} runs in {secs:.1} s ({} threads)", res.runs.len(), pool.current_num_threads())?;
+    if let Some(p) = &args.json {
+        let f = std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display())).map_err(Failure::other)?;
+        serde_json::to_writer(std::io::BufWriter::new(f), &res).map_err(|e| Failure::other(e.into()))?;
+        writeln!(out, "wrote {}", p.display())?;
+    }
+    if let Some(p) = &args.table {
+        std::fs::write(p, &table).with_context(|| format!("cannot write {}", p.display())).map_err(Failure::other)?;
+        writeln!(out, "wrote {}", p.display())?;
+    }
+    Ok(())
+}
