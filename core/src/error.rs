@@ -77,6 +77,14 @@ pub enum Error {
     /// The joint-space mass matrix `M(q)` (kg m^2) is not numerically positive definite, so its
     /// Cholesky factorisation and the forward dynamics fail (method.md §7, §8).
     NotPositiveDefinite,
+    /// The robot's geometric Jacobian `J(q)` has a 2-norm condition number above the configured
+    /// limit (method.md §7, default 1e4): the arm is at or near a kinematic singularity (UR5:
+    /// `q3 = 0`, `q5 = 0` or the shoulder), so the visual Jacobian `J_s = J_img Ad J(q)` is not
+    /// inverted.
+    RobotSingular {
+        /// `cond(J(q))` (`s_max / s_min`; infinite at an exact singularity).
+        cond: f64,
+    },
 }
 
 impl fmt::Display for Error {
@@ -111,6 +119,9 @@ impl fmt::Display for Error {
                 write!(f, "link {link} has a physically inconsistent inertia")
             }
             Error::NotPositiveDefinite => f.write_str("mass matrix not positive definite"),
+            Error::RobotSingular { cond } => {
+                write!(f, "robot Jacobian near a singularity (cond {cond:e})")
+            }
         }
     }
 }

@@ -157,14 +157,20 @@ pub fn cond3(a: &Mat3) -> Result<f64> {
     let s_max = libm::sqrt(lambda_max_sym3(&(a.transpose() * a)).max(0.0));
     let inv_s_min = libm::sqrt(lambda_max_sym3(&(inv.transpose() * inv)).max(0.0));
     let c = s_max * inv_s_min;
-    Ok(if c.is_finite() { c.max(1.0) } else { f64::INFINITY })
+    Ok(if c.is_finite() {
+        c.max(1.0)
+    } else {
+        f64::INFINITY
+    })
 }
 
 /// The largest eigenvalue of a symmetric 3x3 matrix (trigonometric method).
 fn lambda_max_sym3(g: &Mat3) -> f64 {
     let p1 = g.m12 * g.m12 + g.m13 * g.m13 + g.m23 * g.m23;
     let q = g.trace() / 3.0;
-    let p2 = (g.m11 - q) * (g.m11 - q) + (g.m22 - q) * (g.m22 - q) + (g.m33 - q) * (g.m33 - q)
+    let p2 = (g.m11 - q) * (g.m11 - q)
+        + (g.m22 - q) * (g.m22 - q)
+        + (g.m33 - q) * (g.m33 - q)
         + 2.0 * p1;
     let p = libm::sqrt(p2 / 6.0);
     if p == 0.0 {
@@ -242,15 +248,26 @@ mod tests {
     fn closed_form_cond_matches_svd_even_when_ill_conditioned() {
         for k in 0..200 {
             let t = f64::from(k);
-            let u = crate::so3::exp(&Vec3::new(libm::sin(t), libm::cos(1.3 * t), 0.5 * libm::sin(0.7 * t)));
+            let u = crate::so3::exp(&Vec3::new(
+                libm::sin(t),
+                libm::cos(1.3 * t),
+                0.5 * libm::sin(0.7 * t),
+            ));
             let v = crate::so3::exp(&Vec3::new(libm::cos(2.1 * t), 0.3, libm::sin(1.9 * t)));
-            let s = Vec3::new(1.0, libm::pow(10.0, -(t % 7.0)), libm::pow(10.0, -(t % 13.0) / 2.0));
+            let s = Vec3::new(
+                1.0,
+                libm::pow(10.0, -(t % 7.0)),
+                libm::pow(10.0, -(t % 13.0) / 2.0),
+            );
             let a = u * Mat3::from_diagonal(&s) * v * 300.0;
             let svd = a.try_svd(false, false, 1e-15, 500).unwrap();
             let c_svd = svd.singular_values.max() / svd.singular_values.min();
             let c = cond3(&a).unwrap();
             // acos near 1 (two equal top singular values) limits it to ~sqrt(eps) relative
-            assert!((c - c_svd).abs() <= 1e-6 * c_svd, "{c} vs {c_svd} for s = {s}");
+            assert!(
+                (c - c_svd).abs() <= 1e-6 * c_svd,
+                "{c} vs {c_svd} for s = {s}"
+            );
         }
         assert_eq!(cond3(&Mat3::zeros()).unwrap(), f64::INFINITY);
         assert_eq!(cond3(&(Mat3::identity() * 5.0)).unwrap(), 1.0);

@@ -115,7 +115,11 @@ pub fn visual_frame(
         }
         FrameKind::Tri => {
             let [x1, x2, x3, _] = f.corners;
-            let p = [model.triangulate(&x1)?, model.triangulate(&x2)?, model.triangulate(&x3)?];
+            let p = [
+                model.triangulate(&x1)?,
+                model.triangulate(&x2)?,
+                model.triangulate(&x3)?,
+            ];
             return metric_frame(&p, ysign);
         }
     };

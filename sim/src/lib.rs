@@ -6,8 +6,12 @@
 //! Units and frames follow method.md §1 (m, rad, s, px; everything in frame 0 unless stated).
 
 pub mod csv_out;
+pub mod diagnostic;
 pub mod error;
+pub mod map;
+pub mod montecarlo;
 pub mod outcome;
+pub mod plot;
 pub mod rig_file;
 pub mod scenario;
 

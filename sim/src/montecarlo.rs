@@ -34,8 +34,12 @@ pub enum Condition {
 
 impl Condition {
     /// All conditions in report order.
-    pub const ALL: [Condition; 4] =
-        [Condition::Nominal, Condition::Calib, Condition::Noise, Condition::Both];
+    pub const ALL: [Condition; 4] = [
+        Condition::Nominal,
+        Condition::Calib,
+        Condition::Noise,
+        Condition::Both,
+    ];
 
     /// The condition's name.
     pub fn name(self) -> &'static str {
@@ -136,7 +140,16 @@ pub struct StudyConfig {
 impl StudyConfig {
     /// The protocol of method.md §9 for `n` pairs.
     pub fn protocol(n: usize, seed: u64, pose_box: PoseBox) -> Self {
-        Self { n, seed, dt: 0.01, duration: 6.0, lambda: 5.0, noise_px: 0.5, calib_rigs: 20, pose_box }
+        Self {
+            n,
+            seed,
+            dt: 0.01,
+            duration: 6.0,
+            lambda: 5.0,
+            noise_px: 0.5,
+            calib_rigs: 20,
+            pose_box,
+        }
     }
 }
 
@@ -192,7 +205,11 @@ fn draw_pose(rng: &mut ChaCha8Rng, b: &PoseBox) -> ObjectPose {
 }
 
 /// Start/goal pair `i` of a study: drawn by rejection from the pair's own stream.
-pub fn pose_pair(setup: &RigSetup, cfg: &StudyConfig, i: usize) -> crate::Result<(ObjectPose, ObjectPose)> {
+pub fn pose_pair(
+    setup: &RigSetup,
+    cfg: &StudyConfig,
+    i: usize,
+) -> crate::Result<(ObjectPose, ObjectPose)> {
     let model = VccModel::from_setup(setup)?;
     let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(cfg.seed, STREAM_POSES, i as u64));
     let mut next = || {
@@ -309,9 +326,16 @@ pub fn percentile(values: &mut [f64], q: f64) -> Option<f64> {
 fn stats(method: &str, condition: Condition, runs: &[&RunSummary]) -> Stats {
     let n = runs.len();
     let pct = |f: &dyn Fn(&Outcome) -> bool| {
-        if n == 0 { 0.0 } else { 100.0 * runs.iter().filter(|r| f(&r.outcome)).count() as f64 / n as f64 }
+        if n == 0 {
+            0.0
+        } else {
+            100.0 * runs.iter().filter(|r| f(&r.outcome)).count() as f64 / n as f64
+        }
     };
-    let mut times: Vec<f64> = runs.iter().filter_map(|r| r.outcome.convergence_time).collect();
+    let mut times: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.outcome.convergence_time)
+        .collect();
     let mut pos: Vec<f64> = runs.iter().map(|r| r.outcome.final_pos_err * 1e3).collect();
     let mut ang: Vec<f64> = runs.iter().map(|r| r.outcome.final_ang_err_deg).collect();
     Stats {
@@ -346,18 +370,28 @@ pub fn run_study(
         .into_par_iter()
         .map(|i| pose_pair(truth, cfg, i))
         .collect::<crate::Result<_>>()?;
-    let rigs: Vec<RigSetup> =
-        (0..cfg.calib_rigs.max(1)).map(|j| perturbed_rig(truth, cfg.seed, j)).collect();
+    let rigs: Vec<RigSetup> = (0..cfg.calib_rigs.max(1))
+        .map(|j| perturbed_rig(truth, cfg.seed, j))
+        .collect();
     let tasks: Vec<(usize, Condition, Method)> = (0..cfg.n)
         .flat_map(|i| {
-            conditions.iter().flat_map(move |&c| methods.iter().map(move |&m| (i, c, m)))
+            conditions
+                .iter()
+                .flat_map(move |&c| methods.iter().map(move |&m| (i, c, m)))
         })
         .collect();
     let runs: Vec<RunSummary> = tasks
         .par_iter()
         .map(|&(i, c, m)| {
-            let (start, goal) = pairs.get(i).copied().ok_or_else(|| crate::Error::invalid("n", "pair index"))?;
-            let est = if c.calib() { rigs.get(i % rigs.len()).copied().unwrap_or(*truth) } else { *truth };
+            let (start, goal) = pairs
+                .get(i)
+                .copied()
+                .ok_or_else(|| crate::Error::invalid("n", "pair index"))?;
+            let est = if c.calib() {
+                rigs.get(i % rigs.len()).copied().unwrap_or(*truth)
+            } else {
+                *truth
+            };
             let rc = RunConfig {
                 dt: cfg.dt,
                 duration: cfg.duration,
@@ -380,20 +414,33 @@ pub fn run_study(
     let mut all_stats = Vec::new();
     for m in methods {
         for &c in conditions {
-            let sel: Vec<&RunSummary> =
-                runs.iter().filter(|r| r.condition == c && r.method == m.name()).collect();
+            let sel: Vec<&RunSummary> = runs
+                .iter()
+                .filter(|r| r.condition == c && r.method == m.name())
+                .collect();
             all_stats.push(stats(m.name(), c, &sel));
         }
     }
-    Ok(StudyResult { rig: rig_name.to_owned(), config: cfg.clone(), stats: all_stats, runs })
+    Ok(StudyResult {
+        rig: rig_name.to_owned(),
+        config: cfg.clone(),
+        stats: all_stats,
+        runs,
+    })
 }
 
 /// The statistics as a Markdown table.
 pub fn markdown_table(res: &StudyResult) -> String {
     let mut s = format!(
         "Rig `{}`: n = {} pairs, seed {}, dt = {} s, T = {} s, lambda = {} 1/s, noise {} px, {} calibration rigs.\n\n",
-        res.rig, res.config.n, res.config.seed, res.config.dt, res.config.duration,
-        res.config.lambda, res.config.noise_px, res.config.calib_rigs
+        res.rig,
+        res.config.n,
+        res.config.seed,
+        res.config.dt,
+        res.config.duration,
+        res.config.lambda,
+        res.config.noise_px,
+        res.config.calib_rigs
     );
     s.push_str("| method | condition | conv % | conv in FOV % | stuck % | left FOV % | crossed D=0 % | near-sing. % | diverged % | median t (s) | p95 t (s) | p95 pos (mm) | p95 ang (deg) |\n");
     s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");

@@ -203,7 +203,12 @@ pub fn run(
     for k in 0..=steps {
         let t = k as f64 * cfg.dt;
         let corners = marker.corners(&pose.p, &pose.r);
-        let View { obs, in_fov, min_depth, min_d } = view(truth, &true_model, &corners);
+        let View {
+            obs,
+            in_fov,
+            min_depth,
+            min_d,
+        } = view(truth, &true_model, &corners);
         let obs = obs.map(|o| noise.apply(o));
         let diverged = frozen || min_depth < MIN_DEPTH || obs.is_err();
         frozen = diverged;
@@ -289,7 +294,10 @@ impl PixelNoise {
         } else {
             None
         };
-        Ok(Self { dist, rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed) })
+        Ok(Self {
+            dist,
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+        })
     }
 
     fn apply(&mut self, mut o: StereoObservation) -> StereoObservation {

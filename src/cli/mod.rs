@@ -4,6 +4,8 @@
 //! as new [`Command`] variants with their own module; only working commands are listed.
 
 pub mod jacobian;
+pub mod map;
+pub mod montecarlo;
 pub mod scenario;
 
 use std::io::Write;
@@ -45,6 +47,12 @@ pub enum Command {
     /// X_s, the linear Jacobian J_X and its determinant, conditioning and validity at one point.
     #[command(long_about = jacobian::LONG_ABOUT)]
     Jacobian(jacobian::JacobianArgs),
+    /// Validity and conditioning map of J_X over a plane slice of frame 0 (PNG, CSV, summary).
+    #[command(long_about = map::LONG_ABOUT)]
+    Map(map::MapArgs),
+    /// The Monte Carlo study of method.md §9: outcome rates per method and condition.
+    #[command(long_about = montecarlo::LONG_ABOUT)]
+    Montecarlo(montecarlo::MonteCarloArgs),
     /// Closed-loop runs of the servo laws on the built-in simulator (the paper scenario).
     #[command(long_about = scenario::LONG_ABOUT, subcommand)]
     Scenario(scenario::ScenarioCommand),
@@ -128,6 +136,8 @@ impl From<std::io::Error> for Failure {
 pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
     match cli.command {
         Command::Jacobian(args) => jacobian::run(&args, out),
+        Command::Map(args) => map::run(&args, out),
         Command::Scenario(cmd) => scenario::run_command(&cmd, out),
+        Command::Montecarlo(args) => montecarlo::run(&args, out),
     }
 }

@@ -81,17 +81,26 @@ fn numbers<const N: usize>(s: &str, what: &str) -> Result<[f64; N], Failure> {
         .try_into()
         .map_err(|_| Failure::usage(anyhow::anyhow!("{what}: expected {N} numbers, got `{s}`")))?;
     if arr.iter().any(|x| !x.is_finite()) {
-        return Err(Failure::usage(anyhow::anyhow!("{what}: numbers must be finite")));
+        return Err(Failure::usage(anyhow::anyhow!(
+            "{what}: numbers must be finite"
+        )));
     }
     Ok(arr)
 }
 
-fn list<T: Copy>(s: &str, all: &[T], parse: impl Fn(&str) -> Option<T>, what: &str) -> Result<Vec<T>, Failure> {
+fn list<T: Copy>(
+    s: &str,
+    all: &[T],
+    parse: impl Fn(&str) -> Option<T>,
+    what: &str,
+) -> Result<Vec<T>, Failure> {
     if s == "all" {
         return Ok(all.to_vec());
     }
     s.split(',')
-        .map(|n| parse(n.trim()).ok_or_else(|| Failure::usage(anyhow::anyhow!("{what}: unknown `{n}`"))))
+        .map(|n| {
+            parse(n.trim()).ok_or_else(|| Failure::usage(anyhow::anyhow!("{what}: unknown `{n}`")))
+        })
         .collect()
 }
 
@@ -101,7 +110,11 @@ pub fn run(args: &MonteCarloArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let mut pose_box = match (&args.r#box, PoseBox::builtin(&doc.name)) {
         (Some(b), _) => {
             let [cx, cy, cz, hx, hy, hz] = numbers::<6>(b, "--box")?;
-            PoseBox { centre: [cx, cy, cz], half: [hx, hy, hz], facing_zyz_deg: [0.0; 3] }
+            PoseBox {
+                centre: [cx, cy, cz],
+                half: [hx, hy, hz],
+                facing_zyz_deg: [0.0; 3],
+            }
         }
         (None, Some(b)) => b,
         (None, None) => {
@@ -115,15 +128,26 @@ pub fn run(args: &MonteCarloArgs, out: &mut dyn Write) -> Result<(), Failure> {
         pose_box.facing_zyz_deg = numbers::<3>(f, "--facing")?;
     }
     if !(args.dt > 0.0 && args.duration > 0.0 && args.n > 0) {
-        return Err(Failure::usage(anyhow::anyhow!("--n, --dt and --duration must be positive")));
+        return Err(Failure::usage(anyhow::anyhow!(
+            "--n, --dt and --duration must be positive"
+        )));
     }
     let methods = list(&args.methods, &Method::ALL, Method::from_name, "--methods")?;
-    let conditions = list(&args.conditions, &Condition::ALL, Condition::from_name, "--conditions")?;
+    let conditions = list(
+        &args.conditions,
+        &Condition::ALL,
+        Condition::from_name,
+        "--conditions",
+    )?;
     let mut cfg = StudyConfig::protocol(args.n, args.seed, pose_box);
     cfg.dt = args.dt;
     cfg.duration = args.duration;
     let total = (args.n * methods.len() * conditions.len()) as u64;
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(total) };
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(total)
+    };
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -134,20 +158,34 @@ pub fn run(args: &MonteCarloArgs, out: &mut dyn Write) -> Result<(), Failure> {
         .map_err(|e| Failure::other(e.into()))?;
     let t0 = Instant::now();
     let res = pool
-        .install(|| run_study(&doc.name, &doc.setup, &cfg, &methods, &conditions, &|| bar.inc(1)))
+        .install(|| {
+            run_study(&doc.name, &doc.setup, &cfg, &methods, &conditions, &|| {
+                bar.inc(1)
+            })
+        })
         .map_err(|e| Failure::usage(anyhow::anyhow!("{e}")))?;
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     let table = markdown_table(&res);
     writeln!(out, "{table}")?;
-    writeln!(out, "{} runs in {secs:.1} s ({} threads)", res.runs.len(), pool.current_num_threads())?;
+    writeln!(
+        out,
+        "{} runs in {secs:.1} s ({} threads)",
+        res.runs.len(),
+        pool.current_num_threads()
+    )?;
     if let Some(p) = &args.json {
-        let f = std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display())).map_err(Failure::other)?;
-        serde_json::to_writer(std::io::BufWriter::new(f), &res).map_err(|e| Failure::other(e.into()))?;
+        let f = std::fs::File::create(p)
+            .with_context(|| format!("cannot create {}", p.display()))
+            .map_err(Failure::other)?;
+        serde_json::to_writer(std::io::BufWriter::new(f), &res)
+            .map_err(|e| Failure::other(e.into()))?;
         writeln!(out, "wrote {}", p.display())?;
     }
     if let Some(p) = &args.table {
-        std::fs::write(p, &table).with_context(|| format!("cannot write {}", p.display())).map_err(Failure::other)?;
+        std::fs::write(p, &table)
+            .with_context(|| format!("cannot write {}", p.display()))
+            .map_err(Failure::other)?;
         writeln!(out, "wrote {}", p.display())?;
     }
     Ok(())

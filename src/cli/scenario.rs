@@ -2,6 +2,7 @@
 //! (method.md §9, Sec IV-A).
 
 use std::io::Write;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
@@ -52,6 +53,26 @@ pub struct PaperArgs {
     /// X_s(o) in px, visual errors, twist, errors).
     #[arg(long, value_name = "FILE")]
     csv: Option<std::path::PathBuf>,
+    /// Write PNG plots (at most about 200 KB each). With one method, FILE.png is that run's
+    /// figure, like the paper's figs 3 and 4: (a) the visual error X_s(o) - X_sd(o) in px and
+    /// log(R_s R_sd^T) in rad, (b) the control input v in m/s and w in rad/s (frame 0), (c) the
+    /// Cartesian errors in W: position in mm, orientation in deg. With several methods (or
+    /// `all`), FILE.png is the comparison of all methods (position error in mm and orientation
+    /// error in deg against time, log scale) and each run's figure is written next to it as
+    /// FILE-<method>.png (e.g. `--plot out/paper.png` gives out/paper-vcc_tri_log.png).
+    #[arg(long, value_name = "FILE.png")]
+    plot: Option<std::path::PathBuf>,
+}
+
+/// `FILE-<method>.png` next to `FILE.png` (the extension is kept; `.png` if there is none).
+pub fn sibling_plot_path(path: &Path, method: &str) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "plot".into(), |s| s.to_string_lossy().into_owned());
+    let ext = path
+        .extension()
+        .map_or_else(|| "png".into(), |e| e.to_string_lossy().into_owned());
+    path.with_file_name(format!("{stem}-{method}.{ext}"))
 }
 
 /// The methods selected by `--method`.
@@ -98,7 +119,7 @@ fn paper(args: &PaperArgs, out: &mut dyn Write) -> Result<(), Failure> {
         dt: args.dt,
         duration: args.duration,
         lambda: args.lambda,
-        record_samples: args.csv.is_some(),
+        record_samples: args.csv.is_some() || args.plot.is_some(),
         ..RunConfig::default()
     };
     let mut runs: Vec<Run> = Vec::new();
@@ -161,6 +182,32 @@ fn paper(args: &PaperArgs, out: &mut dyn Write) -> Result<(), Failure> {
         vcc_sim::csv_out::write_runs(std::io::BufWriter::new(f), &setup, &runs)
             .map_err(|e| Failure::other(anyhow::anyhow!("{}: {e}", path.display())))?;
         writeln!(out, "wrote {}", path.display())?;
+    }
+    if let Some(path) = &args.plot {
+        let title = format!(
+            "Paper scenario (Sec IV-A) on rig `{}`: dt = {} s, lambda = {} 1/s",
+            doc.name, args.dt, args.lambda
+        );
+        let fail = |e: vcc_sim::Error| Failure::other(anyhow::anyhow!("--plot: {e}"));
+        if let [r] = runs.as_slice() {
+            vcc_sim::plot::plot_run(path, r, &setup, &title).map_err(fail)?;
+            writeln!(out, "wrote {}", path.display())?;
+        } else {
+            for r in &runs {
+                let p = sibling_plot_path(path, r.method.name());
+                vcc_sim::plot::plot_run(&p, r, &setup, &title).map_err(fail)?;
+                writeln!(out, "wrote {}", p.display())?;
+            }
+            vcc_sim::plot::plot_comparison(path, &runs, &title).map_err(fail)?;
+            writeln!(out, "wrote {}", path.display())?;
+        }
+        if vcc_sim::plot::font_path().is_none() {
+            writeln!(
+                out,
+                "note: no font found (set {} to a .ttf file): the plots have no text",
+                vcc_sim::plot::FONT_ENV
+            )?;
+        }
     }
     Ok(())
 }
