@@ -25,6 +25,7 @@
 )]
 
 pub mod camera;
+pub mod control;
 pub mod error;
 pub mod ibvs;
 pub mod linalg;

@@ -14,5 +14,9 @@ pub mod outcome;
 pub mod plot;
 pub mod rig_file;
 pub mod scenario;
+pub mod stereo_sim;
+pub mod ur5;
+pub mod ur5_plot;
+pub mod ur5_scenario;
 
 pub use error::{Error, Result};

@@ -7,6 +7,7 @@ pub mod jacobian;
 pub mod map;
 pub mod montecarlo;
 pub mod scenario;
+pub mod ur5;
 
 use std::io::Write;
 use std::process::ExitCode;

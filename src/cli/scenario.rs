@@ -29,6 +29,14 @@ pub enum ScenarioCommand {
     /// The paper scenario (Sec IV-A): start (0.2, 0.5, 1.0) m, ZYZ (0,0,0); goal (0.6, 0.7, 1.5) m,
     /// ZYZ (-140, -30, -20) deg, both in the rig's task frame W.
     Paper(PaperArgs),
+    /// A simulated UR5 (torque plant with mismatched masses, payload and friction; 30 Hz
+    /// cameras with latency, noise and drops) drives the flange marker to a visual goal pose.
+    #[command(name = "ur5-regulate")]
+    Ur5Regulate(super::ur5::Ur5RegulateArgs),
+    /// The simulated UR5 follows a target marker moving on a smooth path, with a visual offset
+    /// on X_s(o) (the paper's [118, 20, -100] px) and none on the orientation.
+    #[command(name = "ur5-track")]
+    Ur5Track(super::ur5::Ur5TrackArgs),
 }
 
 /// Arguments of `vcc scenario paper`.
@@ -108,6 +116,8 @@ fn positive(s: &str) -> Result<f64, String> {
 pub fn run_command(cmd: &ScenarioCommand, out: &mut dyn Write) -> Result<(), Failure> {
     match cmd {
         ScenarioCommand::Paper(args) => paper(args, out),
+        ScenarioCommand::Ur5Regulate(args) => super::ur5::regulate(args, out),
+        ScenarioCommand::Ur5Track(args) => super::ur5::track(args, out),
     }
 }
 

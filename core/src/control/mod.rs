@@ -1,0 +1,22 @@
+//! Robot visual servoing (method.md §7; paper Sec V, eqs 17-20): the visual chain
+//! `J_s = J_img Ad J(q)` with the marker lever arm and its guarded inverse ([`visual_chain`]),
+//! the adaptive second-order sliding-mode controller with torque or velocity output ([`smc`]),
+//! and the kinematic joint-velocity law ([`kinematic`]).
+//!
+//! Units: px and rad for the visual error, px/s and rad/s for visual velocities, rad, rad/s and
+//! rad/s^2 for the joints, N m for torques. Everything is fixed-size; nothing allocates or panics,
+//! and every output is finite (an error is returned instead).
+
+pub mod kinematic;
+pub mod smc;
+pub mod visual_chain;
+
+pub use kinematic::{KinematicDiagnostics, KinematicLaw};
+pub use smc::{
+    Command, DEFAULT_GAMMA, OutputMode, SignMode, SmcConfig, SmcController, SmcDiagnostics,
+    SmcInputs, SmcState, gamma_diag,
+};
+pub use visual_chain::{
+    ChainOptions, Guard, JDOT_STEP, JsFactor, MarkerMount, VisualChain, VisualMeasurement,
+    VisualReference,
+};
