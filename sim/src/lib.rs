@@ -12,6 +12,7 @@ pub mod map;
 pub mod montecarlo;
 pub mod outcome;
 pub mod plot;
+pub(crate) mod plot_common;
 pub mod rig_file;
 pub mod scenario;
 pub mod stereo_sim;

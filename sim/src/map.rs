@@ -23,6 +23,7 @@ use vcc_core::{Error as CoreError, Vec3};
 
 use crate::error::{Error, Result};
 use crate::plot::{Area, DrawResult, Ink, plot_error, render_png};
+use crate::plot_common::label_mesh;
 
 /// A coordinate axis of frame 0.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -762,18 +763,8 @@ fn draw_map_on(
     }))?;
     let mut mesh = chart.configure_mesh();
     mesh.disable_mesh();
-    if ink.text {
-        mesh.x_desc(format!("{} (m)", a.name()))
-            .y_desc(format!("{} (m)", b.name()))
-            .label_style(ink.font(13.0))
-            .axis_desc_style(ink.font(15.0));
-    } else {
-        // ink's family is unregistered here: a label drawn by mistake fails the tests.
-        mesh.x_labels(0)
-            .y_labels(0)
-            .label_style(ink.font(13.0))
-            .axis_desc_style(ink.font(13.0));
-    }
+    let (x_desc, y_desc) = (format!("{} (m)", a.name()), format!("{} (m)", b.name()));
+    label_mesh(&mut mesh, ink, &x_desc, &y_desc, (13.0, 15.0));
     mesh.draw()?;
 
     let rig = model.rig();

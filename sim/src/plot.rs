@@ -17,11 +17,12 @@ use std::sync::OnceLock;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::register_font;
-use vcc_core::Vec3;
 use vcc_core::rigs::RigSetup;
 use vcc_core::so3::log;
+use vcc_core::{Vec3, Vec6};
 
 use crate::error::{Error, Result};
+use crate::plot_common::{Curve, Look, Panel, Stroke, YScale, time_panel, xyz_curves};
 use crate::scenario::{Run, Sample};
 
 /// Environment variable naming the TrueType font file for plot text; `none` disables text.
@@ -162,192 +163,18 @@ pub(crate) const PALETTE: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 
-/// Colours of the x, y, z components (red, green, blue) and of a norm (black).
-const XYZ: [RGBColor; 3] = [
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(31, 119, 180),
-];
-
 /// Size of the single-run figure, px.
 pub const RUN_SIZE: (u32, u32) = (1200, 900);
 /// Size of the comparison figure, px.
 pub const COMPARISON_SIZE: (u32, u32) = (1200, 800);
 
-/// One curve: its legend name, colour and y values (one per time; NaN breaks the line).
-struct Curve {
-    name: String,
-    color: RGBColor,
-    width: u32,
-    y: Vec<f64>,
-}
-
-/// Largest number of points drawn per curve: about one per horizontal pixel of a panel. More
-/// points only make thick lines ragged.
-const MAX_POINTS: usize = 600;
-
-/// Keeps every k-th point of `seg` (and the last one) so that at most about `max` remain.
-fn thin(seg: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
-    if seg.len() <= max.max(2) {
-        return seg;
-    }
-    let k = seg.len().div_ceil(max.max(2));
-    let last = seg.last().copied();
-    let mut out: Vec<(f64, f64)> = seg.into_iter().step_by(k).collect();
-    if let Some(l) = last
-        && out.last() != Some(&l)
-    {
-        out.push(l);
-    }
-    out
-}
-
-/// Splits `(t, y)` into runs of finite points, each thinned to about [`MAX_POINTS`] per full
-/// series length.
-fn segments(t: &[f64], y: &[f64]) -> Vec<Vec<(f64, f64)>> {
-    let max_per = |len: usize| (MAX_POINTS * len).div_ceil(t.len().max(1)).max(2);
-    raw_segments(t, y)
-        .into_iter()
-        .map(|s| {
-            let m = max_per(s.len());
-            thin(s, m)
-        })
-        .collect()
-}
-
-/// Splits `(t, y)` into runs of finite points.
-fn raw_segments(t: &[f64], y: &[f64]) -> Vec<Vec<(f64, f64)>> {
-    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
-    let mut cur = Vec::new();
-    for (&a, &b) in t.iter().zip(y) {
-        if a.is_finite() && b.is_finite() {
-            cur.push((a, b));
-        } else if !cur.is_empty() {
-            out.push(std::mem::take(&mut cur));
-        }
-    }
-    if !cur.is_empty() {
-        out.push(cur);
-    }
-    out
-}
-
-/// A polyline as separate two-point lines. plotters joins thick polylines with unbounded miters,
-/// which shoot far outside the chart at sharp reversals (chattering); separate pieces have no
-/// joins.
-fn pieces(seg: &[(f64, f64)], style: ShapeStyle) -> Vec<PathElement<(f64, f64)>> {
-    if let [p] = seg {
-        return vec![PathElement::new(vec![*p, *p], style)];
-    }
-    seg.windows(2)
-        .map(|w| PathElement::new(w.to_vec(), style))
-        .collect()
-}
-
-/// A padded linear range covering the finite values (`-1..1` if there are none).
-fn linear_range<'a>(values: impl IntoIterator<Item = &'a f64>) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for &v in values {
-        if v.is_finite() {
-            lo = lo.min(v);
-            hi = hi.max(v);
-        }
-    }
-    if !(lo <= hi) {
-        return (-1.0, 1.0);
-    }
-    let span = hi - lo;
-    let pad = if span > 0.0 {
-        0.06 * span
-    } else {
-        0.5 * lo.abs().max(1e-9)
-    };
-    (lo - pad, hi + pad)
-}
-
-/// The time axis of a set of samples: `0..t_end` (at least a positive span).
-fn time_end(samples: &[Sample]) -> f64 {
-    samples
-        .last()
-        .map(|s| s.t)
-        .filter(|t| *t > 0.0)
-        .unwrap_or(1.0)
-}
-
-/// Draws one linear panel: curves against time, optional vertical marker at `mark` (s).
-fn linear_panel(
-    area: &Area<'_>,
-    ink: Ink,
-    caption: &str,
-    y_desc: &str,
-    t: &[f64],
-    curves: &[Curve],
-    mark: Option<f64>,
-) -> DrawResult {
-    let t_end = t.last().copied().filter(|v| *v > 0.0).unwrap_or(1.0);
-    let (lo, hi) = linear_range(curves.iter().flat_map(|c| c.y.iter()));
-    let mut builder = ChartBuilder::on(area);
-    builder
-        .margin(8)
-        .margin_right(16)
-        .x_label_area_size(if ink.text { 36 } else { 6 })
-        .y_label_area_size(if ink.text { 74 } else { 6 });
-    if ink.text {
-        builder.caption(caption, ink.font(17.0));
-    }
-    let mut chart = builder.build_cartesian_2d(0f64..t_end, lo..hi)?;
-    let mut mesh = chart.configure_mesh();
-    mesh.light_line_style(RGBColor(235, 235, 235))
-        .bold_line_style(RGBColor(210, 210, 210));
-    if ink.text {
-        mesh.x_desc("t (s)")
-            .y_desc(y_desc)
-            .label_style(ink.font(14.0))
-            .axis_desc_style(ink.font(14.0));
-    } else {
-        // ink's family is unregistered here: a label drawn by mistake fails the tests.
-        mesh.x_labels(0)
-            .y_labels(0)
-            .label_style(ink.font(13.0))
-            .axis_desc_style(ink.font(13.0));
-    }
-    mesh.draw()?;
-    if lo < 0.0 && hi > 0.0 {
-        chart.draw_series(std::iter::once(PathElement::new(
-            vec![(0.0, 0.0), (t_end, 0.0)],
-            RGBColor(120, 120, 120).stroke_width(1),
-        )))?;
-    }
-    if let Some(tc) = mark.filter(|v| v.is_finite() && *v <= t_end) {
-        chart.draw_series(DashedLineSeries::new(
-            vec![(tc, lo), (tc, hi)],
-            6,
-            4,
-            RGBColor(100, 100, 100).stroke_width(1),
-        ))?;
-    }
-    for c in curves {
-        let style = c.color.stroke_width(c.width);
-        for (k, seg) in segments(t, &c.y).into_iter().enumerate() {
-            let drawn = chart.draw_series(pieces(&seg, style))?;
-            if k == 0 {
-                drawn
-                    .label(c.name.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], style));
-            }
-        }
-    }
-    if ink.text && !curves.is_empty() {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .label_font(ink.font(13.0))
-            .draw()?;
-    }
-    Ok(())
-}
+/// The look of the scenario figures' panels. At most about one point per horizontal pixel of a
+/// panel is drawn: more points only make thick lines ragged.
+const LOOK: Look = Look {
+    caption: 17.0,
+    legend: 13.0,
+    max_points: 600,
+};
 
 /// One-line summary of a run's outcome.
 pub fn outcome_summary(run: &Run) -> String {
@@ -410,35 +237,24 @@ pub(crate) fn plot_run_with(
     draw_run(path, run, setup, title, ink).map_err(|e| plot_error(path, &e))
 }
 
-/// One panel of the single-run figure: caption, y unit, curves, optional time marker.
-struct Panel {
-    caption: &'static str,
-    unit: &'static str,
-    curves: Vec<Curve>,
-    mark: Option<f64>,
-}
-
 fn draw_run(path: &Path, run: &Run, setup: &RigSetup, title: &str, ink: Ink) -> DrawResult {
     let s = &run.samples;
     let t: Vec<f64> = s.iter().map(|x| x.t).collect();
     let r_w0 = setup.world.r.transpose();
     let goal = run.goal;
-    let comp = |f: &dyn Fn(&Sample) -> Vec3, names: [&str; 3]| -> Vec<Curve> {
-        let vals: Vec<Vec3> = s.iter().map(f).collect();
-        (0..3)
-            .map(|k| Curve {
-                name: names[k].to_owned(),
-                color: XYZ[k],
-                width: 2,
-                y: vals.iter().map(|v| v[k]).collect(),
-            })
-            .collect()
+    let comp = |f: &dyn Fn(&Sample) -> Vec3, names: [&str; 3]| {
+        xyz_curves(&t, s, |x| f(x).into(), names, "", Stroke::Solid(2))
+    };
+    // Three components of a six-vector, from `offset`.
+    let half = |get: fn(&Sample) -> Vec6, offset: usize, names: [&str; 3]| {
+        comp(&|x| get(x).fixed_rows::<3>(offset).into(), names)
     };
     let mut ang = vec![Curve {
+        t: &t,
+        y: s.iter().map(|x| x.ang_err_deg).collect(),
         name: "angle".to_owned(),
         color: RGBColor(60, 60, 60),
-        width: 4,
-        y: s.iter().map(|x| x.ang_err_deg).collect(),
+        stroke: Stroke::Solid(4),
     }];
     ang.extend(comp(
         &|x| {
@@ -453,53 +269,37 @@ fn draw_run(path: &Path, run: &Run, setup: &RigSetup, title: &str, ink: Ink) -> 
         .convergence_time
         .filter(|_| run.outcome.converged);
     let panels = [
+        Panel::linear(
+            "(a) visual error X_s(o) - X_sd(o)",
+            "px",
+            half(|x| x.visual_error, 0, ["u_l", "v_l", "u_rv"]),
+        ),
+        Panel::linear(
+            "(a) visual error log(R_s R_sd^T), triangulated frame",
+            "rad",
+            half(|x| x.visual_error, 3, ["x", "y", "z"]),
+        ),
+        Panel::linear(
+            "(b) control input v (frame 0)",
+            "m/s",
+            half(|x| x.twist, 0, ["v_x", "v_y", "v_z"]),
+        ),
+        Panel::linear(
+            "(b) control input w (frame 0)",
+            "rad/s",
+            half(|x| x.twist, 3, ["w_x", "w_y", "w_z"]),
+        ),
         Panel {
-            caption: "(a) visual error X_s(o) - X_sd(o)",
-            unit: "px",
-            curves: comp(
-                &|x| Vec3::new(x.visual_error[0], x.visual_error[1], x.visual_error[2]),
-                ["u_l", "v_l", "u_rv"],
-            ),
-            mark: None,
-        },
-        Panel {
-            caption: "(a) visual error log(R_s R_sd^T), triangulated frame",
-            unit: "rad",
-            curves: comp(
-                &|x| Vec3::new(x.visual_error[3], x.visual_error[4], x.visual_error[5]),
-                ["x", "y", "z"],
-            ),
-            mark: None,
-        },
-        Panel {
-            caption: "(b) control input v (frame 0)",
-            unit: "m/s",
-            curves: comp(
-                &|x| Vec3::new(x.twist[0], x.twist[1], x.twist[2]),
-                ["v_x", "v_y", "v_z"],
-            ),
-            mark: None,
-        },
-        Panel {
-            caption: "(b) control input w (frame 0)",
-            unit: "rad/s",
-            curves: comp(
-                &|x| Vec3::new(x.twist[3], x.twist[4], x.twist[5]),
-                ["w_x", "w_y", "w_z"],
-            ),
-            mark: None,
-        },
-        Panel {
-            caption: "(c) position error p - p_d in W",
-            unit: "mm",
-            curves: comp(&|x| r_w0 * (x.pose.p - goal.p) * 1e3, ["x_W", "y_W", "z_W"]),
             mark,
+            ..Panel::linear(
+                "(c) position error p - p_d in W",
+                "mm",
+                comp(&|x| r_w0 * (x.pose.p - goal.p) * 1e3, ["x_W", "y_W", "z_W"]),
+            )
         },
         Panel {
-            caption: "(c) orientation error log(R R_d^T) in W",
-            unit: "deg",
-            curves: ang,
             mark,
+            ..Panel::linear("(c) orientation error log(R R_d^T) in W", "deg", ang)
         },
     ];
     render_png(path, RUN_SIZE, |root| {
@@ -513,7 +313,7 @@ fn draw_run(path: &Path, run: &Run, setup: &RigSetup, title: &str, ink: Ink) -> 
             ))?;
         }
         for (area, p) in body.split_evenly((3, 2)).iter().zip(&panels) {
-            linear_panel(area, ink, p.caption, p.unit, &t, &p.curves, p.mark)?;
+            time_panel(area, ink, LOOK, p)?;
         }
         Ok(())
     })
@@ -536,25 +336,6 @@ pub(crate) fn plot_comparison_with(path: &Path, runs: &[Run], title: &str, ink: 
         ));
     }
     draw_comparison(path, runs, title, ink).map_err(|e| plot_error(path, &e))
-}
-
-/// A log range `[floor, top]` covering the positive finite values, with the floor at most nine
-/// decades below the top.
-fn log_range<'a>(values: impl IntoIterator<Item = &'a f64>) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, 0f64);
-    for &v in values {
-        if v.is_finite() && v > 0.0 {
-            lo = lo.min(v);
-            hi = hi.max(v);
-        }
-    }
-    if !(hi > 0.0) {
-        return (1e-3, 1.0);
-    }
-    let lo = lo.max(hi * 1e-9);
-    let lo = 10f64.powf(lo.log10().floor());
-    let hi = 10f64.powf(hi.log10().ceil());
-    if hi > lo { (lo, hi) } else { (lo, lo * 10.0) }
 }
 
 fn draw_comparison(path: &Path, runs: &[Run], title: &str, ink: Ink) -> DrawResult {
@@ -580,6 +361,10 @@ fn draw_comparison_on(root: &Area<'_>, runs: &[Run], title: &str, ink: Ink) -> D
         }
     };
     let color = |i: usize| PALETTE[i % PALETTE.len()];
+    let times: Vec<Vec<f64>> = runs
+        .iter()
+        .map(|r| r.samples.iter().map(|s| s.t).collect())
+        .collect();
     type Getter = fn(&Sample) -> f64;
     let quantities: [(&str, &str, Getter); 2] = [
         ("position error |p - p_d|", "mm", |s| s.pos_err * 1e3),
@@ -588,62 +373,23 @@ fn draw_comparison_on(root: &Area<'_>, runs: &[Run], title: &str, ink: Ink) -> D
         }),
     ];
     for (area, (caption, unit, get)) in rows.iter().zip(quantities) {
-        let values: Vec<Vec<f64>> = runs
+        let curves = runs
             .iter()
-            .map(|r| r.samples.iter().map(get).collect())
+            .zip(&times)
+            .enumerate()
+            .map(|(i, (r, t))| Curve {
+                t,
+                y: r.samples.iter().map(get).collect(),
+                name: String::new(),
+                color: color(i),
+                stroke: Stroke::Solid(width(i)),
+            })
             .collect();
-        let (lo, hi) = log_range(values.iter().flatten());
-        let t_end = runs
-            .iter()
-            .map(|r| time_end(&r.samples))
-            .fold(0f64, f64::max);
-        let mut builder = ChartBuilder::on(area);
-        builder
-            .margin(8)
-            .margin_right(16)
-            // Without text the label areas must be absent: a log axis always has tick labels,
-            // and plotters draws them (needing a font) whenever a label area exists.
-            .x_label_area_size(if ink.text { 38 } else { 0 })
-            .y_label_area_size(if ink.text { 74 } else { 0 });
-        if ink.text {
-            builder.caption(caption, ink.font(17.0));
-        }
-        let mut chart = builder.build_cartesian_2d(0f64..t_end, (lo..hi).log_scale())?;
-        let fmt = |v: &f64| format!("{v:.0e}");
-        let mut mesh = chart.configure_mesh();
-        mesh.light_line_style(RGBColor(235, 235, 235))
-            .bold_line_style(RGBColor(210, 210, 210));
-        if ink.text {
-            mesh.x_desc("t (s)")
-                .y_desc(format!("{unit} (log scale)"))
-                .y_label_formatter(&fmt)
-                .label_style(ink.font(14.0))
-                .axis_desc_style(ink.font(14.0));
-        } else {
-            // ink's family is unregistered here: a label drawn by mistake fails the tests.
-            mesh.x_labels(0)
-                .y_labels(0)
-                .label_style(ink.font(13.0))
-                .axis_desc_style(ink.font(13.0));
-        }
-        mesh.draw()?;
-        if !ink.text {
-            chart.draw_series(std::iter::once(Rectangle::new(
-                [(0.0, hi), (t_end, lo)],
-                BLACK.stroke_width(1),
-            )))?;
-        }
-        for (i, (r, y)) in runs.iter().zip(&values).enumerate() {
-            let t: Vec<f64> = r.samples.iter().map(|s| s.t).collect();
-            let clamped: Vec<f64> = y
-                .iter()
-                .map(|v| if v.is_finite() { v.max(lo) } else { *v })
-                .collect();
-            let style = color(i).stroke_width(width(i));
-            for seg in segments(&t, &clamped) {
-                chart.draw_series(pieces(&seg, style))?;
-            }
-        }
+        let panel = Panel {
+            scale: YScale::Log,
+            ..Panel::linear(caption, format!("{unit} (log scale)"), curves)
+        };
+        time_panel(area, ink, LOOK, &panel)?;
     }
     if ink.text {
         let x0 = 12;
@@ -711,34 +457,6 @@ mod tests {
             bytes.len()
         );
         std::fs::remove_file(path).unwrap();
-    }
-
-    #[test]
-    fn long_series_are_thinned_but_keep_their_ends() {
-        let t: Vec<f64> = (0..4001).map(|k| k as f64 * 1e-3).collect();
-        let y: Vec<f64> = t.iter().map(|v| v * v).collect();
-        let s = segments(&t, &y);
-        assert_eq!(s.len(), 1);
-        assert!(s[0].len() <= MAX_POINTS + 1 && s[0].len() > MAX_POINTS / 2);
-        assert_eq!(s[0][0], (0.0, 0.0));
-        assert_eq!(*s[0].last().unwrap(), (4.0, 16.0));
-    }
-
-    #[test]
-    fn segments_break_at_nan() {
-        let t = [0.0, 1.0, 2.0, 3.0, 4.0];
-        let y = [1.0, f64::NAN, 2.0, 3.0, f64::INFINITY];
-        assert_eq!(
-            segments(&t, &y),
-            vec![vec![(0.0, 1.0)], vec![(2.0, 2.0), (3.0, 3.0)]]
-        );
-    }
-
-    #[test]
-    fn log_range_is_bounded_to_nine_decades() {
-        let v = [0.0, 1e-20, 3.0, 250.0, f64::NAN];
-        assert_eq!(log_range(&v), (1e-7, 1e3));
-        assert_eq!(log_range(&[0.0]), (1e-3, 1.0));
     }
 
     #[test]

@@ -112,6 +112,52 @@ fn positive(s: &str) -> Result<f64, String> {
     }
 }
 
+/// Prints the orientation-stability diagnostic of method.md §4.2 at the goal: per frame
+/// construction, the eigenvalues of `G J_w^-1` (the goal attracts only if all real parts are > 0).
+fn write_goal_diagnostic(
+    out: &mut dyn Write,
+    setup: &vcc_core::rigs::RigSetup,
+    goal: &vcc_sim::scenario::ObjectPose,
+) -> Result<(), Failure> {
+    match vcc_sim::diagnostic::goal_diagnostics(setup, goal) {
+        Ok(d) => {
+            if let Some(first) = d.first() {
+                writeln!(
+                    out,
+                    "goal diagnostic (method.md §4.2): visual x-y axis angle {:.1} deg, cond(J_X) {:.1}",
+                    first.axis_angle_deg, first.cond_jx
+                )?;
+            }
+            for f in &d {
+                let eig: Vec<String> = f
+                    .eigenvalues
+                    .iter()
+                    .map(|(re, im)| {
+                        if im.abs() > 5e-4 {
+                            format!("{re:.3}{im:+.3}i")
+                        } else {
+                            format!("{re:.3}")
+                        }
+                    })
+                    .collect();
+                writeln!(
+                    out,
+                    "  {:<7} eig(G J_w^-1) = [{}]: {}",
+                    f.frame,
+                    eig.join(", "),
+                    if f.stable {
+                        "stable"
+                    } else {
+                        "UNSTABLE: the goal repels a law using this frame"
+                    }
+                )?;
+            }
+        }
+        Err(e) => writeln!(out, "goal diagnostic unavailable: {e}")?,
+    }
+    Ok(())
+}
+
 /// Runs `vcc scenario ...`.
 pub fn run_command(cmd: &ScenarioCommand, out: &mut dyn Write) -> Result<(), Failure> {
     match cmd {
@@ -138,6 +184,7 @@ fn paper(args: &PaperArgs, out: &mut dyn Write) -> Result<(), Failure> {
         "paper scenario on rig `{}`: dt = {} s, T = {} s, lambda = {} 1/s",
         doc.name, args.dt, args.duration, args.lambda
     )?;
+    write_goal_diagnostic(out, &setup, &goal)?;
     writeln!(
         out,
         "{:<20} {:>9} {:>8} {:>11} {:>11} {:>9} {:>6}  flags",
