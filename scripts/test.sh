@@ -10,6 +10,8 @@ echo "== cargo clippy (all targets, warnings denied)"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== cargo test"
 cargo test --workspace --locked
+echo "== cargo bench --no-run (the benchmarks build; CI times nothing, tests/cli_bench.rs smoke-runs the harness)"
+cargo bench --workspace --no-run --locked
 echo "== no_std build of vcc-core for thumbv7em-none-eabihf"
 cargo build -p vcc-core --target thumbv7em-none-eabihf --release --locked
 echo "== all checks passed"

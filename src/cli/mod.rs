@@ -3,10 +3,16 @@
 //! One module per subcommand. Later subcommands (scenario, montecarlo, map, demo, ...) are added
 //! as new [`Command`] variants with their own module; only working commands are listed.
 
+pub mod bench;
+pub mod ipc_common;
 pub mod jacobian;
+pub mod listen;
 pub mod map;
 pub mod montecarlo;
+pub mod replay;
 pub mod scenario;
+pub mod sim_camera;
+pub mod sim_robot;
 pub mod ur5;
 
 use std::io::Write;
@@ -45,6 +51,9 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Controller step timing: worst-case percentiles, 1 kHz jitter, instruction counting.
+    #[command(long_about = bench::LONG_ABOUT, subcommand)]
+    Bench(bench::BenchCommand),
     /// X_s, the linear Jacobian J_X and its determinant, conditioning and validity at one point.
     #[command(long_about = jacobian::LONG_ABOUT)]
     Jacobian(jacobian::JacobianArgs),
@@ -57,6 +66,18 @@ pub enum Command {
     /// Closed-loop runs of the servo laws on the built-in simulator (the paper scenario).
     #[command(long_about = scenario::LONG_ABOUT, subcommand)]
     Scenario(scenario::ScenarioCommand),
+    /// The simulated UR5 as a process: JointCommand in, JointState and true MarkerPose out.
+    #[command(long_about = sim_robot::LONG_ABOUT)]
+    SimRobot(sim_robot::SimRobotArgs),
+    /// The simulated stereo camera as a process: StereoFeatures of the marker at 30 Hz.
+    #[command(long_about = sim_camera::LONG_ABOUT)]
+    SimCamera(sim_camera::SimCameraArgs),
+    /// Publishes recorded stereo-feature and joint-state streams at their recorded times.
+    #[command(long_about = replay::LONG_ABOUT)]
+    Replay(replay::ReplayArgs),
+    /// Subscribes to the vcc services, validates and prints what it gets (latency, recording).
+    #[command(long_about = listen::LONG_ABOUT)]
+    Listen(listen::ListenArgs),
 }
 
 /// The `--rig` option shared by the subcommands that work on a rig.
@@ -136,9 +157,14 @@ impl From<std::io::Error> for Failure {
 /// Runs a parsed command line, writing its output to `out`.
 pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
     match cli.command {
+        Command::Bench(cmd) => bench::run_command(&cmd, out),
         Command::Jacobian(args) => jacobian::run(&args, out),
         Command::Map(args) => map::run(&args, out),
         Command::Scenario(cmd) => scenario::run_command(&cmd, out),
         Command::Montecarlo(args) => montecarlo::run(&args, out),
+        Command::SimRobot(args) => sim_robot::run(&args, out),
+        Command::SimCamera(args) => sim_camera::run(&args, out),
+        Command::Replay(args) => replay::run(&args, out),
+        Command::Listen(args) => listen::run(&args, out),
     }
 }

@@ -1,0 +1,230 @@
+/*
+ * vcc_msgs.h: the vcc-servo iceoryx2 wire contract for C and C++ producers and consumers.
+ *
+ * Hand-written mirror of the Rust crate vcc-ipc (ipc_bridge/src/msgs, qos.rs, services.rs);
+ * ipc_bridge/tests/layout.rs compiles tests/c/layout.c against this header (as C11 and C++17)
+ * and compares every size, alignment, field offset, constant, service name and QoS value with
+ * the Rust definitions and the Python ctypes classes. Change all three together.
+ *
+ * Rules: iceoryx2 0.9.3 (Rust, C++ and Python must use the same version: 0.9 and 0.10 do not
+ * interoperate). Every struct is plain data with explicit padding (`reserved` fields, write 0),
+ * alignment 8, no implicit padding. Times are CLOCK_MONOTONIC in ns
+ * (clock_gettime(CLOCK_MONOTONIC, ..)); `seq` increases by one per published sample. Pixels are
+ * px of the as-imaged (distorted) picture, joint angles rad, speeds rad/s, torques N m,
+ * positions m, rotations row-major 3x3.
+ *
+ * Service names are "<domain>/<suffix>" with the default domain "vcc", e.g.
+ * "vcc/camera/stereo_features". A non-default domain also sets iceoryx2's global.prefix to
+ * "vcc_<domain>_"; the default domain keeps iceoryx2's own prefix.
+ *
+ * In C++ (iceoryx2-cxx) each struct carries `IOX2_TYPE_NAME`, the versioned iceoryx2 type name
+ * the Rust side expects; a static member does not change the layout.
+ */
+#ifndef VCC_MSGS_H
+#define VCC_MSGS_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+#define VCC_STATIC_ASSERT(cond, msg) static_assert(cond, msg)
+#define VCC_TYPE_NAME_MEMBER(name) static constexpr const char *IOX2_TYPE_NAME = name;
+#else
+#define VCC_STATIC_ASSERT(cond, msg) _Static_assert(cond, msg)
+#define VCC_TYPE_NAME_MEMBER(name)
+#endif
+
+/* ---- capacities and enumeration values ---- */
+#define VCC_MAX_POINTS 8
+#define VCC_JOINTS 6
+
+/* JointCommand.mode / JointState.mode */
+#define VCC_MODE_HOLD 0u
+#define VCC_MODE_TORQUE 1u
+#define VCC_MODE_VELOCITY 2u
+
+/* ControllerStatus.state */
+#define VCC_STATE_STARTING 0u
+#define VCC_STATE_WAITING 1u
+#define VCC_STATE_RUNNING 2u
+#define VCC_STATE_HOLDING 3u
+#define VCC_STATE_FAULT 4u
+#define VCC_STATE_STOPPED 5u
+
+/* Target.kind and Target.frame */
+#define VCC_TARGET_FEATURES 1u
+#define VCC_TARGET_POSE 2u
+#define VCC_FRAME_RIG 0u
+#define VCC_FRAME_TASK 1u
+
+/* ControllerStatus.faults bits */
+#define VCC_FAULT_FEATURES_STALE (1u << 0)
+#define VCC_FAULT_JOINT_STATE_STALE (1u << 1)
+#define VCC_FAULT_FEATURES_INVALID (1u << 2)
+#define VCC_FAULT_JOINT_STATE_INVALID (1u << 3)
+#define VCC_FAULT_OVERRUN_LIMIT (1u << 4)
+#define VCC_FAULT_SINGULAR (1u << 5)
+#define VCC_FAULT_LIMIT (1u << 6)
+#define VCC_FAULT_IPC (1u << 7)
+#define VCC_FAULT_RT_SETUP (1u << 8)
+#define VCC_FAULT_TARGET_INVALID (1u << 9)
+
+/* ---- iceoryx2 type names ---- */
+#define VCC_STEREO_FEATURES_TYPE_NAME "vcc.StereoFeatures.v1"
+#define VCC_JOINT_STATE_TYPE_NAME "vcc.JointState.v1"
+#define VCC_JOINT_COMMAND_TYPE_NAME "vcc.JointCommand.v1"
+#define VCC_CONTROLLER_STATUS_TYPE_NAME "vcc.ControllerStatus.v1"
+#define VCC_TARGET_TYPE_NAME "vcc.Target.v1"
+#define VCC_MARKER_POSE_TYPE_NAME "vcc.MarkerPose.v1"
+
+/* ---- service names (below the domain) ---- */
+#define VCC_DEFAULT_DOMAIN "vcc"
+#define VCC_SERVICE_STEREO_FEATURES "camera/stereo_features"
+#define VCC_SERVICE_JOINT_STATE "robot/joint_state"
+#define VCC_SERVICE_JOINT_COMMAND "robot/joint_command"
+#define VCC_SERVICE_CONTROLLER_STATUS "controller/status"
+#define VCC_SERVICE_TARGET "controller/target"
+#define VCC_SERVICE_MARKER_POSE "sim/marker_pose"
+
+/*
+ * ---- QoS: open_or_create every service with exactly these values ----
+ * (the creator defines the service; safe overflow must match exactly; publishers use
+ * DiscardData backpressure and max_loaned_samples = LOANED)
+ */
+#define VCC_QOS_BASE_SAFE_OVERFLOW 1
+#define VCC_QOS_BASE_HISTORY 1
+#define VCC_QOS_BASE_BUFFER 16
+#define VCC_QOS_BASE_BORROWED 2
+#define VCC_QOS_BASE_PUBLISHERS 1
+#define VCC_QOS_BASE_SUBSCRIBERS 8
+#define VCC_QOS_BASE_NODES 16
+#define VCC_QOS_BASE_LOANED 2
+
+#define VCC_QOS_STEREO_FEATURES_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
+#define VCC_QOS_STEREO_FEATURES_HISTORY VCC_QOS_BASE_HISTORY
+#define VCC_QOS_STEREO_FEATURES_BUFFER VCC_QOS_BASE_BUFFER
+
+#define VCC_QOS_JOINT_STATE_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
+#define VCC_QOS_JOINT_STATE_HISTORY VCC_QOS_BASE_HISTORY
+#define VCC_QOS_JOINT_STATE_BUFFER VCC_QOS_BASE_BUFFER
+
+#define VCC_QOS_JOINT_COMMAND_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
+#define VCC_QOS_JOINT_COMMAND_HISTORY 0
+#define VCC_QOS_JOINT_COMMAND_BUFFER 4
+
+#define VCC_QOS_CONTROLLER_STATUS_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
+#define VCC_QOS_CONTROLLER_STATUS_HISTORY VCC_QOS_BASE_HISTORY
+#define VCC_QOS_CONTROLLER_STATUS_BUFFER 8
+
+#define VCC_QOS_TARGET_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
+#define VCC_QOS_TARGET_HISTORY VCC_QOS_BASE_HISTORY
+#define VCC_QOS_TARGET_BUFFER 4
+
+#define VCC_QOS_MARKER_POSE_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
+#define VCC_QOS_MARKER_POSE_HISTORY VCC_QOS_BASE_HISTORY
+#define VCC_QOS_MARKER_POSE_BUFFER VCC_QOS_BASE_BUFFER
+
+/* ---- messages ---- */
+
+/* Stereo features of one frame (296 bytes). Point i = (left[i], right[i]), valid if
+ * i < n_points and bit i of valid_mask is set. */
+typedef struct vcc_StereoFeatures {
+    VCC_TYPE_NAME_MEMBER(VCC_STEREO_FEATURES_TYPE_NAME)
+    uint64_t t_capture_ns; /* capture time, ns CLOCK_MONOTONIC */
+    uint64_t t_publish_ns; /* publish time, ns CLOCK_MONOTONIC (>= t_capture_ns) */
+    uint64_t seq;          /* +1 per published sample */
+    uint64_t frame_id;     /* +1 per captured camera frame */
+    uint32_t n_points;     /* <= VCC_MAX_POINTS */
+    uint32_t valid_mask;   /* bit i = point i valid; no bits >= n_points */
+    double left[VCC_MAX_POINTS][2];  /* left (u, v), px */
+    double right[VCC_MAX_POINTS][2]; /* right (u, v), px */
+} vcc_StereoFeatures;
+
+/* Measured joint state (176 bytes). */
+typedef struct vcc_JointState {
+    VCC_TYPE_NAME_MEMBER(VCC_JOINT_STATE_TYPE_NAME)
+    uint64_t t_ns;
+    uint64_t seq;
+    double q[VCC_JOINTS];    /* rad */
+    double qdot[VCC_JOINTS]; /* rad/s */
+    double tau[VCC_JOINTS];  /* N m */
+    uint64_t last_command_seq; /* seq of the last JointCommand applied, 0 = none */
+    uint32_t mode;             /* VCC_MODE_* the driver is in */
+    uint32_t reserved;         /* write 0 */
+} vcc_JointState;
+
+/* Joint command (88 bytes). */
+typedef struct vcc_JointCommand {
+    VCC_TYPE_NAME_MEMBER(VCC_JOINT_COMMAND_TYPE_NAME)
+    uint64_t t_ns;
+    uint64_t seq;
+    uint64_t cycle;     /* controller cycle this command answers */
+    uint64_t state_seq; /* seq of the JointState that cycle used, 0 = none */
+    uint32_t mode;      /* VCC_MODE_* */
+    uint32_t reserved;  /* write 0 */
+    double values[VCC_JOINTS]; /* N m (torque) or rad/s (velocity); ignored for hold */
+} vcc_JointCommand;
+
+/* Controller status (168 bytes). */
+typedef struct vcc_ControllerStatus {
+    VCC_TYPE_NAME_MEMBER(VCC_CONTROLLER_STATUS_TYPE_NAME)
+    uint64_t t_ns;
+    uint64_t seq;
+    uint32_t state;  /* VCC_STATE_* */
+    uint32_t faults; /* VCC_FAULT_* bits, latched */
+    uint64_t cycles;
+    uint64_t overruns;
+    uint32_t consecutive_overruns;
+    uint32_t max_consecutive_overruns;
+    uint64_t features_accepted;
+    uint64_t features_rejected;
+    uint64_t joint_states_accepted;
+    uint64_t joint_states_rejected;
+    uint64_t commands_sent;
+    uint64_t commands_failed;
+    uint64_t period_ns;
+    uint64_t compute_last_ns;
+    uint64_t compute_max_ns;
+    uint64_t lateness_last_ns;
+    uint64_t lateness_max_ns;
+    uint64_t feature_age_last_ns;
+    uint64_t feature_age_max_ns;
+    uint64_t last_features_seq;
+    uint64_t last_joint_state_seq;
+} vcc_ControllerStatus;
+
+/* Servo target (384 bytes): desired pixels (kind = VCC_TARGET_FEATURES) or a 3-D goal pose
+ * (kind = VCC_TARGET_POSE, in frame `frame`). */
+typedef struct vcc_Target {
+    VCC_TYPE_NAME_MEMBER(VCC_TARGET_TYPE_NAME)
+    uint64_t t_ns;
+    uint64_t seq;
+    uint32_t kind;       /* VCC_TARGET_* */
+    uint32_t frame;      /* VCC_FRAME_* (pose targets), else 0 */
+    uint32_t n_points;   /* features targets: <= VCC_MAX_POINTS */
+    uint32_t valid_mask; /* features targets */
+    double left[VCC_MAX_POINTS][2];
+    double right[VCC_MAX_POINTS][2];
+    double position[3];    /* m */
+    double rotation[3][3]; /* row-major */
+} vcc_Target;
+
+/* True marker pose in frame 0, simulation only (112 bytes). */
+typedef struct vcc_MarkerPose {
+    VCC_TYPE_NAME_MEMBER(VCC_MARKER_POSE_TYPE_NAME)
+    uint64_t t_ns;
+    uint64_t seq;
+    double position[3];    /* m */
+    double rotation[3][3]; /* R_0o, row-major */
+} vcc_MarkerPose;
+
+VCC_STATIC_ASSERT(sizeof(vcc_StereoFeatures) == 296, "vcc_StereoFeatures size");
+VCC_STATIC_ASSERT(sizeof(vcc_JointState) == 176, "vcc_JointState size");
+VCC_STATIC_ASSERT(sizeof(vcc_JointCommand) == 88, "vcc_JointCommand size");
+VCC_STATIC_ASSERT(sizeof(vcc_ControllerStatus) == 168, "vcc_ControllerStatus size");
+VCC_STATIC_ASSERT(sizeof(vcc_Target) == 384, "vcc_Target size");
+VCC_STATIC_ASSERT(sizeof(vcc_MarkerPose) == 112, "vcc_MarkerPose size");
+VCC_STATIC_ASSERT(offsetof(vcc_StereoFeatures, left) == 40, "vcc_StereoFeatures.left");
+VCC_STATIC_ASSERT(offsetof(vcc_JointCommand, values) == 40, "vcc_JointCommand.values");
+
+#endif /* VCC_MSGS_H */

@@ -1,0 +1,352 @@
+"""vcc-servo iceoryx2 wire contract for Python producers and consumers (ctypes).
+
+Mirror of the Rust crate vcc-ipc (ipc_bridge/src/msgs, qos.rs, services.rs) and of
+ipc_bridge/include/vcc_msgs.h; ipc_bridge/tests/layout.rs runs ``python3 vcc_msgs.py --layout``
+and compares every size, alignment, field offset, constant, service name and QoS value with
+the Rust definitions. Change all three together.
+
+Importing this module needs only the standard library; the iceoryx2 helpers at the bottom
+import ``iceoryx2`` (pinned: ``iceoryx2==0.9.3``, the version of the Rust side; 0.9 and 0.10
+do not interoperate) when they are called.
+
+Times are CLOCK_MONOTONIC in ns (``time.monotonic_ns()``); ``seq`` increases by one per
+published sample. Pixels are px, joint angles rad, speeds rad/s, torques N m, positions m,
+rotations row-major 3x3.
+"""
+
+import ctypes
+import sys
+import time
+
+ICEORYX2_VERSION = "0.9.3"
+
+MAX_POINTS = 8
+JOINTS = 6
+
+MODE_HOLD = 0
+MODE_TORQUE = 1
+MODE_VELOCITY = 2
+
+STATE_STARTING = 0
+STATE_WAITING = 1
+STATE_RUNNING = 2
+STATE_HOLDING = 3
+STATE_FAULT = 4
+STATE_STOPPED = 5
+
+TARGET_FEATURES = 1
+TARGET_POSE = 2
+FRAME_RIG = 0
+FRAME_TASK = 1
+
+FAULT_FEATURES_STALE = 1 << 0
+FAULT_JOINT_STATE_STALE = 1 << 1
+FAULT_FEATURES_INVALID = 1 << 2
+FAULT_JOINT_STATE_INVALID = 1 << 3
+FAULT_OVERRUN_LIMIT = 1 << 4
+FAULT_SINGULAR = 1 << 5
+FAULT_LIMIT = 1 << 6
+FAULT_IPC = 1 << 7
+FAULT_RT_SETUP = 1 << 8
+FAULT_TARGET_INVALID = 1 << 9
+
+_CONSTANTS = [
+    "MAX_POINTS",
+    "JOINTS",
+    "MODE_HOLD",
+    "MODE_TORQUE",
+    "MODE_VELOCITY",
+    "STATE_STARTING",
+    "STATE_WAITING",
+    "STATE_RUNNING",
+    "STATE_HOLDING",
+    "STATE_FAULT",
+    "STATE_STOPPED",
+    "TARGET_FEATURES",
+    "TARGET_POSE",
+    "FRAME_RIG",
+    "FRAME_TASK",
+    "FAULT_FEATURES_STALE",
+    "FAULT_JOINT_STATE_STALE",
+    "FAULT_FEATURES_INVALID",
+    "FAULT_JOINT_STATE_INVALID",
+    "FAULT_OVERRUN_LIMIT",
+    "FAULT_SINGULAR",
+    "FAULT_LIMIT",
+    "FAULT_IPC",
+    "FAULT_RT_SETUP",
+    "FAULT_TARGET_INVALID",
+]
+
+_u32 = ctypes.c_uint32
+_u64 = ctypes.c_uint64
+_f64 = ctypes.c_double
+_Points = (_f64 * 2) * MAX_POINTS
+_Joints = _f64 * JOINTS
+_Vec3 = _f64 * 3
+_Mat3 = (_f64 * 3) * 3
+
+
+class StereoFeatures(ctypes.Structure):
+    """Stereo features of one frame (296 bytes). Point i = (left[i], right[i]), valid if
+    i < n_points and bit i of valid_mask is set."""
+
+    _fields_ = [
+        ("t_capture_ns", _u64),
+        ("t_publish_ns", _u64),
+        ("seq", _u64),
+        ("frame_id", _u64),
+        ("n_points", _u32),
+        ("valid_mask", _u32),
+        ("left", _Points),
+        ("right", _Points),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vcc.StereoFeatures.v1"
+
+
+class JointState(ctypes.Structure):
+    """Measured joint state (176 bytes)."""
+
+    _fields_ = [
+        ("t_ns", _u64),
+        ("seq", _u64),
+        ("q", _Joints),
+        ("qdot", _Joints),
+        ("tau", _Joints),
+        ("last_command_seq", _u64),
+        ("mode", _u32),
+        ("reserved", _u32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vcc.JointState.v1"
+
+
+class JointCommand(ctypes.Structure):
+    """Joint command (88 bytes)."""
+
+    _fields_ = [
+        ("t_ns", _u64),
+        ("seq", _u64),
+        ("cycle", _u64),
+        ("state_seq", _u64),
+        ("mode", _u32),
+        ("reserved", _u32),
+        ("values", _Joints),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vcc.JointCommand.v1"
+
+
+class ControllerStatus(ctypes.Structure):
+    """Controller status (168 bytes)."""
+
+    _fields_ = [
+        ("t_ns", _u64),
+        ("seq", _u64),
+        ("state", _u32),
+        ("faults", _u32),
+        ("cycles", _u64),
+        ("overruns", _u64),
+        ("consecutive_overruns", _u32),
+        ("max_consecutive_overruns", _u32),
+        ("features_accepted", _u64),
+        ("features_rejected", _u64),
+        ("joint_states_accepted", _u64),
+        ("joint_states_rejected", _u64),
+        ("commands_sent", _u64),
+        ("commands_failed", _u64),
+        ("period_ns", _u64),
+        ("compute_last_ns", _u64),
+        ("compute_max_ns", _u64),
+        ("lateness_last_ns", _u64),
+        ("lateness_max_ns", _u64),
+        ("feature_age_last_ns", _u64),
+        ("feature_age_max_ns", _u64),
+        ("last_features_seq", _u64),
+        ("last_joint_state_seq", _u64),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vcc.ControllerStatus.v1"
+
+
+class Target(ctypes.Structure):
+    """Servo target (384 bytes): desired pixels (kind TARGET_FEATURES) or a 3-D goal pose
+    (kind TARGET_POSE, in frame ``frame``)."""
+
+    _fields_ = [
+        ("t_ns", _u64),
+        ("seq", _u64),
+        ("kind", _u32),
+        ("frame", _u32),
+        ("n_points", _u32),
+        ("valid_mask", _u32),
+        ("left", _Points),
+        ("right", _Points),
+        ("position", _Vec3),
+        ("rotation", _Mat3),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vcc.Target.v1"
+
+
+class MarkerPose(ctypes.Structure):
+    """True marker pose in frame 0, simulation only (112 bytes)."""
+
+    _fields_ = [
+        ("t_ns", _u64),
+        ("seq", _u64),
+        ("position", _Vec3),
+        ("rotation", _Mat3),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vcc.MarkerPose.v1"
+
+
+# key -> (service suffix below the domain, payload class)
+SERVICES = {
+    "stereo_features": ("camera/stereo_features", StereoFeatures),
+    "joint_state": ("robot/joint_state", JointState),
+    "joint_command": ("robot/joint_command", JointCommand),
+    "controller_status": ("controller/status", ControllerStatus),
+    "target": ("controller/target", Target),
+    "marker_pose": ("sim/marker_pose", MarkerPose),
+}
+
+_BASE_QOS = {
+    "overflow": 1,
+    "history": 1,
+    "buffer": 16,
+    "borrowed": 2,
+    "publishers": 1,
+    "subscribers": 8,
+    "nodes": 16,
+    "loaned": 2,
+}
+
+# One QoS per service, identical to vcc_ipc::qos::Qos::of: open_or_create with exactly these.
+QOS = {
+    "stereo_features": dict(_BASE_QOS),
+    "joint_state": dict(_BASE_QOS),
+    "joint_command": dict(_BASE_QOS, history=0, buffer=4),
+    "controller_status": dict(_BASE_QOS, buffer=8),
+    "target": dict(_BASE_QOS, buffer=4),
+    "marker_pose": dict(_BASE_QOS),
+}
+
+DEFAULT_DOMAIN = "vcc"
+
+
+def monotonic_ns() -> int:
+    """CLOCK_MONOTONIC in ns: the time base of every message."""
+    return time.monotonic_ns()
+
+
+def service_name(domain: str, key: str) -> str:
+    """The full service name ``<domain>/<suffix>``."""
+    return f"{domain}/{SERVICES[key][0]}"
+
+
+def file_prefix(domain: str):
+    """iceoryx2 global.prefix of a domain: None (iceoryx2's own) for the default domain,
+    ``vcc_<domain>_`` otherwise."""
+    return None if domain == DEFAULT_DOMAIN else f"vcc_{domain}_"
+
+
+def describe() -> list:
+    """The contract in the line format of vcc_ipc::msgs::layout."""
+    out = []
+    for key in SERVICES:
+        cls = SERVICES[key][1]
+        out.append(
+            f"struct {cls.__name__} {cls.type_name()} "
+            f"{ctypes.sizeof(cls)} {ctypes.alignment(cls)}"
+        )
+        for name, _ in cls._fields_:
+            f = getattr(cls, name)
+            out.append(f"field {cls.__name__}.{name} {f.offset} {f.size}")
+    for c in _CONSTANTS:
+        out.append(f"const {c} {globals()[c]}")
+    for key, (suffix, cls) in SERVICES.items():
+        out.append(f"service {key} {suffix} {cls.type_name()}")
+        q = QOS[key]
+        out.append(
+            f"qos {key} overflow={q['overflow']} history={q['history']} buffer={q['buffer']} "
+            f"borrowed={q['borrowed']} publishers={q['publishers']} "
+            f"subscribers={q['subscribers']} nodes={q['nodes']} loaned={q['loaned']}"
+        )
+    return out
+
+
+# ---- iceoryx2 helpers (import iceoryx2 on use) ----
+
+
+def iceoryx2_config(iox2, domain: str):
+    """The iceoryx2 config of a domain (the global one with the domain's file prefix)."""
+    config = iox2.config.default()
+    prefix = file_prefix(domain)
+    if prefix is not None:
+        config.global_cfg.prefix = iox2.FileName.new(prefix)
+    return config
+
+
+def create_node(iox2, domain: str, name: str):
+    """A node in ``domain`` after removing the stale resources of dead nodes; SIGINT/SIGTERM
+    are left to Python (KeyboardInterrupt / the caller's handler)."""
+    config = iceoryx2_config(iox2, domain)
+    iox2.Node.try_cleanup_dead_nodes(iox2.ServiceType.Ipc, config)
+    return (
+        iox2.NodeBuilder.new()
+        .name(iox2.NodeName.new(name))
+        .config(config)
+        .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+        .create(iox2.ServiceType.Ipc)
+    )
+
+
+def open_service(iox2, node, domain: str, key: str):
+    """Opens (or creates) a service with the shared QoS."""
+    suffix, cls = SERVICES[key]
+    q = QOS[key]
+    return (
+        node.service_builder(iox2.ServiceName.new(f"{domain}/{suffix}"))
+        .publish_subscribe(cls)
+        .enable_safe_overflow(bool(q["overflow"]))
+        .history_size(q["history"])
+        .subscriber_max_buffer_size(q["buffer"])
+        .subscriber_max_borrowed_samples(q["borrowed"])
+        .max_publishers(q["publishers"])
+        .max_subscribers(q["subscribers"])
+        .max_nodes(q["nodes"])
+        .open_or_create()
+    )
+
+
+def create_publisher(iox2, service, key: str):
+    """A publisher with the shared QoS (never blocks)."""
+    return (
+        service.publisher_builder()
+        .max_loaned_samples(QOS[key]["loaned"])
+        .backpressure_strategy(iox2.BackpressureStrategy.DiscardData)
+        .create()
+    )
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] == ["--layout"]:
+        print("\n".join(describe()))
+    else:
+        print("usage: vcc_msgs.py --layout", file=sys.stderr)
+        sys.exit(2)

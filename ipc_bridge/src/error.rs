@@ -1,0 +1,269 @@
+//! The one error type of `vcc-ipc`.
+//!
+//! Every variant is `Copy` and owns no heap data, so a real-time consumer can return, count and
+//! report a rejected sample without allocating. [`IpcError::kind`] gives the variant's name (for
+//! logs and machine-readable output).
+
+use crate::services::ServiceKind;
+use iceoryx2::node::{NodeCleanupFailure, NodeCreationFailure, NodeListFailure, NodeWaitFailure};
+use iceoryx2::port::update_connections::ConnectionFailure;
+use iceoryx2::port::{LoanError, ReceiveError, SendError};
+use iceoryx2::prelude::SemanticStringError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+
+/// Result alias of `vcc-ipc`.
+pub type Result<T> = core::result::Result<T, IpcError>;
+
+/// Which image a pixel error refers to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Image {
+    /// The left camera's image.
+    Left,
+    /// The right camera's image.
+    Right,
+}
+
+impl core::fmt::Display for Image {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::Left => "left",
+            Self::Right => "right",
+        })
+    }
+}
+
+/// Everything that can go wrong in `vcc-ipc`: setting up iceoryx2 nodes, services and ports,
+/// moving samples, and validating what was received.
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum IpcError {
+    /// A domain name is not 1 to 48 characters of `[A-Za-z0-9-]` (it becomes part of file and
+    /// service names; `_` is excluded so that no domain's file prefix is a prefix of another's).
+    #[error("invalid domain name: {reason}")]
+    InvalidDomain {
+        /// What is wrong with it.
+        reason: &'static str,
+    },
+    /// iceoryx2 rejected a node name or file prefix built from the domain.
+    #[error("iceoryx2 rejected a name: {0:?}")]
+    InvalidName(SemanticStringError),
+    /// iceoryx2 rejected a service name built from the domain.
+    #[error("iceoryx2 rejected a service name: {0:?}")]
+    InvalidServiceName(iceoryx2::service::service_name::ServiceNameError),
+    /// The iceoryx2 node could not be created.
+    #[error("cannot create the iceoryx2 node: {0:?}")]
+    NodeCreate(NodeCreationFailure),
+    /// The list of iceoryx2 nodes could not be read.
+    #[error("cannot list iceoryx2 nodes: {0:?}")]
+    NodeList(NodeListFailure),
+    /// The stale resources of a dead node could not be removed.
+    #[error("cannot remove the resources of a dead node: {0:?}")]
+    NodeCleanup(NodeCleanupFailure),
+    /// A publish-subscribe service could not be opened or created (for example
+    /// `IncompatibleTypes` when a peer uses another message version, or a QoS mismatch).
+    #[error("cannot open or create service {service}: {cause:?}")]
+    ServiceOpen {
+        /// The service.
+        service: ServiceKind,
+        /// iceoryx2's reason.
+        cause: PublishSubscribeOpenOrCreateError,
+    },
+    /// A publisher could not be created (for example because the service's single publisher
+    /// slot is taken by another live producer).
+    #[error("cannot create a publisher on {service}: {cause:?}")]
+    PublisherCreate {
+        /// The service.
+        service: ServiceKind,
+        /// iceoryx2's reason.
+        cause: iceoryx2::port::publisher::PublisherCreateError,
+    },
+    /// A subscriber could not be created.
+    #[error("cannot create a subscriber on {service}: {cause:?}")]
+    SubscriberCreate {
+        /// The service.
+        service: ServiceKind,
+        /// iceoryx2's reason.
+        cause: iceoryx2::port::subscriber::SubscriberCreateError,
+    },
+    /// No sample could be loaned from the publisher's shared memory.
+    #[error("cannot loan a sample: {0:?}")]
+    Loan(LoanError),
+    /// A sample could not be sent.
+    #[error("cannot send a sample: {0:?}")]
+    Send(SendError),
+    /// Receiving failed.
+    #[error("cannot receive: {0:?}")]
+    Receive(ReceiveError),
+    /// Connections to new or departed peers could not be updated.
+    #[error("cannot update connections: {0:?}")]
+    Connection(ConnectionFailure),
+    /// SIGINT or SIGTERM was received: the process should release its ports and exit.
+    #[error("termination requested ({0:?})")]
+    TerminationRequested(NodeWaitFailure),
+    /// A value that must be finite is NaN or infinite. `index` is the array index (point or
+    /// joint), 0 for scalars.
+    #[error("{field}[{index}] is not finite")]
+    NonFinite {
+        /// The message field.
+        field: &'static str,
+        /// Index within the field.
+        index: u8,
+    },
+    /// `n_points` exceeds the point capacity of the message.
+    #[error("point count {count} exceeds the capacity {capacity}")]
+    PointCountExceedsCapacity {
+        /// The count that was sent.
+        count: u32,
+        /// The capacity ([`crate::msgs::MAX_POINTS`]).
+        capacity: u32,
+    },
+    /// The validity mask has bits set at or above `n_points`.
+    #[error("validity mask {mask:#x} has bits at or above the point count {count}")]
+    ValidityMaskOutOfRange {
+        /// The mask that was sent.
+        mask: u32,
+        /// The point count that was sent.
+        count: u32,
+    },
+    /// A valid point's pixel lies outside the image `[0, width] x [0, height]`.
+    #[error("{image} point {index} at ({u}, {v}) px is outside the image")]
+    PixelOutsideImage {
+        /// Which image.
+        image: Image,
+        /// The point index.
+        index: u8,
+        /// Horizontal pixel coordinate, px.
+        u: f64,
+        /// Vertical pixel coordinate, px.
+        v: f64,
+    },
+    /// `seq` did not increase (a replayed, duplicated or reordered sample, or a second producer).
+    #[error("sequence number {got} does not follow {last}")]
+    SequenceNotIncreasing {
+        /// The last accepted sequence number.
+        last: u64,
+        /// The one received.
+        got: u64,
+    },
+    /// A timestamp lies in the future by more than the allowed clock tolerance.
+    #[error("timestamp {t_ns} ns is in the future (now {now_ns} ns)")]
+    TimestampInFuture {
+        /// The timestamp, ns `CLOCK_MONOTONIC`.
+        t_ns: u64,
+        /// The receiver's clock, ns `CLOCK_MONOTONIC`.
+        now_ns: u64,
+    },
+    /// The sample is older than its input's limit (capture time for features).
+    #[error("sample is {age_ns} ns old, limit {max_age_ns} ns")]
+    Stale {
+        /// Its age, ns.
+        age_ns: u64,
+        /// The limit, ns.
+        max_age_ns: u64,
+    },
+    /// A feature sample claims to have been published before it was captured.
+    #[error("publish time {publish_ns} ns precedes capture time {capture_ns} ns")]
+    PublishedBeforeCapture {
+        /// Capture time, ns.
+        capture_ns: u64,
+        /// Publish time, ns.
+        publish_ns: u64,
+    },
+    /// An enumeration field holds a value with no meaning (`field` names it: `mode`, `state`,
+    /// `kind`, `frame`).
+    #[error("{field} = {value} is not a known value")]
+    UnknownValue {
+        /// The field.
+        field: &'static str,
+        /// The raw value.
+        value: u32,
+    },
+    /// Fault bits outside the defined set are set.
+    #[error("unknown fault bits {bits:#x}")]
+    UnknownFaultBits {
+        /// The undefined bits that were set.
+        bits: u32,
+    },
+    /// A value is outside its physical limit (joint position, speed or torque).
+    #[error("{field}[{index}] = {value} exceeds the limit {limit}")]
+    OutOfRange {
+        /// The field.
+        field: &'static str,
+        /// Index within the field.
+        index: u8,
+        /// The value.
+        value: f64,
+        /// The limit on its magnitude.
+        limit: f64,
+    },
+    /// A 3x3 matrix that must be a rotation is not (`|R R^T - I|_max` or `|det R - 1|` above
+    /// 1e-6).
+    #[error("{field} is not a rotation (error {error})")]
+    NotARotation {
+        /// The field.
+        field: &'static str,
+        /// The largest deviation found.
+        error: f64,
+    },
+    /// A point that the consumer needs (for example a marker corner) is not valid in the sample.
+    #[error("point {index} is missing (not valid in the sample)")]
+    PointMissing {
+        /// The point index.
+        index: u8,
+    },
+}
+
+impl IpcError {
+    /// The variant's name, e.g. `"PointCountExceedsCapacity"`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::InvalidDomain { .. } => "InvalidDomain",
+            Self::InvalidName(_) => "InvalidName",
+            Self::InvalidServiceName(_) => "InvalidServiceName",
+            Self::NodeCreate(_) => "NodeCreate",
+            Self::NodeList(_) => "NodeList",
+            Self::NodeCleanup(_) => "NodeCleanup",
+            Self::ServiceOpen { .. } => "ServiceOpen",
+            Self::PublisherCreate { .. } => "PublisherCreate",
+            Self::SubscriberCreate { .. } => "SubscriberCreate",
+            Self::Loan(_) => "Loan",
+            Self::Send(_) => "Send",
+            Self::Receive(_) => "Receive",
+            Self::Connection(_) => "Connection",
+            Self::TerminationRequested(_) => "TerminationRequested",
+            Self::NonFinite { .. } => "NonFinite",
+            Self::PointCountExceedsCapacity { .. } => "PointCountExceedsCapacity",
+            Self::ValidityMaskOutOfRange { .. } => "ValidityMaskOutOfRange",
+            Self::PixelOutsideImage { .. } => "PixelOutsideImage",
+            Self::SequenceNotIncreasing { .. } => "SequenceNotIncreasing",
+            Self::TimestampInFuture { .. } => "TimestampInFuture",
+            Self::Stale { .. } => "Stale",
+            Self::PublishedBeforeCapture { .. } => "PublishedBeforeCapture",
+            Self::UnknownValue { .. } => "UnknownValue",
+            Self::UnknownFaultBits { .. } => "UnknownFaultBits",
+            Self::OutOfRange { .. } => "OutOfRange",
+            Self::NotARotation { .. } => "NotARotation",
+            Self::PointMissing { .. } => "PointMissing",
+        }
+    }
+
+    /// Whether this error is about a sample's content (validation) rather than the transport.
+    pub fn is_content_error(&self) -> bool {
+        matches!(
+            self,
+            Self::NonFinite { .. }
+                | Self::PointCountExceedsCapacity { .. }
+                | Self::ValidityMaskOutOfRange { .. }
+                | Self::PixelOutsideImage { .. }
+                | Self::SequenceNotIncreasing { .. }
+                | Self::TimestampInFuture { .. }
+                | Self::Stale { .. }
+                | Self::PublishedBeforeCapture { .. }
+                | Self::UnknownValue { .. }
+                | Self::UnknownFaultBits { .. }
+                | Self::OutOfRange { .. }
+                | Self::NotARotation { .. }
+                | Self::PointMissing { .. }
+        )
+    }
+}

@@ -1,0 +1,173 @@
+//! Service names and the domain they live in.
+//!
+//! A **domain** is a name (default `vcc`) that separates independent deployments (or tests) on
+//! one machine. It selects both
+//! * the service names: `<domain>/<suffix>`, e.g. `vcc/camera/stereo_features`, and
+//! * iceoryx2's file prefix (`global.prefix`): `iox2_` (iceoryx2's default, so the standard
+//!   tooling sees the deployment) for the default domain, `vcc_<domain>_` for any other. Nodes,
+//!   dead-node clean-up and shared memory of different domains therefore never touch each other.
+//!
+//! Domain names are 1 to 48 characters of `[A-Za-z0-9-]`; without `_` no domain's prefix can be
+//! a prefix of another's (iceoryx2 lists nodes by file prefix).
+
+use crate::error::{IpcError, Result};
+use crate::qos::Qos;
+use iceoryx2::config::Config;
+use iceoryx2::prelude::{FileName, SemanticString, ServiceName};
+
+/// The services of vcc-servo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ServiceKind {
+    /// [`crate::msgs::StereoFeatures`] from the perception process (or `vcc sim-camera`).
+    StereoFeatures,
+    /// [`crate::msgs::JointState`] from the robot driver (or `vcc sim-robot`).
+    JointState,
+    /// [`crate::msgs::JointCommand`] from the controller to the robot driver.
+    JointCommand,
+    /// [`crate::msgs::ControllerStatus`] from the controller.
+    ControllerStatus,
+    /// [`crate::msgs::Target`] to the controller.
+    Target,
+    /// [`crate::msgs::MarkerPose`], simulation only: the true marker pose from `vcc sim-robot`.
+    MarkerPose,
+}
+
+impl ServiceKind {
+    /// All services.
+    pub const ALL: [ServiceKind; 6] = [
+        Self::StereoFeatures,
+        Self::JointState,
+        Self::JointCommand,
+        Self::ControllerStatus,
+        Self::Target,
+        Self::MarkerPose,
+    ];
+
+    /// Short key (`stereo_features`, ...), used on the command line and in layout dumps.
+    pub const fn key(self) -> &'static str {
+        match self {
+            Self::StereoFeatures => "stereo_features",
+            Self::JointState => "joint_state",
+            Self::JointCommand => "joint_command",
+            Self::ControllerStatus => "controller_status",
+            Self::Target => "target",
+            Self::MarkerPose => "marker_pose",
+        }
+    }
+
+    /// The service name below the domain.
+    pub const fn suffix(self) -> &'static str {
+        match self {
+            Self::StereoFeatures => "camera/stereo_features",
+            Self::JointState => "robot/joint_state",
+            Self::JointCommand => "robot/joint_command",
+            Self::ControllerStatus => "controller/status",
+            Self::Target => "controller/target",
+            Self::MarkerPose => "sim/marker_pose",
+        }
+    }
+
+    /// The iceoryx2 payload type name carried by the service.
+    pub const fn type_name(self) -> &'static str {
+        use crate::msgs::{self, Message};
+        match self {
+            Self::StereoFeatures => msgs::StereoFeatures::TYPE_NAME,
+            Self::JointState => msgs::JointState::TYPE_NAME,
+            Self::JointCommand => msgs::JointCommand::TYPE_NAME,
+            Self::ControllerStatus => msgs::ControllerStatus::TYPE_NAME,
+            Self::Target => msgs::Target::TYPE_NAME,
+            Self::MarkerPose => msgs::MarkerPose::TYPE_NAME,
+        }
+    }
+
+    /// The service's QoS.
+    pub const fn qos(self) -> Qos {
+        Qos::of(self)
+    }
+
+    /// The service with key `key`, if any.
+    pub fn from_key(key: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.key() == key)
+    }
+}
+
+impl core::fmt::Display for ServiceKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.suffix())
+    }
+}
+
+/// A deployment domain: service-name prefix plus iceoryx2 configuration (module docs).
+#[derive(Debug, Clone)]
+pub struct Domain {
+    name: String,
+    config: Config,
+}
+
+impl Domain {
+    /// The default domain's name.
+    pub const DEFAULT: &'static str = "vcc";
+    /// Longest domain name.
+    pub const MAX_LEN: usize = 48;
+
+    /// A domain, validated (see the module docs). The iceoryx2 configuration starts from
+    /// iceoryx2's global one (its config file, if any) with the domain's file prefix.
+    pub fn new(name: &str) -> Result<Self> {
+        if name.is_empty() {
+            return Err(IpcError::InvalidDomain { reason: "empty" });
+        }
+        if name.len() > Self::MAX_LEN {
+            return Err(IpcError::InvalidDomain {
+                reason: "longer than 48 characters",
+            });
+        }
+        if !name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-') {
+            return Err(IpcError::InvalidDomain {
+                reason: "only A-Z, a-z, 0-9 and - are allowed",
+            });
+        }
+        let mut config = Config::global_config().clone();
+        if let Some(prefix) = Self::file_prefix_of(name) {
+            config.global.prefix =
+                FileName::new(prefix.as_bytes()).map_err(IpcError::InvalidName)?;
+        }
+        Ok(Self {
+            name: name.to_owned(),
+            config,
+        })
+    }
+
+    /// The default domain `vcc` (iceoryx2's global configuration as it is).
+    pub fn default_domain() -> Self {
+        Self {
+            name: Self::DEFAULT.to_owned(),
+            config: Config::global_config().clone(),
+        }
+    }
+
+    /// The iceoryx2 file prefix a domain name sets: `None` for `vcc` (iceoryx2's own, `iox2_`
+    /// unless its config file says otherwise), `vcc_<name>_` for any other.
+    pub fn file_prefix_of(name: &str) -> Option<String> {
+        (name != Self::DEFAULT).then(|| format!("vcc_{name}_"))
+    }
+
+    /// The domain's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The iceoryx2 configuration of the domain (pass it to every node).
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The full service name string `<domain>/<suffix>`.
+    pub fn service_name_string(&self, kind: ServiceKind) -> String {
+        format!("{}/{}", self.name, kind.suffix())
+    }
+
+    /// The iceoryx2 service name of `kind` in this domain.
+    pub fn service_name(&self, kind: ServiceKind) -> Result<ServiceName> {
+        ServiceName::new(&self.service_name_string(kind)).map_err(IpcError::InvalidServiceName)
+    }
+}

@@ -1,0 +1,138 @@
+/* Prints the wire contract of vcc_msgs.h in the line format of vcc_ipc::msgs::layout
+ * (compiled as C11 and as C++17 by ipc_bridge/tests/layout.rs). */
+#include <stdio.h>
+
+#include "vcc_msgs.h"
+
+#ifdef __cplusplus
+#define ALIGNOF(t) alignof(t)
+#else
+#define ALIGNOF(t) _Alignof(t)
+#endif
+
+#define STRUCT(name, tn) \
+    printf("struct %s %s %zu %zu\n", #name, tn, sizeof(vcc_##name), (size_t)ALIGNOF(vcc_##name))
+#define FIELD(name, f) \
+    printf("field %s.%s %zu %zu\n", #name, #f, offsetof(vcc_##name, f), sizeof(((vcc_##name *)0)->f))
+#define CONST(name, v) printf("const %s %llu\n", name, (unsigned long long)(v))
+#define SERVICE(key, suffix, tn) printf("service %s %s %s\n", key, suffix, tn)
+#define QOS(key, P)                                                                              \
+    printf("qos %s overflow=%d history=%d buffer=%d borrowed=%d publishers=%d subscribers=%d "  \
+           "nodes=%d loaned=%d\n",                                                               \
+           key, P##_SAFE_OVERFLOW, P##_HISTORY, P##_BUFFER, VCC_QOS_BASE_BORROWED,               \
+           VCC_QOS_BASE_PUBLISHERS, VCC_QOS_BASE_SUBSCRIBERS, VCC_QOS_BASE_NODES,                \
+           VCC_QOS_BASE_LOANED)
+
+int main(void) {
+    STRUCT(StereoFeatures, VCC_STEREO_FEATURES_TYPE_NAME);
+    FIELD(StereoFeatures, t_capture_ns);
+    FIELD(StereoFeatures, t_publish_ns);
+    FIELD(StereoFeatures, seq);
+    FIELD(StereoFeatures, frame_id);
+    FIELD(StereoFeatures, n_points);
+    FIELD(StereoFeatures, valid_mask);
+    FIELD(StereoFeatures, left);
+    FIELD(StereoFeatures, right);
+
+    STRUCT(JointState, VCC_JOINT_STATE_TYPE_NAME);
+    FIELD(JointState, t_ns);
+    FIELD(JointState, seq);
+    FIELD(JointState, q);
+    FIELD(JointState, qdot);
+    FIELD(JointState, tau);
+    FIELD(JointState, last_command_seq);
+    FIELD(JointState, mode);
+    FIELD(JointState, reserved);
+
+    STRUCT(JointCommand, VCC_JOINT_COMMAND_TYPE_NAME);
+    FIELD(JointCommand, t_ns);
+    FIELD(JointCommand, seq);
+    FIELD(JointCommand, cycle);
+    FIELD(JointCommand, state_seq);
+    FIELD(JointCommand, mode);
+    FIELD(JointCommand, reserved);
+    FIELD(JointCommand, values);
+
+    STRUCT(ControllerStatus, VCC_CONTROLLER_STATUS_TYPE_NAME);
+    FIELD(ControllerStatus, t_ns);
+    FIELD(ControllerStatus, seq);
+    FIELD(ControllerStatus, state);
+    FIELD(ControllerStatus, faults);
+    FIELD(ControllerStatus, cycles);
+    FIELD(ControllerStatus, overruns);
+    FIELD(ControllerStatus, consecutive_overruns);
+    FIELD(ControllerStatus, max_consecutive_overruns);
+    FIELD(ControllerStatus, features_accepted);
+    FIELD(ControllerStatus, features_rejected);
+    FIELD(ControllerStatus, joint_states_accepted);
+    FIELD(ControllerStatus, joint_states_rejected);
+    FIELD(ControllerStatus, commands_sent);
+    FIELD(ControllerStatus, commands_failed);
+    FIELD(ControllerStatus, period_ns);
+    FIELD(ControllerStatus, compute_last_ns);
+    FIELD(ControllerStatus, compute_max_ns);
+    FIELD(ControllerStatus, lateness_last_ns);
+    FIELD(ControllerStatus, lateness_max_ns);
+    FIELD(ControllerStatus, feature_age_last_ns);
+    FIELD(ControllerStatus, feature_age_max_ns);
+    FIELD(ControllerStatus, last_features_seq);
+    FIELD(ControllerStatus, last_joint_state_seq);
+
+    STRUCT(Target, VCC_TARGET_TYPE_NAME);
+    FIELD(Target, t_ns);
+    FIELD(Target, seq);
+    FIELD(Target, kind);
+    FIELD(Target, frame);
+    FIELD(Target, n_points);
+    FIELD(Target, valid_mask);
+    FIELD(Target, left);
+    FIELD(Target, right);
+    FIELD(Target, position);
+    FIELD(Target, rotation);
+
+    STRUCT(MarkerPose, VCC_MARKER_POSE_TYPE_NAME);
+    FIELD(MarkerPose, t_ns);
+    FIELD(MarkerPose, seq);
+    FIELD(MarkerPose, position);
+    FIELD(MarkerPose, rotation);
+
+    CONST("MAX_POINTS", VCC_MAX_POINTS);
+    CONST("JOINTS", VCC_JOINTS);
+    CONST("MODE_HOLD", VCC_MODE_HOLD);
+    CONST("MODE_TORQUE", VCC_MODE_TORQUE);
+    CONST("MODE_VELOCITY", VCC_MODE_VELOCITY);
+    CONST("STATE_STARTING", VCC_STATE_STARTING);
+    CONST("STATE_WAITING", VCC_STATE_WAITING);
+    CONST("STATE_RUNNING", VCC_STATE_RUNNING);
+    CONST("STATE_HOLDING", VCC_STATE_HOLDING);
+    CONST("STATE_FAULT", VCC_STATE_FAULT);
+    CONST("STATE_STOPPED", VCC_STATE_STOPPED);
+    CONST("TARGET_FEATURES", VCC_TARGET_FEATURES);
+    CONST("TARGET_POSE", VCC_TARGET_POSE);
+    CONST("FRAME_RIG", VCC_FRAME_RIG);
+    CONST("FRAME_TASK", VCC_FRAME_TASK);
+    CONST("FAULT_FEATURES_STALE", VCC_FAULT_FEATURES_STALE);
+    CONST("FAULT_JOINT_STATE_STALE", VCC_FAULT_JOINT_STATE_STALE);
+    CONST("FAULT_FEATURES_INVALID", VCC_FAULT_FEATURES_INVALID);
+    CONST("FAULT_JOINT_STATE_INVALID", VCC_FAULT_JOINT_STATE_INVALID);
+    CONST("FAULT_OVERRUN_LIMIT", VCC_FAULT_OVERRUN_LIMIT);
+    CONST("FAULT_SINGULAR", VCC_FAULT_SINGULAR);
+    CONST("FAULT_LIMIT", VCC_FAULT_LIMIT);
+    CONST("FAULT_IPC", VCC_FAULT_IPC);
+    CONST("FAULT_RT_SETUP", VCC_FAULT_RT_SETUP);
+    CONST("FAULT_TARGET_INVALID", VCC_FAULT_TARGET_INVALID);
+
+    SERVICE("stereo_features", VCC_SERVICE_STEREO_FEATURES, VCC_STEREO_FEATURES_TYPE_NAME);
+    QOS("stereo_features", VCC_QOS_STEREO_FEATURES);
+    SERVICE("joint_state", VCC_SERVICE_JOINT_STATE, VCC_JOINT_STATE_TYPE_NAME);
+    QOS("joint_state", VCC_QOS_JOINT_STATE);
+    SERVICE("joint_command", VCC_SERVICE_JOINT_COMMAND, VCC_JOINT_COMMAND_TYPE_NAME);
+    QOS("joint_command", VCC_QOS_JOINT_COMMAND);
+    SERVICE("controller_status", VCC_SERVICE_CONTROLLER_STATUS, VCC_CONTROLLER_STATUS_TYPE_NAME);
+    QOS("controller_status", VCC_QOS_CONTROLLER_STATUS);
+    SERVICE("target", VCC_SERVICE_TARGET, VCC_TARGET_TYPE_NAME);
+    QOS("target", VCC_QOS_TARGET);
+    SERVICE("marker_pose", VCC_SERVICE_MARKER_POSE, VCC_MARKER_POSE_TYPE_NAME);
+    QOS("marker_pose", VCC_QOS_MARKER_POSE);
+    return 0;
+}

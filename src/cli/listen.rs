@@ -1,0 +1,527 @@
+//! `vcc listen`: subscribes to the vcc services, validates every sample and prints what it gets;
+//! records features and joint states for `vcc replay`; measures the one-way latency of
+//! [`StereoFeatures`]; lists the nodes of a domain.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::Args;
+use hdrhistogram::Histogram;
+use serde_json::{Value, json};
+use vcc_ipc::clock::monotonic_ns;
+use vcc_ipc::msgs::{
+    CommandMode, ControllerState, ControllerStatus, FaultReasons, JointCommand, JointState,
+    MarkerPose, Message, StereoFeatures, Target,
+};
+use vcc_ipc::node::{Liveness, list_nodes};
+use vcc_ipc::validate::{
+    FeatureRules, JointCommandRules, JointStateRules, MarkerPoseRules, StatusRules, TargetRules,
+    Validate, Validator,
+};
+use vcc_ipc::{IpcError, IpcNode, ServiceKind, Subscriber};
+
+use super::ipc_common::{self, DomainArg, deadline, ipc};
+use super::replay::{Row, write_header, write_row};
+use super::{Failure, RigArg};
+
+/// Long help of `vcc listen`.
+pub const LONG_ABOUT: &str = "\
+Subscribes to the vcc services of a domain, validates every sample and prints what it gets.
+
+Topics (--topics, comma-separated, default all): stereo_features, joint_state, joint_command, \
+controller_status, target, marker_pose. Every received sample is validated (vcc_ipc::validate: \
+finite values, point count within capacity, pixels inside the --rig's images, known modes and \
+states, sequence increasing, timestamps neither in the future nor too old) and printed as \
+`accepted` or `rejected: <ErrorKind>: <message>`. At most --max-rate accepted lines per second \
+are printed per topic (0 = all); rejections are always printed. --json prints one JSON object \
+per line instead.
+
+--record FILE.csv writes the accepted stereo features and joint states in the format of \
+`vcc replay`.
+
+--latency measures the one-way latency of StereoFeatures (receive time minus t_publish_ns, both \
+CLOCK_MONOTONIC) while busy-polling, and prints count, p50, p99, p99.9 and max at the end \
+(nothing per sample); lost samples count towards --count, and it also stops 2 s after the last \
+sample. Use `vcc sim-camera --rate 1000 --latency-ms 0` as the producer for many samples.
+
+--nodes lists the nodes of the domain (name, pid, alive/dead) and exits, without creating a \
+node (so without cleaning up dead ones).
+
+Stops after --count samples, after --duration s, or on SIGINT/SIGTERM.";
+
+/// Arguments of `vcc listen`.
+#[derive(Debug, Clone, Args)]
+pub struct ListenArgs {
+    #[command(flatten)]
+    domain: DomainArg,
+    #[command(flatten)]
+    rig: RigArg,
+    /// Topics to subscribe to (comma-separated keys, or `all`).
+    #[arg(long, default_value = "all", value_delimiter = ',')]
+    topics: Vec<String>,
+    /// Stop after this many received samples, all topics together (0 = no limit).
+    #[arg(long, default_value_t = 0)]
+    count: u64,
+    /// Stop after this many seconds (0 = no limit).
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    duration: f64,
+    /// Print at most this many accepted samples per second and topic (0 = all).
+    #[arg(long, default_value_t = 10.0, value_name = "HZ")]
+    max_rate: f64,
+    /// One JSON object per line.
+    #[arg(long)]
+    json: bool,
+    /// Record accepted stereo features and joint states to this CSV file (for `vcc replay`).
+    #[arg(long, value_name = "FILE.csv")]
+    record: Option<PathBuf>,
+    /// Measure the one-way latency of StereoFeatures (busy-polls; prints only the summary).
+    #[arg(long)]
+    latency: bool,
+    /// Poll period when not busy-polling, microseconds.
+    #[arg(long, default_value_t = 200, value_name = "US")]
+    poll_us: u64,
+    /// List the domain's nodes and exit.
+    #[arg(long)]
+    nodes: bool,
+}
+
+/// `--latency` stops after this long without a sample once samples have arrived (the producer
+/// finished).
+const LATENCY_IDLE_STOP: Duration = Duration::from_secs(2);
+
+/// The node name of `vcc listen`.
+pub const NODE_NAME: &str = "vcc-listen";
+
+/// One subscribed topic: subscriber, validator and printing state.
+struct Tap<M: Validate> {
+    sub: Subscriber<M>,
+    validator: Validator<M>,
+    next_print: Instant,
+}
+
+impl<M: Validate> Tap<M> {
+    fn new(node: &IpcNode, domain: &vcc_ipc::Domain, rules: M::Rules) -> Result<Self, Failure> {
+        let topic = ipc_common::open::<M>(node, domain)?;
+        Ok(Self {
+            sub: topic.subscriber(None).map_err(ipc)?,
+            validator: Validator::new(rules),
+            next_print: Instant::now(),
+        })
+    }
+}
+
+fn describe_features(f: &StereoFeatures, now: u64) -> (String, Value) {
+    let mut pts = String::new();
+    let mut jp = Vec::new();
+    for i in 0..f.n_points.min(8) as usize {
+        match f.point(i) {
+            Some((l, r)) => {
+                pts.push_str(&format!(
+                    " p{i}=({:.1},{:.1})|({:.1},{:.1})",
+                    l[0], l[1], r[0], r[1]
+                ));
+                jp.push(json!({"i": i, "left": l, "right": r}));
+            }
+            None => pts.push_str(&format!(" p{i}=-")),
+        }
+    }
+    let age = now.saturating_sub(f.t_capture_ns) as f64 / 1e6;
+    (
+        format!(
+            "frame={} n={} mask={:#04x} age={age:.1}ms{pts}",
+            f.frame_id, f.n_points, f.valid_mask
+        ),
+        json!({
+            "t_capture_ns": f.t_capture_ns, "t_publish_ns": f.t_publish_ns, "frame_id": f.frame_id,
+            "n_points": f.n_points, "valid_mask": f.valid_mask, "points": jp,
+        }),
+    )
+}
+
+fn fmt6(v: &[f64; 6]) -> String {
+    v.iter()
+        .map(|x| format!("{x:.3}"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+fn mode_name(m: u32) -> &'static str {
+    CommandMode::from_u32(m).map_or("?", CommandMode::name)
+}
+
+/// A one-line text and a JSON description of a message.
+trait Describe: Message {
+    fn describe(&self, now: u64) -> (String, Value);
+}
+
+impl Describe for StereoFeatures {
+    fn describe(&self, now: u64) -> (String, Value) {
+        describe_features(self, now)
+    }
+}
+
+impl Describe for JointState {
+    fn describe(&self, _now: u64) -> (String, Value) {
+        (
+            format!(
+                "q=[{}] qdot=[{}] tau=[{}] mode={} last_command={}",
+                fmt6(&self.q),
+                fmt6(&self.qdot),
+                fmt6(&self.tau),
+                mode_name(self.mode),
+                self.last_command_seq
+            ),
+            json!({"t_ns": self.t_ns, "q": self.q, "qdot": self.qdot, "tau": self.tau,
+                   "mode": self.mode, "last_command_seq": self.last_command_seq}),
+        )
+    }
+}
+
+impl Describe for JointCommand {
+    fn describe(&self, _now: u64) -> (String, Value) {
+        (
+            format!(
+                "mode={} values=[{}] cycle={} state_seq={}",
+                mode_name(self.mode),
+                fmt6(&self.values),
+                self.cycle,
+                self.state_seq
+            ),
+            json!({"t_ns": self.t_ns, "mode": self.mode, "values": self.values,
+                   "cycle": self.cycle, "state_seq": self.state_seq}),
+        )
+    }
+}
+
+impl Describe for ControllerStatus {
+    fn describe(&self, _now: u64) -> (String, Value) {
+        let faults: Vec<&str> = FaultReasons(self.faults).names().collect();
+        (
+            format!(
+                "state={} faults=[{}] cycles={} overruns={} compute_max={}us lateness_max={}us",
+                self.controller_state().map_or("?", ControllerState::name),
+                faults.join(","),
+                self.cycles,
+                self.overruns,
+                self.compute_max_ns / 1000,
+                self.lateness_max_ns / 1000
+            ),
+            json!({"t_ns": self.t_ns, "state": self.state, "faults": self.faults,
+                   "cycles": self.cycles, "overruns": self.overruns}),
+        )
+    }
+}
+
+impl Describe for Target {
+    fn describe(&self, _now: u64) -> (String, Value) {
+        (
+            format!(
+                "kind={} n={} position=[{:.3},{:.3},{:.3}]",
+                self.kind, self.n_points, self.position[0], self.position[1], self.position[2]
+            ),
+            json!({"t_ns": self.t_ns, "kind": self.kind, "frame": self.frame,
+                   "n_points": self.n_points, "position": self.position}),
+        )
+    }
+}
+
+impl Describe for MarkerPose {
+    fn describe(&self, _now: u64) -> (String, Value) {
+        (
+            format!(
+                "position=[{:.4},{:.4},{:.4}]",
+                self.position[0], self.position[1], self.position[2]
+            ),
+            json!({"t_ns": self.t_ns, "position": self.position, "rotation": self.rotation}),
+        )
+    }
+}
+
+struct Printer<'a> {
+    out: &'a mut dyn Write,
+    json: bool,
+    min_gap: Option<Duration>,
+    record: Option<csv::Writer<BufWriter<File>>>,
+    received: u64,
+}
+
+impl Printer<'_> {
+    /// Drains one tap; returns the number of samples received.
+    fn drain<M: Validate + Describe>(
+        &mut self,
+        tap: &mut Tap<M>,
+        to_row: fn(&M) -> Option<Row>,
+    ) -> Result<u64, Failure> {
+        let mut n = 0;
+        while let Some(r) = tap.sub.receive().map_err(ipc)? {
+            n += 1;
+            self.received += 1;
+            let now = monotonic_ns();
+            let verdict = tap.validator.accept(&r, now);
+            let key = M::SERVICE.key();
+            match verdict {
+                Ok(a) => {
+                    if let (Some(w), Some(row)) = (self.record.as_mut(), to_row(&r.msg)) {
+                        write_row(w, &row).map_err(|e| Failure::other(e.into()))?;
+                    }
+                    let show = match self.min_gap {
+                        None => true,
+                        Some(gap) => {
+                            let t = Instant::now();
+                            if t >= tap.next_print {
+                                tap.next_print = t + gap;
+                                true
+                            } else {
+                                false
+                            }
+                        }
+                    };
+                    if show {
+                        let (text, mut j) = r.msg.describe(now);
+                        if self.json {
+                            j["topic"] = json!(key);
+                            j["seq"] = json!(r.msg.seq());
+                            j["accepted"] = json!(true);
+                            j["missed"] = json!(a.missed);
+                            writeln!(self.out, "{j}")?;
+                        } else {
+                            writeln!(
+                                self.out,
+                                "{key} seq={} accepted{} {text}",
+                                r.msg.seq(),
+                                if a.missed > 0 {
+                                    format!(" (missed {})", a.missed)
+                                } else {
+                                    String::new()
+                                }
+                            )?;
+                        }
+                    }
+                }
+                Err(e) => self.rejected(key, r.msg.seq(), &e)?,
+            }
+        }
+        if n > 0 {
+            self.out.flush()?;
+        }
+        Ok(n)
+    }
+
+    fn rejected(&mut self, key: &str, seq: u64, e: &IpcError) -> Result<(), Failure> {
+        if self.json {
+            let j = json!({"topic": key, "seq": seq, "accepted": false, "error": e.kind(),
+                           "message": e.to_string()});
+            writeln!(self.out, "{j}")?;
+        } else {
+            writeln!(self.out, "{key} seq={seq} rejected: {}: {e}", e.kind())?;
+        }
+        Ok(())
+    }
+}
+
+fn print_nodes(
+    domain: &vcc_ipc::Domain,
+    json_out: bool,
+    out: &mut dyn Write,
+) -> Result<(), Failure> {
+    let nodes = list_nodes(domain).map_err(ipc)?;
+    for n in &nodes {
+        let state = match n.liveness {
+            Liveness::Alive => "alive",
+            Liveness::Dead => "dead",
+            Liveness::Inaccessible => "inaccessible",
+            Liveness::Undefined => "undefined",
+        };
+        if json_out {
+            writeln!(
+                out,
+                "{}",
+                json!({"name": n.name, "pid": n.pid, "state": state, "id": format!("{:x}", n.id)})
+            )?;
+        } else {
+            writeln!(out, "{} pid={} {state} id={:x}", n.name, n.pid, n.id)?;
+        }
+    }
+    if !json_out {
+        writeln!(out, "{} node(s) in domain `{}`", nodes.len(), domain.name())?;
+    }
+    Ok(())
+}
+
+fn run_latency(
+    args: &ListenArgs,
+    node: &IpcNode,
+    domain: &vcc_ipc::Domain,
+    rules: FeatureRules,
+    out: &mut dyn Write,
+) -> Result<(), Failure> {
+    let mut tap = Tap::<StereoFeatures>::new(node, domain, rules)?;
+    let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)
+        .map_err(|e| Failure::other(anyhow::anyhow!("histogram: {e}")))?;
+    let end = deadline(args.duration);
+    let (mut n, mut rejected) = (0u64, 0u64);
+    let mut last_check = Instant::now();
+    let mut last_sample: Option<Instant> = None;
+    writeln!(
+        out,
+        "listen: measuring one-way latency of {} (busy-poll)",
+        domain.service_name_string(ServiceKind::StereoFeatures)
+    )?;
+    out.flush()?;
+    loop {
+        if let Some(r) = tap.sub.receive().map_err(ipc)? {
+            let now = monotonic_ns();
+            let lat = now.saturating_sub(r.msg.t_publish_ns).max(1);
+            if tap.validator.accept(&r, now).is_ok() {
+                hist.saturating_record(lat);
+            } else {
+                rejected += 1;
+            }
+            n += 1;
+            last_sample = Some(Instant::now());
+            // Lost samples count towards --count, so a lossy run still ends.
+            if args.count > 0 && n + tap.validator.stats().missed >= args.count {
+                break;
+            }
+            continue;
+        }
+        if last_check.elapsed() >= Duration::from_millis(50) {
+            last_check = Instant::now();
+            if end.is_some_and(|e| Instant::now() >= e) {
+                break;
+            }
+            if last_sample.is_some_and(|t| t.elapsed() >= LATENCY_IDLE_STOP) {
+                break;
+            }
+            if !ipc_common::sleep_until(node, Instant::now())? {
+                break;
+            }
+        }
+        std::hint::spin_loop();
+    }
+    let us = |v: u64| v as f64 / 1e3;
+    let s = tap.validator.stats();
+    writeln!(
+        out,
+        "latency StereoFeatures one-way (receive - t_publish), {} samples ({} rejected, {} \
+         missed): p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us, mean {:.2} us",
+        hist.len(),
+        rejected,
+        s.missed,
+        us(hist.value_at_quantile(0.5)),
+        us(hist.value_at_quantile(0.99)),
+        us(hist.value_at_quantile(0.999)),
+        us(hist.max()),
+        hist.mean() / 1e3
+    )?;
+    Ok(())
+}
+
+/// Runs `vcc listen`.
+pub fn run(args: &ListenArgs, out: &mut dyn Write) -> Result<(), Failure> {
+    let domain = args.domain.resolve()?;
+    if args.nodes {
+        return print_nodes(&domain, args.json, out);
+    }
+    let doc = args.rig.load()?;
+    let feature_rules = FeatureRules::for_rig(&doc.setup.rig);
+    let mut want: Vec<ServiceKind> = Vec::new();
+    for t in &args.topics {
+        if t == "all" {
+            want.extend(ServiceKind::ALL);
+        } else {
+            want.push(ServiceKind::from_key(t).ok_or_else(|| {
+                Failure::usage(anyhow::anyhow!(
+                    "--topics: unknown topic `{t}` (expected {} or all)",
+                    ServiceKind::ALL.map(ServiceKind::key).join(", ")
+                ))
+            })?);
+        }
+    }
+    let node = ipc_common::start_node(&domain, NODE_NAME)?;
+    if args.latency {
+        return run_latency(args, &node, &domain, feature_rules, out);
+    }
+    let has = |k: ServiceKind| want.contains(&k);
+    let mut feats = has(ServiceKind::StereoFeatures)
+        .then(|| Tap::<StereoFeatures>::new(&node, &domain, feature_rules))
+        .transpose()?;
+    let mut states = has(ServiceKind::JointState)
+        .then(|| Tap::<JointState>::new(&node, &domain, JointStateRules::UR5))
+        .transpose()?;
+    let mut cmds = has(ServiceKind::JointCommand)
+        .then(|| Tap::<JointCommand>::new(&node, &domain, JointCommandRules::UR5))
+        .transpose()?;
+    let mut status = has(ServiceKind::ControllerStatus)
+        .then(|| Tap::<ControllerStatus>::new(&node, &domain, StatusRules::DEFAULT))
+        .transpose()?;
+    let mut targets = has(ServiceKind::Target)
+        .then(|| Tap::<Target>::new(&node, &domain, TargetRules::REFERENCE))
+        .transpose()?;
+    let mut poses = has(ServiceKind::MarkerPose)
+        .then(|| Tap::<MarkerPose>::new(&node, &domain, MarkerPoseRules::DEFAULT))
+        .transpose()?;
+
+    let record = match &args.record {
+        Some(p) => {
+            let f = File::create(p)
+                .map_err(|e| Failure::other(anyhow::anyhow!("--record `{}`: {e}", p.display())))?;
+            let mut w = csv::Writer::from_writer(BufWriter::new(f));
+            write_header(&mut w).map_err(|e| Failure::other(e.into()))?;
+            Some(w)
+        }
+        None => None,
+    };
+    let listening: Vec<String> = want
+        .iter()
+        .map(|k| domain.service_name_string(*k))
+        .collect();
+    if !args.json {
+        writeln!(out, "listen: {}", listening.join(" "))?;
+        out.flush()?;
+    }
+    let mut p = Printer {
+        out,
+        json: args.json,
+        min_gap: (args.max_rate > 0.0).then(|| Duration::from_secs_f64(1.0 / args.max_rate)),
+        record,
+        received: 0,
+    };
+    let end = deadline(args.duration);
+    let poll = Duration::from_micros(args.poll_us);
+    loop {
+        if let Some(t) = feats.as_mut() {
+            p.drain(t, |m| Some(Row::Features(*m)))?;
+        }
+        if let Some(t) = states.as_mut() {
+            p.drain(t, |m| Some(Row::JointState(*m)))?;
+        }
+        if let Some(t) = cmds.as_mut() {
+            p.drain(t, |_| None)?;
+        }
+        if let Some(t) = status.as_mut() {
+            p.drain(t, |_| None)?;
+        }
+        if let Some(t) = targets.as_mut() {
+            p.drain(t, |_| None)?;
+        }
+        if let Some(t) = poses.as_mut() {
+            p.drain(t, |_| None)?;
+        }
+        if args.count > 0 && p.received >= args.count {
+            break;
+        }
+        if end.is_some_and(|e| Instant::now() >= e) {
+            break;
+        }
+        if !ipc_common::sleep_until(&node, Instant::now() + poll)? {
+            break;
+        }
+    }
+    if let Some(mut w) = p.record.take() {
+        w.flush()?;
+    }
+    Ok(())
+}

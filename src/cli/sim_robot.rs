@@ -1,0 +1,259 @@
+//! `vcc sim-robot`: the simulated UR5 as a process. Runs the plant of `vcc_sim::ur5` at a fixed
+//! rate (default 1 kHz), takes [`JointCommand`]s, publishes [`JointState`] and, on the
+//! simulation-only service, the true [`MarkerPose`] of the marker on its flange.
+
+use std::io::Write;
+use std::time::Duration;
+
+use clap::{Args, ValueEnum};
+use vcc_core::pose::Pose;
+use vcc_core::robot::Chain;
+use vcc_core::{Vec3, Vec6};
+use vcc_ipc::Message;
+use vcc_ipc::clock::monotonic_ns;
+use vcc_ipc::msgs::{CommandMode, JOINTS, JointCommand, JointState, MarkerPose};
+use vcc_ipc::validate::{JointCommandRules, Validator};
+use vcc_sim::ur5::{ARMATURE, PlantParams, Ur5Plant, VelocityLoop, VelocityServo};
+use vcc_sim::ur5_scenario::Ur5Scene;
+
+use super::ipc_common::{self, DomainArg, Ticker, deadline, ipc, period_of};
+use super::{Failure, RigArg};
+
+/// Long help of `vcc sim-robot`.
+pub const LONG_ABOUT: &str = "\
+The simulated UR5 robot driver as a process (iceoryx2).
+
+Runs the true UR5 plant (vcc_sim::ur5: rigid-body dynamics with armature, 20 % heavier links, a \
+1 kg payload and joint friction, RK4 at the tick rate, default 1 kHz). The arm starts at rest at \
+Q_START with its base placed so that the flange marker faces the rig's cameras at the rig's \
+workspace centre.
+
+Subscribes to <domain>/robot/joint_command (JointCommand) and validates every command (known \
+mode, finite values within the UR5 limits, seq increasing, not older than 50 ms). Modes: \
+torque (N m, held over the tick, clamped to the torque limits), velocity (rad/s, through the \
+arm's inner joint-velocity PI loop, or ideal tracking with --velocity-loop ideal), hold (the \
+velocity loop with zero command). Without a valid command for --command-timeout-ms the arm \
+falls back to hold, like a real robot controller whose command stream stops.
+
+Publishes every tick: <domain>/robot/joint_state (JointState: q rad, qdot rad/s, the applied \
+torque N m, the seq of the last applied command, the active mode) and \
+<domain>/sim/marker_pose (MarkerPose: the true marker pose in frame 0, for vcc sim-camera).
+
+Stops on SIGINT/SIGTERM (or after --duration), removing its iceoryx2 resources; on start it \
+removes the stale resources of dead nodes of its domain. Prints a status line every second.";
+
+/// How velocity commands reach the joints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LoopArg {
+    /// The arm's joint-velocity PI (bandwidth 100 rad/s) on the plant dynamics.
+    Pi,
+    /// Exact tracking: qdot = command, q += command dt.
+    Ideal,
+}
+
+/// Arguments of `vcc sim-robot`.
+#[derive(Debug, Clone, Args)]
+pub struct SimRobotArgs {
+    #[command(flatten)]
+    domain: DomainArg,
+    #[command(flatten)]
+    rig: RigArg,
+    /// Tick rate, Hz (plant step, command intake and publication).
+    #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
+    rate: f64,
+    /// Fall back to hold after this long without a valid command, ms.
+    #[arg(long, default_value_t = 50.0, value_name = "MS")]
+    command_timeout_ms: f64,
+    /// Inner velocity loop.
+    #[arg(long, value_enum, default_value_t = LoopArg::Pi)]
+    velocity_loop: LoopArg,
+    /// Stop after this many seconds (0 = run until SIGINT/SIGTERM).
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    duration: f64,
+    /// No status lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// The node name of `vcc sim-robot`.
+pub const NODE_NAME: &str = "vcc-sim-robot";
+
+fn rows(m: &vcc_core::Mat3) -> [[f64; 3]; 3] {
+    [
+        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+    ]
+}
+
+fn core_err(what: &str, e: vcc_core::Error) -> Failure {
+    Failure::other(anyhow::anyhow!("{what}: {e:?}"))
+}
+
+/// Runs `vcc sim-robot`.
+pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
+    let domain = args.domain.resolve()?;
+    let doc = args.rig.load()?;
+    let period = period_of(args.rate, "--rate")?;
+    if !(args.command_timeout_ms > 0.0) {
+        return Err(Failure::usage(anyhow::anyhow!(
+            "--command-timeout-ms: must be > 0, got {}",
+            args.command_timeout_ms
+        )));
+    }
+    let timeout_ns = (args.command_timeout_ms * 1e6) as u64;
+    let dt = period.as_secs_f64();
+
+    let scene = Ur5Scene::new(&doc.name, doc.setup, doc.setup).map_err(|e| core_err("scene", e))?;
+    let nominal = Chain::ur5();
+    let params = PlantParams::default();
+    let truth = params
+        .true_chain(&nominal)
+        .map_err(|e| core_err("plant", e))?;
+    let armature = Vec6::from(ARMATURE);
+    let mut plant = Ur5Plant::new(truth, params.armature, params.substeps, scene.q0)
+        .map_err(|e| core_err("plant", e))?;
+    let mode = match args.velocity_loop {
+        LoopArg::Pi => VelocityLoop::default(),
+        LoopArg::Ideal => VelocityLoop::Ideal,
+    };
+    let mut servo = VelocityServo::new(nominal, armature, mode);
+    let torque_limit = nominal.limits().torque;
+    let speed_limit = nominal.limits().speed;
+    let t_fo = Pose::new(scene.mount.rot_fo, scene.mount.r_fo).map_err(|e| core_err("mount", e))?;
+
+    let node = ipc_common::start_node(&domain, NODE_NAME)?;
+    let state_topic = ipc_common::open::<JointState>(&node, &domain)?;
+    let pose_topic = ipc_common::open::<MarkerPose>(&node, &domain)?;
+    let cmd_topic = ipc_common::open::<JointCommand>(&node, &domain)?;
+    let state_pub = state_topic.publisher().map_err(ipc)?;
+    let pose_pub = pose_topic.publisher().map_err(ipc)?;
+    let cmd_sub = cmd_topic.subscriber(None).map_err(ipc)?;
+    let mut validator = Validator::<JointCommand>::new(JointCommandRules::UR5);
+
+    let mut active = CommandMode::Hold;
+    let mut values = Vec6::zeros();
+    let mut last_cmd_ns = 0u64;
+    let mut last_cmd_seq = 0u64;
+    let mut timeouts = 0u64;
+    let mut rejected_shown = 0u64;
+    let mut seq = 0u64;
+    let end = deadline(args.duration);
+    let mut ticker = Ticker::new(period);
+    let mut next_status = Duration::from_secs(1);
+    writeln!(
+        out,
+        "sim-robot: {} Hz, rig `{}`, publishing {} and {}, commands on {}",
+        args.rate,
+        doc.name,
+        domain.service_name_string(JointState::SERVICE),
+        domain.service_name_string(MarkerPose::SERVICE),
+        domain.service_name_string(JointCommand::SERVICE)
+    )?;
+    out.flush()?;
+
+    loop {
+        let now = monotonic_ns();
+        while let Some(r) = cmd_sub.receive().map_err(ipc)? {
+            match validator.accept(&r, now) {
+                Ok(_) => {
+                    active = r.msg.command_mode().unwrap_or(CommandMode::Hold);
+                    values = Vec6::from(r.msg.values);
+                    last_cmd_ns = now;
+                    last_cmd_seq = r.msg.seq;
+                }
+                Err(e) => {
+                    // Every rejection is counted; the first ten are shown.
+                    if rejected_shown < 10 {
+                        eprintln!("sim-robot: rejected command seq {}: {e}", r.msg.seq);
+                        rejected_shown += 1;
+                    }
+                }
+            }
+        }
+        if active != CommandMode::Hold && now.saturating_sub(last_cmd_ns) > timeout_ns {
+            active = CommandMode::Hold;
+            timeouts += 1;
+        }
+        let tau = match active {
+            CommandMode::Torque => {
+                let tau = values.zip_map(&torque_limit, |t, l| t.clamp(-l, l));
+                plant
+                    .step(&tau, dt)
+                    .map_err(|e| core_err("plant step", e))?;
+                tau
+            }
+            CommandMode::Velocity => {
+                let v = values.zip_map(&speed_limit, |v, l| v.clamp(-l, l));
+                servo
+                    .apply(&mut plant, &v, dt)
+                    .map_err(|e| core_err("velocity loop", e))?
+            }
+            CommandMode::Hold => servo
+                .apply(&mut plant, &Vec6::zeros(), dt)
+                .map_err(|e| core_err("hold loop", e))?,
+        };
+        seq += 1;
+        let t_ns = monotonic_ns();
+        let mut js = JointState {
+            t_ns,
+            seq,
+            last_command_seq: last_cmd_seq,
+            mode: active as u32,
+            ..JointState::default()
+        };
+        for j in 0..JOINTS {
+            js.q[j] = plant.q[j];
+            js.qdot[j] = plant.qdot[j];
+            js.tau[j] = tau[j];
+        }
+        state_pub.publish(&js).map_err(ipc)?;
+        let flange = nominal
+            .flange(&plant.q)
+            .map_err(|e| core_err("kinematics", e))?;
+        let marker = scene.base.compose(&flange).compose(&t_fo);
+        let p: Vec3 = marker.t;
+        let mp = MarkerPose {
+            t_ns,
+            seq,
+            position: [p.x, p.y, p.z],
+            rotation: rows(&marker.r),
+        };
+        pose_pub.publish(&mp).map_err(ipc)?;
+
+        if !args.quiet && ticker.elapsed() >= next_status {
+            next_status += Duration::from_secs(1);
+            let s = validator.stats();
+            writeln!(
+                out,
+                "sim-robot: t={:.0} s seq={} mode={} q=[{}] commands={} rejected={} timeouts={} \
+                 missed_ticks={}",
+                ticker.elapsed().as_secs_f64(),
+                seq,
+                active.name(),
+                plant
+                    .q
+                    .iter()
+                    .map(|x| format!("{x:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(","),
+                s.accepted,
+                s.rejected,
+                timeouts,
+                ticker.missed
+            )?;
+            out.flush()?;
+        }
+        if end.is_some_and(|e| std::time::Instant::now() >= e) || !ticker.wait(&node)? {
+            break;
+        }
+    }
+    let s = validator.stats();
+    writeln!(
+        out,
+        "sim-robot: stopped after {seq} ticks; commands accepted {} rejected {}; {timeouts} \
+         command timeouts; {} missed ticks",
+        s.accepted, s.rejected, ticker.missed
+    )?;
+    Ok(())
+}

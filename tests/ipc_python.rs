@@ -1,0 +1,173 @@
+//! End-to-end test of the Python side: installs the pinned `iceoryx2` wheel into a virtual
+//! environment (`ipc_bridge/python/setup_venv.sh`), runs the example feature producer
+//! (`ipc_bridge/python/feature_producer.py`) and checks that a Rust subscriber receives every
+//! sample, in order, with content identical to the producer's formula.
+
+mod ipc_support;
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use ipc_support::{LONG, TestDomain};
+use vcc_ipc::msgs::{MAX_POINTS, StereoFeatures};
+use vcc_ipc::validate::{FeatureRules, Freshness, Validator};
+use vcc_ipc::{Topic, clock::monotonic_ns};
+
+const PY_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/ipc_bridge/python");
+
+/// The content `feature_producer.make_sample` writes for `seq` (times excluded).
+fn expected_features(seq: u64) -> StereoFeatures {
+    let mut s = StereoFeatures {
+        seq,
+        frame_id: seq + 1000,
+        ..StereoFeatures::default()
+    };
+    let n = 4 + seq % 5;
+    s.n_points = n as u32;
+    let mut mask: u32 = (1u32 << n) - 1;
+    if seq.is_multiple_of(3) {
+        mask &= !(1u32 << (seq % n));
+    }
+    s.valid_mask = mask;
+    for i in 0..n as usize {
+        if mask & (1 << i) != 0 {
+            let u = (100 + 10 * i) as f64 + (seq % 64) as f64 / 32.0;
+            let v = (50 + 20 * i) as f64 + (seq % 7) as f64 / 2.0;
+            s.left[i] = [u, v];
+            s.right[i] = [u + 30.25, v - 1.5];
+        }
+    }
+    s
+}
+
+fn venv_python() -> String {
+    let out = Command::new("bash")
+        .arg(format!("{PY_DIR}/setup_venv.sh"))
+        .stderr(Stdio::inherit())
+        .output()
+        .expect("run setup_venv.sh");
+    assert!(
+        out.status.success(),
+        "setup_venv.sh failed: {:?}",
+        out.status
+    );
+    String::from_utf8(out.stdout)
+        .expect("utf-8")
+        .lines()
+        .last()
+        .expect("setup_venv.sh prints the python path")
+        .to_owned()
+}
+
+#[test]
+fn python_producer_samples_arrive_complete_and_identical() {
+    const N: u64 = 300;
+    let python = venv_python();
+    let d = TestDomain::new("python");
+    let domain = d.domain();
+    let (node, _) = vcc_ipc::create_node(&domain, "test-python-subscriber").expect("node");
+    let topic = Topic::<StereoFeatures>::open(&node, &domain).expect("service");
+    let sub = topic.subscriber(None).expect("subscriber");
+    // Generous age limit: the check is on content, not on this machine's scheduling.
+    let rules = FeatureRules {
+        freshness: Freshness::max_age(10_000_000_000),
+        ..FeatureRules::REFERENCE
+    };
+    let mut validator = Validator::<StereoFeatures>::new(rules);
+
+    let mut child = Command::new(&python)
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg(format!("{PY_DIR}/feature_producer.py"))
+        .args([
+            "--domain",
+            &d.name,
+            "--count",
+            &N.to_string(),
+            "--rate",
+            "200",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start the Python producer");
+    struct Kill<'a>(&'a mut std::process::Child);
+    impl Drop for Kill<'_> {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let guard = Kill(&mut child);
+
+    let mut got: Vec<StereoFeatures> = Vec::new();
+    let t0 = std::time::Instant::now();
+    let mut exited_at = None;
+    while (got.len() as u64) < N && t0.elapsed() < LONG {
+        match sub.receive().expect("receive") {
+            Some(r) => {
+                validator
+                    .accept(&r, monotonic_ns())
+                    .unwrap_or_else(|e| panic!("sample {} rejected: {e}", r.msg.seq));
+                got.push(r.msg);
+            }
+            None => {
+                if exited_at.is_none() && matches!(guard.0.try_wait(), Ok(Some(_))) {
+                    exited_at = Some(std::time::Instant::now());
+                }
+                // After the producer exits, anything still buffered arrives at once.
+                if exited_at.is_some_and(|t| t.elapsed() > Duration::from_secs(1)) {
+                    break;
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        }
+    }
+    let status = loop {
+        if let Ok(Some(s)) = guard.0.try_wait() {
+            break s;
+        }
+        assert!(t0.elapsed() < LONG, "the Python producer did not exit");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut stdout = String::new();
+    let mut stderr = String::new();
+    use std::io::Read;
+    if let Some(mut o) = guard.0.stdout.take() {
+        o.read_to_string(&mut stdout).ok();
+    }
+    if let Some(mut e) = guard.0.stderr.take() {
+        e.read_to_string(&mut stderr).ok();
+    }
+    assert!(status.success(), "producer failed: {status:?}\n{stderr}");
+    assert!(
+        stdout.contains(&format!("published {N} samples")),
+        "producer said: {stdout}"
+    );
+
+    assert_eq!(got.len() as u64, N, "received {} of {N} samples", got.len());
+    for (k, s) in got.iter().enumerate() {
+        let seq = k as u64 + 1;
+        let want = expected_features(seq);
+        assert_eq!(s.seq, seq, "order");
+        assert_eq!(s.frame_id, want.frame_id, "seq {seq}");
+        assert_eq!(s.n_points, want.n_points, "seq {seq}");
+        assert_eq!(s.valid_mask, want.valid_mask, "seq {seq}");
+        for i in 0..MAX_POINTS {
+            for c in 0..2 {
+                assert_eq!(
+                    s.left[i][c].to_bits(),
+                    want.left[i][c].to_bits(),
+                    "seq {seq} left[{i}][{c}]"
+                );
+                assert_eq!(
+                    s.right[i][c].to_bits(),
+                    want.right[i][c].to_bits(),
+                    "seq {seq} right[{i}][{c}]"
+                );
+            }
+        }
+        assert_eq!(s.t_publish_ns - s.t_capture_ns, 5_000_000, "seq {seq}");
+    }
+    let stats = validator.stats();
+    assert_eq!((stats.accepted, stats.rejected, stats.missed), (N, 0, 0));
+}
