@@ -148,20 +148,25 @@ impl<const N: usize> Lu<N> {
 /// loses the digits that the smallest eigenvalue of `A^T A`, or `det A`, lose when `A` is
 /// ill-conditioned: it agrees with the SVD to 1e-6 relative up to cond 1e7 (tested).
 pub fn cond3(a: &Mat3) -> Result<f64> {
-    let lu = match Lu::<3>::new(a) {
-        Ok(lu) => lu,
-        Err(Error::Singular) => return Ok(f64::INFINITY),
-        Err(e) => return Err(e),
-    };
-    let inv = lu.inverse();
+    match inverse_cond3(a) {
+        Ok((_, c)) => Ok(c),
+        Err(Error::Singular) => Ok(f64::INFINITY),
+        Err(e) => Err(e),
+    }
+}
+
+/// `A^-1` and `cond(A)` of a 3x3 matrix together (see [`cond3`]): the inverse is computed for the
+/// condition number anyway, so a caller that also solves with `A` gets it for free.
+/// [`Error::Singular`] if `A` is (numerically) singular.
+pub fn inverse_cond3(a: &Mat3) -> Result<(Mat3, f64)> {
+    let inv = Lu::<3>::new(a)?.inverse();
     let s_max = libm::sqrt(lambda_max_sym3(&(a.transpose() * a)).max(0.0));
     let inv_s_min = libm::sqrt(lambda_max_sym3(&(inv.transpose() * inv)).max(0.0));
     let c = s_max * inv_s_min;
-    Ok(if c.is_finite() {
-        c.max(1.0)
-    } else {
-        f64::INFINITY
-    })
+    if !c.is_finite() {
+        return Err(Error::Singular);
+    }
+    Ok((inv, c.max(1.0)))
 }
 
 /// The largest eigenvalue of a symmetric 3x3 matrix (trigonometric method).

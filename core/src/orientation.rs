@@ -163,7 +163,8 @@ pub fn orientation_error(kind: ErrorKind, r_s: &Mat3, r_sd: &Mat3) -> Result<Vec
 /// `sin theta_s` of the ZYZ angles of a visual frame: near 0 the Euler errors are ill-defined
 /// (method.md §4.3; the paper's start pose is on this singularity).
 pub fn zyz_sin_theta(r_s: &Mat3) -> f64 {
-    libm::sin(zyz_from_rotation(r_s).y)
+    // sin(atan2(st, r33)) with st = sqrt(r13^2 + r23^2) >= 0 and st^2 + r33^2 = 1 (a unit column)
+    libm::sqrt(r_s.m13 * r_s.m13 + r_s.m23 * r_s.m23).min(1.0)
 }
 
 /// Angle (rad) between the visual x and y axes `dX_1` and `dX_3` in composite-feature space: 90 deg

@@ -8,7 +8,6 @@
 use crate::camera::StereoRig;
 use crate::error::{Error, Result, finite};
 use crate::ibvs::{self, LhatVariant};
-use crate::linalg::solve3;
 use crate::marker::{CORNERS, StereoObservation};
 use crate::orientation::{
     ErrorKind, FrameKind, metric_frame, orientation_error, visual_frame, zyz_sin_theta,
@@ -163,6 +162,7 @@ pub struct VccLaw {
     model: VccModel,
     cfg: VccConfig,
     j_w: Mat3,
+    j_w_inv: Mat3,
     jw_fell_back: bool,
     xs_d: Vec3,
     r_sd: Mat3,
@@ -202,10 +202,12 @@ impl VccLaw {
             Err(e) => return Err(e),
         };
         let r_sd = visual_frame(&model, desired, cfg.frame, cfg.ysign)?;
+        let j_w_inv = crate::linalg::Lu::<3>::new(&j_w)?.inverse();
         Ok(Self {
             model,
             cfg,
             j_w,
+            j_w_inv,
             jw_fell_back,
             xs_d: desired.centre,
             r_sd,
@@ -259,7 +261,7 @@ impl VccLaw {
     /// One control step from composite features.
     pub fn step_features(&mut self, f: &MarkerFeatures) -> Result<Twist> {
         let p_o = self.model.triangulate(&f.centre)?;
-        let (j_x, chk) = self.model.jacobian_checked(&p_o)?;
+        let (_, j_x_inv, chk) = self.model.jacobian_checked_inverse(&p_o)?;
         let mut min_z = chk.z;
         let mut min_d = chk.d;
         let mut p = [Vec3::zeros(); CORNERS];
@@ -270,7 +272,7 @@ impl VccLaw {
             min_d = min_d.min(self.model.virtual_depth(pi));
         }
         let e_p = f.centre - self.xs_d;
-        let v = -(solve3(&j_x, &e_p)? * self.cfg.lambda);
+        let v = -(j_x_inv * e_p * self.cfg.lambda);
         let r_s = match self.cfg.frame {
             // the corners are triangulated already: reuse them
             FrameKind::Tri => {
@@ -280,7 +282,7 @@ impl VccLaw {
             kind => visual_frame(&self.model, f, kind, self.cfg.ysign)?,
         };
         let e_w = orientation_error(self.cfg.error, &r_s, &self.r_sd)?;
-        let w = -(solve3(&self.j_w, &e_w)? * self.cfg.lambda_w);
+        let w = -(self.j_w_inv * e_w * self.cfg.lambda_w);
         let t = Twist { v, w };
         if !t.is_finite() {
             return Err(Error::NonFinite);

@@ -78,7 +78,7 @@ pub fn log(r: &Mat3) -> Result<Vec3> {
         }
         return Ok(a * th);
     }
-    let s = libm::sin(th);
+    let s = 0.5 * v.norm(); // = sin th for a rotation, th in [0, pi]
     Ok(if s > 1e-6 {
         v * (th / (2.0 * s))
     } else {

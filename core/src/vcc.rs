@@ -7,7 +7,7 @@
 
 use crate::camera::{Intrinsics, StereoRig};
 use crate::error::{Error, Result, finite};
-use crate::linalg::cond3;
+use crate::linalg::inverse_cond3;
 use crate::marker::{CORNERS, StereoObservation, diagonal_intersection};
 use crate::rigs::RigSetup;
 use crate::so3::check_rotation;
@@ -301,14 +301,29 @@ impl VccModel {
     /// ([`VccModel::check_depths`]) and `cond(J_X) <= max_cond` ([`Error::IllConditioned`]).
     /// Returns the Jacobian and the check summary (with the near-singular flag).
     pub fn jacobian_checked(&self, p: &Vec3) -> Result<(Mat3, PointCheck)> {
+        self.jacobian_checked_inverse(p).map(|(j, _, chk)| (j, chk))
+    }
+
+    /// [`VccModel::jacobian_checked`] that also returns `J_X^-1` (computed for the condition
+    /// number anyway): `(J_X, J_X^-1, check)`.
+    pub fn jacobian_checked_inverse(&self, p: &Vec3) -> Result<(Mat3, Mat3, PointCheck)> {
         self.check_depths(p)?;
         let j = self.jacobian(p)?;
-        let cond = cond3(&j)?;
+        let (inv, cond) = match inverse_cond3(&j) {
+            Ok(x) => x,
+            Err(Error::Singular) => {
+                return Err(Error::IllConditioned {
+                    cond: f64::INFINITY,
+                });
+            }
+            Err(e) => return Err(e),
+        };
         if !(cond <= self.limits.max_cond) {
             return Err(Error::IllConditioned { cond });
         }
         Ok((
             j,
+            inv,
             PointCheck {
                 z: self.left_depth(p),
                 d: self.virtual_depth(p),

@@ -11,5 +11,10 @@
 //!
 //! Linux only. The `unsafe` blocks are libc calls in [`os`], each with its justification.
 
+pub mod app;
 pub mod bench;
+pub mod config;
+pub mod cycle;
 pub mod os;
+pub mod safety;
+pub mod shaping;

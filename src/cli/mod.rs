@@ -4,6 +4,7 @@
 //! as new [`Command`] variants with their own module; only working commands are listed.
 
 pub mod bench;
+pub mod demo;
 pub mod ipc_common;
 pub mod jacobian;
 pub mod listen;
@@ -78,6 +79,9 @@ pub enum Command {
     /// Subscribes to the vcc services, validates and prints what it gets (latency, recording).
     #[command(long_about = listen::LONG_ABOUT)]
     Listen(listen::ListenArgs),
+    /// The main demo: sim-robot, sim-camera and vcc-rt as three processes, UR5 regulation.
+    #[command(long_about = demo::LONG_ABOUT)]
+    Demo(demo::DemoArgs),
 }
 
 /// The `--rig` option shared by the subcommands that work on a rig.
@@ -166,5 +170,6 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
         Command::SimCamera(args) => sim_camera::run(&args, out),
         Command::Replay(args) => replay::run(&args, out),
         Command::Listen(args) => listen::run(&args, out),
+        Command::Demo(args) => demo::run(&args, out),
     }
 }

@@ -481,15 +481,28 @@ impl VisualChain {
     /// [`VisualChain::factor`] with `J_X` already checked.
     pub(crate) fn factor_with(&self, q: &Vec6, j_x: &Mat3) -> Result<JsFactor> {
         let (lever, j) = self.kinematics(q)?;
-        let cond_j = cond6(&j)?;
+        // The 6x6 SVD behind cond6 is the most expensive part of a control tick. The Frobenius
+        // bound cond_F = ||J||_F ||J^-1||_F >= cond_2 (and <= 6 cond_2) comes from the LU that
+        // the exact solve needs anyway: when it is inside the exact-solve region, cond_2 is too,
+        // and the SVD is skipped (cond_j then reports the bound).
+        let lu = Lu::<6>::new(&j).ok();
+        let bound = lu
+            .as_ref()
+            .map_or(f64::INFINITY, |lu| j.norm() * lu.inverse().norm());
+        let (cond_j, exact_lu) = match lu {
+            Some(lu) if bound <= self.opts.guard.dls_cond => (bound, Some(lu)),
+            _ => (cond6(&j)?, None),
+        };
         if !(cond_j <= self.opts.guard.max_cond) {
             return Err(Error::RobotSingular { cond: cond_j });
         }
         let lambda_sq = self.opts.guard.lambda_sq(cond_j);
-        let robot = if lambda_sq > 0.0 {
-            Lu::<6>::new(&(j.transpose() * j + Mat6::identity() * lambda_sq))?
-        } else {
-            Lu::<6>::new(&j)?
+        let robot = match exact_lu {
+            Some(lu) if lambda_sq == 0.0 => lu,
+            _ if lambda_sq > 0.0 => {
+                Lu::<6>::new(&(j.transpose() * j + Mat6::identity() * lambda_sq))?
+            }
+            _ => Lu::<6>::new(&j)?,
         };
         Ok(JsFactor {
             j_x: *j_x,

@@ -1,0 +1,596 @@
+//! The `vcc-rt` process: real-time set-up, the fixed-rate loop thread, the non-real-time
+//! status/log thread, shutdown and exit codes.
+//!
+//! **Threads.** The loop thread applies the real-time set-up ([`crate::os`]: `mlockall`, stack
+//! pre-fault, CPU affinity, `SCHED_FIFO`), creates its iceoryx2 node and ports, connects them
+//! (`update_connections`) and then runs [`crate::cycle`] at the configured rate, sleeping to
+//! absolute deadlines (`clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`, `next += period`).
+//! It talks to the status thread only through a lock-free SPSC queue ([`heapless::spsc`]):
+//! every `status_every` cycles a [`ControllerStatus`] snapshot, and every state transition;
+//! a full queue drops the event and counts it, the loop never blocks. The status thread
+//! publishes `ControllerStatus`, logs transitions through the `log` facade and watches for
+//! SIGINT/SIGTERM (iceoryx2's handler), which it hands to the loop as an atomic flag.
+//!
+//! **Overruns.** A wake-up later than one period counts as an overrun. With
+//! `overrun_policy = "skip"` the schedule re-phases to the next future deadline (the missed
+//! deadlines are counted); with `"late"` every cycle runs, late, until caught up. More than
+//! `safety.max_consecutive_overruns` in a row latches a fault.
+//!
+//! **Shutdown.** On SIGINT/SIGTERM (or `loop.duration_s`) the loop ramps the command down with
+//! the hold deceleration, sends a final hold command, the threads end, ports and nodes are
+//! dropped (removing their iceoryx2 resources).
+//!
+//! **Exit codes** ([`exit`]): 0 clean stop, 64 configuration error, 70 real-time set-up
+//! required (`loop.realtime = "require"`) but refused, 71 a fault was latched, 1 other failures
+//! (IPC set-up).
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+use heapless::spsc::{Consumer, Producer, Queue};
+use vcc_ipc::msgs::{ControllerState, ControllerStatus, JointCommand, JointState, StereoFeatures};
+use vcc_ipc::{Domain, IpcError, Topic};
+
+use crate::config::{Config, OverrunPolicy, RealtimeMode};
+use crate::cycle::{Counters, Cycle, CyclePorts, LoopStats};
+use crate::os;
+use crate::safety::{Reason, State, Supervisor, Transition};
+
+/// The log level type of [`init_logging`].
+pub use log::LevelFilter;
+
+/// Process exit codes.
+pub mod exit {
+    /// Clean stop.
+    pub const OK: u8 = 0;
+    /// Other failures (IPC set-up, ...).
+    pub const OTHER: u8 = 1;
+    /// Configuration error (file, field out of range, rig).
+    pub const CONFIG: u8 = 64;
+    /// Real-time set-up required but refused.
+    pub const RT_SETUP: u8 = 70;
+    /// A fault was latched.
+    pub const FAULT: u8 = 71;
+}
+
+/// The loop thread's node name.
+pub const NODE_NAME: &str = "vcc-rt";
+/// The status thread's node name.
+pub const STATUS_NODE_NAME: &str = "vcc-rt-status";
+
+/// Capacity of the loop -> status queue.
+const QUEUE: usize = 256;
+
+/// A failure of the process.
+#[derive(Debug)]
+pub enum AppError {
+    /// Real-time set-up refused while required.
+    RtSetup(String),
+    /// IPC set-up failed.
+    Ipc(IpcError),
+    /// A thread panicked.
+    Panic,
+}
+
+impl AppError {
+    /// The exit code.
+    pub fn code(&self) -> u8 {
+        match self {
+            Self::RtSetup(_) => exit::RT_SETUP,
+            Self::Ipc(_) | Self::Panic => exit::OTHER,
+        }
+    }
+}
+
+impl std::fmt::Display for AppError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::RtSetup(m) => write!(f, "real-time set-up required but refused: {m}"),
+            Self::Ipc(e) => write!(f, "IPC: {e}"),
+            Self::Panic => write!(f, "a thread panicked"),
+        }
+    }
+}
+
+impl std::error::Error for AppError {}
+
+/// What the loop sends to the status thread.
+#[derive(Debug, Clone, Copy)]
+enum Event {
+    Transition {
+        cycle: u64,
+        transition: Transition,
+        cycles_since_features: u64,
+        conditioning: f64,
+    },
+    Status(ControllerStatus),
+}
+
+/// Percentiles of a histogram, ns.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: u64,
+    /// 99th percentile.
+    pub p99: u64,
+    /// 99.9th percentile.
+    pub p999: u64,
+    /// Maximum.
+    pub max: u64,
+    /// Samples.
+    pub count: u64,
+}
+
+impl Percentiles {
+    fn of(h: &hdrhistogram::Histogram<u64>) -> Self {
+        Self {
+            p50: h.value_at_quantile(0.5),
+            p99: h.value_at_quantile(0.99),
+            p999: h.value_at_quantile(0.999),
+            max: h.max(),
+            count: h.len(),
+        }
+    }
+}
+
+/// One row of the transition table.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TransitionCount {
+    /// From.
+    pub from: &'static str,
+    /// To.
+    pub to: &'static str,
+    /// How often.
+    pub count: u64,
+}
+
+/// The end-of-run report (printed, and written as JSON with `--summary`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// Control rate, Hz.
+    pub rate_hz: u32,
+    /// Controller.
+    pub controller: &'static str,
+    /// Real-time set-up achieved.
+    pub rt: os::RtStatus,
+    /// Kernel is PREEMPT_RT.
+    pub preempt_rt: bool,
+    /// Cycles run (including the shutdown ramp).
+    pub cycles: u64,
+    /// Overruns.
+    pub overruns: u64,
+    /// Deadlines skipped by re-phasing.
+    pub skipped_deadlines: u64,
+    /// Longest run of consecutive overruns.
+    pub max_consecutive_overruns: u32,
+    /// Wake-up lateness, ns.
+    pub lateness_ns: Percentiles,
+    /// Compute time, ns.
+    pub compute_ns: Percentiles,
+    /// Final state.
+    pub final_state: &'static str,
+    /// The latched fault, if any.
+    pub fault: Option<&'static str>,
+    /// Transitions by (from, to).
+    pub transitions: Vec<TransitionCount>,
+    /// Transitions by reason.
+    pub reasons: Vec<(&'static str, u64)>,
+    /// Features accepted / rejected / skipped.
+    pub features: [u64; 3],
+    /// Joint states accepted / rejected / skipped.
+    pub joint_states: [u64; 3],
+    /// Commands sent / failed / clamped.
+    pub commands: [u64; 3],
+    /// Controller errors.
+    pub controller_errors: u64,
+    /// Events dropped because the status queue was full.
+    pub dropped_events: u64,
+    /// Stopped by SIGINT/SIGTERM.
+    pub signalled: bool,
+}
+
+impl Summary {
+    fn new(
+        cfg: &Config,
+        rt: os::RtStatus,
+        stats: &LoopStats,
+        c: &Counters,
+        s: &Supervisor,
+        dropped: u64,
+        signalled: bool,
+    ) -> Self {
+        let mut transitions = Vec::new();
+        for from in State::ALL {
+            for to in State::ALL {
+                let n = s.count(from, to);
+                if n > 0 {
+                    transitions.push(TransitionCount {
+                        from: from.name(),
+                        to: to.name(),
+                        count: n,
+                    });
+                }
+            }
+        }
+        Self {
+            rate_hz: cfg.loop_.rate_hz,
+            controller: cfg.controller.kind.name(),
+            rt,
+            preempt_rt: os::is_preempt_rt(),
+            cycles: c.cycles,
+            overruns: stats.overruns,
+            skipped_deadlines: stats.skipped_deadlines,
+            max_consecutive_overruns: stats.max_consecutive,
+            lateness_ns: Percentiles::of(&stats.lateness),
+            compute_ns: Percentiles::of(&stats.compute),
+            final_state: s.state().name(),
+            fault: s.fault().map(Reason::name),
+            transitions,
+            reasons: Reason::ALL
+                .iter()
+                .map(|r| (r.name(), s.reason_count(*r)))
+                .filter(|(_, n)| *n > 0)
+                .collect(),
+            features: [c.features_accepted, c.features_rejected, c.features_skipped],
+            joint_states: [c.joints_accepted, c.joints_rejected, c.joints_skipped],
+            commands: [c.commands_sent, c.commands_failed, c.commands_clamped],
+            controller_errors: c.controller_errors,
+            dropped_events: dropped,
+            signalled,
+        }
+    }
+
+    /// The exit code of a finished run: 71 if a fault was latched, else 0.
+    pub fn exit_code(&self) -> u8 {
+        if self.fault.is_some() {
+            exit::FAULT
+        } else {
+            exit::OK
+        }
+    }
+
+    /// Human-readable report.
+    pub fn text(&self) -> String {
+        let us = |ns: u64| ns as f64 / 1e3;
+        let mut t = format!(
+            "vcc-rt: {} cycles at {} Hz ({}), {} overruns ({} deadlines skipped, longest run {})\n\
+             wake-up latency us: p50 {:.1} p99 {:.1} p99.9 {:.1} max {:.1}\n\
+             compute time us:    p50 {:.1} p99 {:.1} p99.9 {:.1} max {:.1}\n\
+             features accepted {} rejected {} skipped {}; joint states accepted {} rejected {} \
+             skipped {}; commands sent {} failed {} clamped {}; controller errors {}\n\
+             final state {}{}\n",
+            self.cycles,
+            self.rate_hz,
+            self.controller,
+            self.overruns,
+            self.skipped_deadlines,
+            self.max_consecutive_overruns,
+            us(self.lateness_ns.p50),
+            us(self.lateness_ns.p99),
+            us(self.lateness_ns.p999),
+            us(self.lateness_ns.max),
+            us(self.compute_ns.p50),
+            us(self.compute_ns.p99),
+            us(self.compute_ns.p999),
+            us(self.compute_ns.max),
+            self.features[0],
+            self.features[1],
+            self.features[2],
+            self.joint_states[0],
+            self.joint_states[1],
+            self.joint_states[2],
+            self.commands[0],
+            self.commands[1],
+            self.commands[2],
+            self.controller_errors,
+            self.final_state,
+            self.fault
+                .map(|f| format!(" (fault: {f})"))
+                .unwrap_or_default(),
+        );
+        t.push_str("transitions:");
+        for tc in &self.transitions {
+            t.push_str(&format!(" {}->{} x{}", tc.from, tc.to, tc.count));
+        }
+        t.push_str("\nreasons:");
+        for (r, n) in &self.reasons {
+            t.push_str(&format!(" {r} x{n}"));
+        }
+        t.push('\n');
+        t
+    }
+}
+
+/// A minimal `log` sink to standard error (the status thread is its only real-time-adjacent
+/// user; the loop thread never logs).
+struct StderrLogger;
+
+impl log::Log for StderrLogger {
+    fn enabled(&self, m: &log::Metadata<'_>) -> bool {
+        m.level() <= log::max_level()
+    }
+    fn log(&self, r: &log::Record<'_>) {
+        if self.enabled(r.metadata()) {
+            eprintln!("vcc-rt {}: {}", r.level(), r.args());
+        }
+    }
+    fn flush(&self) {}
+}
+
+static LOGGER: StderrLogger = StderrLogger;
+
+/// Installs the standard-error logger at `level` (once; later calls only change the level).
+pub fn init_logging(level: log::LevelFilter) {
+    let _ = log::set_logger(&LOGGER);
+    log::set_max_level(level);
+}
+
+fn rt_request(cfg: &Config) -> os::RtRequest {
+    let l = &cfg.loop_;
+    let on = l.realtime != RealtimeMode::Off;
+    os::RtRequest {
+        lock_memory: on && l.lock_memory,
+        cpu: if on { l.cpu } else { None },
+        fifo: on.then_some(l.fifo_priority),
+        prefault_stack: l.stack_prefault_kib * 1024,
+    }
+}
+
+/// The loop thread: set-up, the loop, the shutdown ramp.
+fn rt_thread(
+    cfg: &Config,
+    domain: &Domain,
+    mut cycle: Cycle,
+    stop: &AtomicBool,
+    mut tx: Producer<'_, Event>,
+) -> Result<(Summary, Cycle), AppError> {
+    let rt = rt_request(cfg).apply();
+    for w in &rt.warnings {
+        log::warn!("{w}");
+    }
+    if cfg.loop_.realtime == RealtimeMode::Require && !rt.warnings.is_empty() {
+        return Err(AppError::RtSetup(rt.warnings.join("; ")));
+    }
+    if rt.warnings.is_empty() && cfg.loop_.realtime != RealtimeMode::Off {
+        log::info!(
+            "real-time set-up: memory locked {}, policy {}, priority {:?}, cpu {:?}",
+            rt.memory_locked,
+            rt.policy,
+            rt.fifo_priority,
+            rt.cpu
+        );
+    } else if cfg.loop_.realtime == RealtimeMode::Warn {
+        log::warn!(
+            "running without full real-time privileges (policy {}): timing is best effort",
+            rt.policy
+        );
+    }
+    if !os::is_preempt_rt() {
+        log::info!("kernel is not PREEMPT_RT: worst-case latency is not bounded");
+    }
+
+    let (node, report) = vcc_ipc::create_node(domain, NODE_NAME).map_err(AppError::Ipc)?;
+    if report.removed > 0 {
+        log::info!("removed the resources of {} dead node(s)", report.removed);
+    }
+    let f_t = Topic::<StereoFeatures>::open(&node, domain).map_err(AppError::Ipc)?;
+    let j_t = Topic::<JointState>::open(&node, domain).map_err(AppError::Ipc)?;
+    let c_t = Topic::<JointCommand>::open(&node, domain).map_err(AppError::Ipc)?;
+    let ports = CyclePorts {
+        features: f_t.subscriber(None).map_err(AppError::Ipc)?,
+        joints: j_t.subscriber(None).map_err(AppError::Ipc)?,
+        commands: c_t.publisher().map_err(AppError::Ipc)?,
+    };
+    ports.update_connections().map_err(AppError::Ipc)?;
+    let mut stats = LoopStats::new();
+    log::info!(
+        "armed: {} Hz, controller {}, domain `{}`",
+        cfg.loop_.rate_hz,
+        cfg.controller.kind.name(),
+        domain.name()
+    );
+
+    let period = cfg.period_ns();
+    let period_i = period as i64;
+    let max_cycles = (cfg.loop_.duration_s * f64::from(cfg.loop_.rate_hz)).round() as u64;
+    let status_every = u64::from(cfg.loop_.status_every);
+    let mut dropped = 0u64;
+    let mut status = ControllerStatus {
+        period_ns: period,
+        ..ControllerStatus::default()
+    };
+    let mut send_status = |cycle: &Cycle, stats: &LoopStats, tx: &mut Producer<'_, Event>| {
+        status.seq += 1;
+        status.t_ns = vcc_ipc::clock::monotonic_ns();
+        cycle.fill_status(&mut status);
+        stats.fill_status(&mut status);
+        tx.enqueue(Event::Status(status)).is_ok()
+    };
+
+    let mut next = os::add_ns(&os::monotonic_now(), period_i);
+    let mut signalled = false;
+    loop {
+        if let Err(e) = os::sleep_until(&next) {
+            log::error!("clock_nanosleep failed: {e}");
+            break;
+        }
+        let woke = os::monotonic_now();
+        let late = os::diff_ns(&woke, &next).max(0) as u64;
+        stats.record_wakeup(late, period);
+        if stop.load(Ordering::Relaxed) {
+            signalled = true;
+            break;
+        }
+        let now_ns = vcc_ipc::clock::monotonic_ns();
+        if let Some(t) = ports.run_cycle(&mut cycle, now_ns, stats.consecutive) {
+            let ev = Event::Transition {
+                cycle: cycle.counters.cycles,
+                transition: t,
+                cycles_since_features: cycle.cycles_since_features(),
+                conditioning: cycle.conditioning(),
+            };
+            if tx.enqueue(ev).is_err() {
+                dropped += 1;
+            }
+        }
+        if cycle.counters.cycles.is_multiple_of(status_every)
+            && !send_status(&cycle, &stats, &mut tx)
+        {
+            dropped += 1;
+        }
+        let done = os::monotonic_now();
+        stats.record_compute(os::diff_ns(&done, &woke).max(0) as u64);
+        next = os::add_ns(&next, period_i);
+        if cfg.loop_.overrun_policy == OverrunPolicy::Skip {
+            let behind = os::diff_ns(&done, &next);
+            if behind > 0 {
+                let k = behind / period_i + 1;
+                stats.skipped_deadlines += k as u64;
+                next = os::add_ns(&next, k * period_i);
+            }
+        }
+        if max_cycles > 0 && cycle.counters.cycles >= max_cycles {
+            break;
+        }
+    }
+
+    // Shutdown: ramp down at the hold deceleration, then a final hold command.
+    cycle.begin_ramp();
+    let ramp_limit = 20 * u64::from(cfg.loop_.rate_hz);
+    for _ in 0..ramp_limit {
+        let _ = os::sleep_until(&next);
+        next = os::add_ns(&next, period_i);
+        let (cmd, at_rest) = cycle.ramp_command(vcc_ipc::clock::monotonic_ns());
+        ports.publish(&cmd, &mut cycle.counters);
+        if at_rest {
+            break;
+        }
+    }
+    let hold = cycle.hold_command(vcc_ipc::clock::monotonic_ns());
+    ports.publish(&hold, &mut cycle.counters);
+    if !send_status(&cycle, &stats, &mut tx) {
+        dropped += 1;
+    }
+    let mut last = status;
+    last.state = if cycle.state() == State::Fault {
+        ControllerState::Fault as u32
+    } else {
+        ControllerState::Stopped as u32
+    };
+    let _ = tx.enqueue(Event::Status(last));
+    let summary = Summary::new(
+        cfg,
+        rt,
+        &stats,
+        &cycle.counters,
+        cycle.supervisor(),
+        dropped,
+        signalled,
+    );
+    drop(ports);
+    drop(node);
+    Ok((summary, cycle))
+}
+
+fn log_event(ev: &Event, rate_hz: u32) {
+    if let Event::Transition {
+        cycle,
+        transition: t,
+        cycles_since_features,
+        conditioning,
+    } = ev
+    {
+        let since_ms = if *cycles_since_features == u64::MAX {
+            f64::INFINITY
+        } else {
+            *cycles_since_features as f64 * 1e3 / f64::from(rate_hz)
+        };
+        let msg = format!(
+            "transition {} -> {} ({}) at cycle {cycle}; last valid frame {cycles_since_features} \
+             cycles ({since_ms:.1} ms) ago; conditioning {conditioning:.1}",
+            t.from.name(),
+            t.to.name(),
+            t.reason.name(),
+        );
+        match t.to {
+            State::Fault => log::error!("{msg}"),
+            State::Holding => log::warn!("{msg}"),
+            _ => log::info!("{msg}"),
+        }
+    }
+}
+
+/// The status thread: publishes snapshots, logs transitions, turns SIGINT/SIGTERM into `stop`.
+fn status_thread(
+    domain: &Domain,
+    rate_hz: u32,
+    stop: &AtomicBool,
+    rt_done: &AtomicBool,
+    mut rx: Consumer<'_, Event>,
+    published: &AtomicU64,
+) -> Result<(), AppError> {
+    let (node, _) = vcc_ipc::create_node(domain, STATUS_NODE_NAME).map_err(AppError::Ipc)?;
+    let topic = Topic::<ControllerStatus>::open(&node, domain).map_err(AppError::Ipc)?;
+    let publisher = topic.publisher().map_err(AppError::Ipc)?;
+    loop {
+        match vcc_ipc::node::wait(&node, Duration::from_millis(5)) {
+            Ok(()) => {}
+            Err(IpcError::TerminationRequested(_)) => {
+                if !stop.swap(true, Ordering::Relaxed) {
+                    log::info!("termination requested: ramping down");
+                }
+            }
+            Err(e) => log::warn!("node wait: {e}"),
+        }
+        let finished = rt_done.load(Ordering::Acquire);
+        while let Some(ev) = rx.dequeue() {
+            log_event(&ev, rate_hz);
+            if let Event::Status(s) = ev {
+                match publisher.publish(&s) {
+                    Ok(_) => {
+                        published.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Err(e) => log::warn!("publishing status: {e}"),
+                }
+            }
+        }
+        if finished {
+            // Let subscribers take the last status before the service goes.
+            std::thread::sleep(Duration::from_millis(50));
+            return Ok(());
+        }
+    }
+}
+
+/// Runs the process until SIGINT/SIGTERM (or `loop.duration_s`): returns the summary, or the
+/// failure. The cycle is built by the caller (it owns the rig and the robot model).
+pub fn run(cfg: &Config, cycle: Cycle) -> Result<Summary, AppError> {
+    let domain = Domain::new(&cfg.ipc.domain).map_err(AppError::Ipc)?;
+    let stop = AtomicBool::new(false);
+    let rt_done = AtomicBool::new(false);
+    let published = AtomicU64::new(0);
+    let mut queue: Box<Queue<Event, QUEUE>> = Box::new(Queue::new());
+    let (tx, rx) = queue.split();
+    let stack = (cfg.loop_.stack_prefault_kib * 4 * 1024).max(1 << 20);
+    let result = std::thread::scope(|s| {
+        let rt = std::thread::Builder::new()
+            .name("vcc-rt-loop".into())
+            .stack_size(stack)
+            .spawn_scoped(s, || {
+                let r = rt_thread(cfg, &domain, cycle, &stop, tx);
+                rt_done.store(true, Ordering::Release);
+                r
+            })
+            .map_err(|_| AppError::Panic)?;
+        let st =
+            s.spawn(|| status_thread(&domain, cfg.loop_.rate_hz, &stop, &rt_done, rx, &published));
+        let r = rt.join().map_err(|_| AppError::Panic)?;
+        match st.join() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => log::warn!("status thread: {e}"),
+            Err(_) => log::warn!("status thread panicked"),
+        }
+        r
+    });
+    result.map(|(summary, _)| summary)
+}

@@ -1,0 +1,704 @@
+//! The `vcc-rt` configuration file (TOML): loop rate and real-time set-up, IPC domain, rig,
+//! robot base, controller and gains, goal, limits and safety thresholds.
+//!
+//! Unknown keys are rejected (`deny_unknown_fields`); every value is range-checked at load and
+//! a failure names the dotted field and the allowed range ([`ConfigError`]), e.g.
+//! `loop.rate_hz: must be one of 125, 500, 1000, got 250`. Every key has a default, so an empty
+//! file is a valid configuration (the demo's settings). Units: Hz, rad, rad/s, rad/s^2, N m, m;
+//! degrees only in keys ending in `_deg`.
+//!
+//! The rig is given by name or file (`rig = "o"`): this crate does not parse rig files (it does
+//! not depend on vcc-sim); the binary resolves the name and passes the parsed
+//! [`vcc_core::rigs::RigSetup`] in. Likewise `robot.base = "auto"` (the simulator's placement of
+//! the base for the rig) is resolved by the binary; an explicit base is
+//! `base_position` + `base_rotvec_deg`.
+//!
+//! ```toml
+//! rig = "o"
+//! [loop]
+//! rate_hz = 1000            # 125, 500 or 1000
+//! realtime = "warn"         # require | warn | off
+//! fifo_priority = 80        # 1..=98
+//! cpu = 1                   # optional: pin the loop thread
+//! lock_memory = true
+//! stack_prefault_kib = 256
+//! overrun_policy = "skip"   # skip (re-phase, count missed cycles) | late (run every cycle late)
+//! status_every = 100        # cycles between snapshots to the status thread
+//! [ipc]
+//! domain = "vcc"
+//! [robot]
+//! base = "auto"             # or "explicit" with base_position / base_rotvec_deg
+//! q_ref = [0.0, -1.5, 1.55, -0.05, 1.5707963, 0.0]
+//! [controller]
+//! kind = "kinematic"        # kinematic | smc | smc-velocity
+//! k_p = [4.0, 4.0, 4.0, 4.0, 4.0, 4.0]
+//! [goal]                    # relative to the marker pose at q_ref, in its axes
+//! offset_m = [-0.08, -0.06, 0.05]
+//! rotvec_deg = [...]
+//! [limits]
+//! velocity = [...]          # rad/s per joint
+//! acceleration = [...]      # rad/s^2 per joint
+//! torque = [...]            # N m per joint
+//! hold_deceleration = 2.0   # rad/s^2, the ramp to standstill
+//! [safety]
+//! frame_rate_hz = 30.0
+//! feature_stale_frames = 2
+//! joint_state_stale_cycles = 5
+//! recovery_frames = 5
+//! cond_enter = 500.0
+//! cond_exit = 300.0
+//! max_consecutive_overruns = 20
+//! overspeed_factor = 1.5
+//! ```
+
+use serde::Deserialize;
+use std::fmt;
+
+/// Joints of the arm.
+pub const JOINTS: usize = 6;
+
+/// A configuration error: the dotted field, what is allowed and what was found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ConfigError {
+    /// The file could not be read.
+    Io {
+        /// The path.
+        path: String,
+        /// The OS error, as text.
+        error: String,
+    },
+    /// TOML syntax, an unknown key or a wrong type (toml's message names the key).
+    Parse(String),
+    /// A value outside its allowed range.
+    Invalid {
+        /// Dotted key, e.g. `loop.rate_hz`.
+        field: String,
+        /// The allowed range, e.g. `one of 125, 500, 1000`.
+        allowed: String,
+        /// The value found, as text.
+        got: String,
+    },
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io { path, error } => write!(f, "{path}: {error}"),
+            Self::Parse(m) => write!(f, "{m}"),
+            Self::Invalid {
+                field,
+                allowed,
+                got,
+            } => write!(f, "{field}: must be {allowed}, got {got}"),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+fn invalid(
+    field: impl Into<String>,
+    allowed: impl Into<String>,
+    got: impl fmt::Debug,
+) -> ConfigError {
+    ConfigError::Invalid {
+        field: field.into(),
+        allowed: allowed.into(),
+        got: format!("{got:?}"),
+    }
+}
+
+/// What to do when real-time set-up (mlockall, SCHED_FIFO, affinity) is refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RealtimeMode {
+    /// Refused set-up is an error: exit code 70.
+    Require,
+    /// Warn and go on (default).
+    #[default]
+    Warn,
+    /// Do not try.
+    Off,
+}
+
+/// What a late wake-up does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum OverrunPolicy {
+    /// Skip the missed cycles and re-phase the schedule to the next future deadline (default).
+    #[default]
+    Skip,
+    /// Run every cycle, late, until the schedule is caught up.
+    Late,
+}
+
+/// The controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// `qdot = J_s^-1 (dW_sd - K_p e)`, velocity commands (default).
+    #[default]
+    Kinematic,
+    /// The adaptive second-order sliding-mode controller, torque commands.
+    Smc,
+    /// The sliding-mode controller with velocity output.
+    SmcVelocity,
+}
+
+impl ControllerKind {
+    /// The name used in the file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Kinematic => "kinematic",
+            Self::Smc => "smc",
+            Self::SmcVelocity => "smc-velocity",
+        }
+    }
+}
+
+/// How the robot base pose is given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum BaseMode {
+    /// The simulator's placement for the rig (resolved by the binary).
+    #[default]
+    Auto,
+    /// `base_position` and `base_rotvec_deg`.
+    Explicit,
+}
+
+/// `[loop]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopConfig {
+    /// Control rate, Hz: 125, 500 or 1000.
+    pub rate_hz: u32,
+    /// Real-time policy.
+    pub realtime: RealtimeMode,
+    /// SCHED_FIFO priority, 1..=98.
+    pub fifo_priority: i32,
+    /// CPU to pin the loop thread to.
+    pub cpu: Option<usize>,
+    /// `mlockall(MCL_CURRENT | MCL_FUTURE)`.
+    pub lock_memory: bool,
+    /// Stack pre-faulted before the loop, KiB (16..=4096); the loop thread's stack is 4x this.
+    pub stack_prefault_kib: usize,
+    /// Overrun policy.
+    pub overrun_policy: OverrunPolicy,
+    /// Cycles between status snapshots, 1..=100000.
+    pub status_every: u32,
+    /// Stop after this many seconds (0 = until SIGINT/SIGTERM).
+    pub duration_s: f64,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 1000,
+            realtime: RealtimeMode::Warn,
+            fifo_priority: 80,
+            cpu: None,
+            lock_memory: true,
+            stack_prefault_kib: 256,
+            overrun_policy: OverrunPolicy::Skip,
+            status_every: 100,
+            duration_s: 0.0,
+        }
+    }
+}
+
+/// `[ipc]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IpcConfig {
+    /// The vcc-ipc domain (service prefix).
+    pub domain: String,
+}
+
+impl Default for IpcConfig {
+    fn default() -> Self {
+        Self {
+            domain: "vcc".to_owned(),
+        }
+    }
+}
+
+/// `[robot]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// How the base pose is given.
+    pub base: BaseMode,
+    /// Base position `t_0b`, m (explicit base).
+    pub base_position: [f64; 3],
+    /// Base rotation `R_0b` as a rotation vector, deg (explicit base).
+    pub base_rotvec_deg: [f64; 3],
+    /// The reference configuration the goal is relative to, rad.
+    pub q_ref: [f64; JOINTS],
+}
+
+/// The simulator's start configuration (vcc_sim::ur5::Q_START), rad.
+pub const Q_REF_DEFAULT: [f64; JOINTS] = [0.0, -1.5, 1.55, -0.05, std::f64::consts::FRAC_PI_2, 0.0];
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            base: BaseMode::Auto,
+            base_position: [0.0; 3],
+            base_rotvec_deg: [0.0; 3],
+            q_ref: Q_REF_DEFAULT,
+        }
+    }
+}
+
+/// `[controller]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// Which controller.
+    pub kind: ControllerKind,
+    /// Visual gain `K_p` per channel, 1/s, in (0, 100].
+    pub k_p: [f64; JOINTS],
+    /// SMC `kappa` (smc only), in (0, 1000].
+    pub kappa: Option<f64>,
+    /// SMC adaptation on/off (smc only).
+    pub adaptation: bool,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            kind: ControllerKind::Kinematic,
+            k_p: [2.0; JOINTS],
+            kappa: None,
+            adaptation: true,
+        }
+    }
+}
+
+/// `[goal]`: the goal marker pose relative to the marker pose at `robot.q_ref`, in its axes
+/// (`p = p_ref + R_ref offset_m`, `R = R_ref exp(rotvec)`), as in `vcc scenario ur5-regulate`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GoalConfig {
+    /// Translation, m, each in [-0.5, 0.5].
+    pub offset_m: [f64; 3],
+    /// Rotation vector, deg, norm <= 90.
+    pub rotvec_deg: [f64; 3],
+}
+
+impl Default for GoalConfig {
+    /// The scenario's default goal: (-0.08, -0.06, 0.05) m, 25 deg about n(0.2, 0.4, 0.9).
+    fn default() -> Self {
+        let n = [0.2f64, 0.4, 0.9];
+        let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        Self {
+            offset_m: [-0.08, -0.06, 0.05],
+            rotvec_deg: n.map(|x| x / norm * 25.0),
+        }
+    }
+}
+
+/// `[limits]`: applied to every command.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    /// Joint speed limits, rad/s, in (0, 2 pi].
+    pub velocity: [f64; JOINTS],
+    /// Joint acceleration limits, rad/s^2, in (0, 100].
+    pub acceleration: [f64; JOINTS],
+    /// Joint torque limits, N m, in (0, 1000].
+    pub torque: [f64; JOINTS],
+    /// Deceleration of the ramp to standstill (Holding, Fault, shutdown), rad/s^2, in (0, 100].
+    pub hold_deceleration: f64,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        Self {
+            velocity: [1.0; JOINTS],
+            acceleration: [4.0; JOINTS],
+            torque: [150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
+            hold_deceleration: 2.0,
+        }
+    }
+}
+
+/// `[safety]`: thresholds of the state machine ([`crate::safety`]).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Expected camera frame rate, Hz, in [1, 1000].
+    pub frame_rate_hz: f64,
+    /// Holding when no new valid frame arrived for more than this many frame periods (plus half a
+    /// period of tolerance), 1..=30.
+    pub feature_stale_frames: u32,
+    /// Holding when no new valid joint state arrived for more than this many cycles, 1..=1000.
+    pub joint_state_stale_cycles: u32,
+    /// Fresh valid frames in a row needed to leave Holding, 1..=100.
+    pub recovery_frames: u32,
+    /// Holding when `max(cond J, cond J_X)` exceeds this, > 1.
+    pub cond_enter: f64,
+    /// ... and leave only below this (hysteresis), in (1, cond_enter).
+    pub cond_exit: f64,
+    /// Fault after more than this many consecutive overruns, 1..=10000.
+    pub max_consecutive_overruns: u32,
+    /// Fault when a measured joint speed exceeds `overspeed_factor * limits.velocity`, in [1, 10].
+    pub overspeed_factor: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            frame_rate_hz: 30.0,
+            feature_stale_frames: 2,
+            joint_state_stale_cycles: 20,
+            recovery_frames: 5,
+            cond_enter: 500.0,
+            cond_exit: 300.0,
+            max_consecutive_overruns: 20,
+            overspeed_factor: 1.5,
+        }
+    }
+}
+
+/// The whole file.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The rig: a built-in name (`o`, `a`, `tripod`) or a rig file (resolved by the binary,
+    /// relative paths against the configuration file's directory).
+    pub rig: RigName,
+    /// `[loop]`.
+    #[serde(rename = "loop")]
+    pub loop_: LoopConfig,
+    /// `[ipc]`.
+    pub ipc: IpcConfig,
+    /// `[robot]`.
+    pub robot: RobotConfig,
+    /// `[controller]`.
+    pub controller: ControllerConfig,
+    /// `[goal]`.
+    pub goal: GoalConfig,
+    /// `[limits]`.
+    pub limits: LimitsConfig,
+    /// `[safety]`.
+    pub safety: SafetyConfig,
+}
+
+/// The `rig` key (default `o`).
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(transparent)]
+pub struct RigName(pub String);
+
+impl Default for RigName {
+    fn default() -> Self {
+        Self("o".to_owned())
+    }
+}
+
+/// The dotted key at byte `pos` of `text`: the last `[table]` header before it and the key of
+/// its line (`None` if the line has no `key =`).
+fn key_at(text: &str, pos: usize) -> Option<String> {
+    let before = text.get(..pos)?;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line = text.get(line_start..)?.lines().next()?;
+    let key = line.split_once('=')?.0.trim();
+    if key.is_empty() || key.starts_with('[') {
+        return None;
+    }
+    let table = before
+        .get(..line_start)?
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('[') && l.ends_with(']'))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_owned());
+    Some(match table {
+        Some(t) => format!("{t}.{key}"),
+        None => key.to_owned(),
+    })
+}
+
+/// toml's message, prefixed with the dotted key when the error points at a value.
+fn parse_message(text: &str, e: &toml::de::Error) -> String {
+    let key = e.span().and_then(|s| key_at(text, s.start));
+    match key {
+        Some(k) if !e.message().contains("unknown field") => {
+            format!("{k}: {}\n{e}", e.message().trim())
+        }
+        _ => e.to_string(),
+    }
+}
+
+/// The allowed control rates, Hz.
+pub const RATES_HZ: [u32; 3] = [125, 500, 1000];
+
+fn check_range(field: &str, v: f64, lo: f64, hi: f64, lo_open: bool) -> Result<(), ConfigError> {
+    let ok = if lo_open { v > lo } else { v >= lo } && v <= hi;
+    if ok {
+        Ok(())
+    } else {
+        let b = if lo_open { "(" } else { "[" };
+        Err(invalid(field, format!("in {b}{lo}, {hi}]"), v))
+    }
+}
+
+fn check_each(field: &str, v: &[f64], lo: f64, hi: f64, lo_open: bool) -> Result<(), ConfigError> {
+    for (i, x) in v.iter().enumerate() {
+        check_range(&format!("{field}[{i}]"), *x, lo, hi, lo_open)?;
+    }
+    Ok(())
+}
+
+fn check_int(field: &str, v: u64, lo: u64, hi: u64) -> Result<(), ConfigError> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("in {lo}..={hi}"), v))
+    }
+}
+
+impl Config {
+    /// Parses and validates TOML text.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let c: Config =
+            toml::from_str(text).map_err(|e| ConfigError::Parse(parse_message(text, &e)))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Reads, parses and validates a file.
+    pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+            path: path.display().to_string(),
+            error: e.to_string(),
+        })?;
+        Self::from_toml(&text).map_err(|e| match e {
+            ConfigError::Parse(m) => ConfigError::Parse(format!("{}: {m}", path.display())),
+            other => other,
+        })
+    }
+
+    /// The control period, ns.
+    pub fn period_ns(&self) -> u64 {
+        1_000_000_000 / u64::from(self.loop_.rate_hz)
+    }
+
+    /// The feature staleness limit in cycles: `(feature_stale_frames + 0.5)` frame periods.
+    pub fn feature_stale_cycles(&self) -> u64 {
+        let frames = f64::from(self.safety.feature_stale_frames) + 0.5;
+        (frames / self.safety.frame_rate_hz * f64::from(self.loop_.rate_hz)).ceil() as u64
+    }
+
+    /// Checks every value; the first violation is returned.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let l = &self.loop_;
+        if !RATES_HZ.contains(&l.rate_hz) {
+            return Err(invalid("loop.rate_hz", "one of 125, 500, 1000", l.rate_hz));
+        }
+        if !(1..=98).contains(&l.fifo_priority) {
+            return Err(invalid("loop.fifo_priority", "in 1..=98", l.fifo_priority));
+        }
+        if let Some(cpu) = l.cpu {
+            check_int("loop.cpu", cpu as u64, 0, 1023)?;
+        }
+        check_int(
+            "loop.stack_prefault_kib",
+            l.stack_prefault_kib as u64,
+            16,
+            4096,
+        )?;
+        check_int("loop.status_every", u64::from(l.status_every), 1, 100_000)?;
+        check_range("loop.duration_s", l.duration_s, 0.0, 1e6, false)?;
+        if vcc_ipc::Domain::new(&self.ipc.domain).is_err() {
+            return Err(invalid(
+                "ipc.domain",
+                "1 to 48 characters of [A-Za-z0-9-]",
+                &self.ipc.domain,
+            ));
+        }
+        if self.rig.0.is_empty() {
+            return Err(invalid(
+                "rig",
+                "a built-in rig name or a rig file",
+                &self.rig.0,
+            ));
+        }
+        let r = &self.robot;
+        check_each("robot.base_position", &r.base_position, -10.0, 10.0, false)?;
+        check_each(
+            "robot.base_rotvec_deg",
+            &r.base_rotvec_deg,
+            -360.0,
+            360.0,
+            false,
+        )?;
+        check_each("robot.q_ref", &r.q_ref, -7.0, 7.0, false)?;
+        let c = &self.controller;
+        check_each("controller.k_p", &c.k_p, 0.0, 100.0, true)?;
+        if let Some(k) = c.kappa {
+            check_range("controller.kappa", k, 0.0, 1000.0, true)?;
+        }
+        let g = &self.goal;
+        check_each("goal.offset_m", &g.offset_m, -0.5, 0.5, false)?;
+        check_each("goal.rotvec_deg", &g.rotvec_deg, -90.0, 90.0, false)?;
+        let n = g.rotvec_deg.iter().map(|x| x * x).sum::<f64>().sqrt();
+        check_range("goal.rotvec_deg (norm)", n, 0.0, 90.0, false)?;
+        let m = &self.limits;
+        check_each(
+            "limits.velocity",
+            &m.velocity,
+            0.0,
+            2.0 * std::f64::consts::PI,
+            true,
+        )?;
+        check_each("limits.acceleration", &m.acceleration, 0.0, 100.0, true)?;
+        check_each("limits.torque", &m.torque, 0.0, 1000.0, true)?;
+        check_range(
+            "limits.hold_deceleration",
+            m.hold_deceleration,
+            0.0,
+            100.0,
+            true,
+        )?;
+        let s = &self.safety;
+        check_range("safety.frame_rate_hz", s.frame_rate_hz, 1.0, 1000.0, false)?;
+        check_int(
+            "safety.feature_stale_frames",
+            u64::from(s.feature_stale_frames),
+            1,
+            30,
+        )?;
+        check_int(
+            "safety.joint_state_stale_cycles",
+            u64::from(s.joint_state_stale_cycles),
+            1,
+            1000,
+        )?;
+        check_int(
+            "safety.recovery_frames",
+            u64::from(s.recovery_frames),
+            1,
+            100,
+        )?;
+        check_range("safety.cond_enter", s.cond_enter, 1.0, 1e9, true)?;
+        check_range("safety.cond_exit", s.cond_exit, 1.0, s.cond_enter, true)?;
+        if !(s.cond_exit < s.cond_enter) {
+            return Err(invalid(
+                "safety.cond_exit",
+                format!("in (1, safety.cond_enter = {})", s.cond_enter),
+                s.cond_exit,
+            ));
+        }
+        check_int(
+            "safety.max_consecutive_overruns",
+            u64::from(s.max_consecutive_overruns),
+            1,
+            10_000,
+        )?;
+        check_range(
+            "safety.overspeed_factor",
+            s.overspeed_factor,
+            1.0,
+            10.0,
+            false,
+        )?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_default_and_valid() {
+        let c = Config::from_toml("").unwrap();
+        assert_eq!(c, Config::default());
+        assert_eq!(c.period_ns(), 1_000_000);
+        // 2.5 frames at 30 Hz = 83.3 ms = 84 cycles at 1 kHz.
+        assert_eq!(c.feature_stale_cycles(), 84);
+    }
+
+    #[test]
+    fn the_shipped_demo_config_is_valid() {
+        let text = include_str!("../../configs/rt-demo.toml");
+        let c = Config::from_toml(text).unwrap();
+        assert_eq!(c.loop_.rate_hz, 1000);
+    }
+
+    #[test]
+    fn rates() {
+        for r in RATES_HZ {
+            let c = Config::from_toml(&format!("[loop]\nrate_hz = {r}\n")).unwrap();
+            assert_eq!(c.period_ns(), 1_000_000_000 / u64::from(r));
+        }
+        let e = Config::from_toml("[loop]\nrate_hz = 250\n").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "loop.rate_hz: must be one of 125, 500, 1000, got 250"
+        );
+    }
+
+    #[test]
+    fn errors_name_the_field_and_range() {
+        let cases = [
+            (
+                "[loop]\nfifo_priority = 99\n",
+                "loop.fifo_priority: must be in 1..=98",
+            ),
+            ("[loop]\nfifo_priority = 0\n", "loop.fifo_priority"),
+            (
+                "[limits]\nvelocity = [1.0, 1.0, -1.0, 1.0, 1.0, 1.0]\n",
+                "limits.velocity[2]: must be in (0, ",
+            ),
+            (
+                "[limits]\nhold_deceleration = nan\n",
+                "limits.hold_deceleration",
+            ),
+            ("[safety]\ncond_exit = 600.0\n", "safety.cond_exit"),
+            (
+                "[safety]\nrecovery_frames = 0\n",
+                "safety.recovery_frames: must be in 1..=100, got 0",
+            ),
+            (
+                "[controller]\nk_p = [1.0, 1.0, 1.0, 1.0, 1.0, 0.0]\n",
+                "controller.k_p[5]",
+            ),
+            ("[ipc]\ndomain = \"a_b\"\n", "ipc.domain"),
+            (
+                "[goal]\noffset_m = [0.0, 0.0, 0.9]\n",
+                "goal.offset_m[2]: must be in [-0.5, 0.5], got 0.9",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = Config::from_toml(text).unwrap_err().to_string();
+            assert!(e.starts_with(want), "{text:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_enums_are_rejected_with_the_key() {
+        let e = Config::from_toml("[limits]\ntorque = [1.0, 2.0]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("limits.torque: invalid length 2"), "{e}");
+        let e = Config::from_toml("[loop]\nrate_hz = \"fast\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("loop.rate_hz: "), "{e}");
+        let e = Config::from_toml("[loop]\nrate = 1000\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("rate"), "{e}");
+        let e = Config::from_toml("[controller]\nkind = \"pid\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("kind") || e.contains("pid"), "{e}");
+        let e = Config::from_toml("[loop]\nrealtime = \"maybe\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("maybe"), "{e}");
+    }
+}

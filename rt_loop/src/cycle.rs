@@ -1,0 +1,638 @@
+//! One control cycle over pre-allocated state, and the ports it talks through.
+//!
+//! [`Cycle::step`] is the whole cycle without I/O: intake of the newest joint state and
+//! features (validated by vcc-ipc; a rejected sample is counted and never used), the control
+//! law (kinematic or sliding-mode), the safety state machine ([`crate::safety`]), command
+//! shaping ([`crate::shaping`]) and the [`JointCommand`] to publish. [`CyclePorts`] takes the
+//! newest samples without blocking (newest sample wins, older ones are counted as skipped) and
+//! publishes the command. [`LoopStats`] records wake-up lateness and compute time into
+//! pre-sized histograms.
+//!
+//! Nothing here allocates, locks, formats or does I/O after construction
+//! (`tests/no_alloc_rt.rs` runs 10,000 cycles with the iceoryx2 calls under `assert_no_alloc`).
+
+use hdrhistogram::Histogram;
+use vcc_core::control::{
+    KinematicLaw, OutputMode, SmcConfig, SmcController, SmcInputs, VisualChain, VisualReference,
+};
+use vcc_core::pose::Pose;
+use vcc_core::so3::exp;
+use vcc_core::vcc::MarkerFeatures;
+use vcc_core::{Mat3, Vec3, Vec6};
+use vcc_ipc::msgs::{CommandMode, ControllerStatus, JointCommand, JointState, StereoFeatures};
+use vcc_ipc::validate::{FeatureRules, JointStateRules, Validator};
+use vcc_ipc::{Publisher, Received, Subscriber};
+
+use crate::config::{Config, ControllerKind, JOINTS};
+use crate::safety::{Observation, SafetyLimits, State, Supervisor, Transition};
+use crate::shaping::{Command, Shaped, Shaper};
+
+/// The control law.
+#[derive(Debug, Clone)]
+pub enum Controller {
+    /// The kinematic law (velocity output).
+    Kinematic(Box<KinematicLaw>),
+    /// The sliding-mode controller (torque or velocity output).
+    Smc(Box<SmcController>),
+}
+
+impl Controller {
+    /// Builds the configured controller on `chain`. `smc_base` gives the SMC gains not in the
+    /// file (the binary passes the simulator's tuned gains); `k_p`, `kappa`, adaptation, output
+    /// and the limits come from the configuration.
+    pub fn build(
+        cfg: &Config,
+        chain: VisualChain,
+        smc_base: SmcConfig,
+    ) -> Result<Self, vcc_core::Error> {
+        let k_p = Vec6::from(cfg.controller.k_p);
+        let speed = Vec6::from(cfg.limits.velocity);
+        match cfg.controller.kind {
+            ControllerKind::Kinematic => Ok(Self::Kinematic(Box::new(KinematicLaw::new(
+                chain, k_p, speed,
+            )?))),
+            ControllerKind::Smc | ControllerKind::SmcVelocity => {
+                let mut c = smc_base;
+                c.k_p = k_p;
+                if let Some(k) = cfg.controller.kappa {
+                    c.kappa = k;
+                }
+                c.adaptation = cfg.controller.adaptation;
+                c.output = if cfg.controller.kind == ControllerKind::Smc {
+                    OutputMode::Torque
+                } else {
+                    OutputMode::Velocity
+                };
+                c.torque_limit = Vec6::from(cfg.limits.torque);
+                c.speed_limit = speed;
+                let theta0 = chain.chain().theta_friction();
+                Ok(Self::Smc(Box::new(SmcController::new(chain, c, theta0)?)))
+            }
+        }
+    }
+
+    fn chain(&self) -> &VisualChain {
+        match self {
+            Self::Kinematic(k) => k.chain(),
+            Self::Smc(s) => s.chain(),
+        }
+    }
+}
+
+/// `R_s` of a marker rotation for the `tri` frame with `ysign`: `[x_o, ysign y_o, ysign z_o]`.
+fn frame_of(r: &Mat3, ysign: f64) -> Mat3 {
+    r * Mat3::from_diagonal(&Vec3::new(1.0, ysign, ysign))
+}
+
+/// The goal marker pose of the configuration (relative to the marker pose at `robot.q_ref`, in
+/// its axes) and the static visual reference of that pose, with the controller's model.
+pub fn goal(cfg: &Config, chain: &VisualChain) -> Result<(Pose, VisualReference), vcc_core::Error> {
+    let start = chain.marker_pose(&Vec6::from(cfg.robot.q_ref))?;
+    let dp = Vec3::from(cfg.goal.offset_m);
+    let rot = Vec3::from(cfg.goal.rotvec_deg).map(f64::to_radians);
+    let pose = Pose::new(start.r * exp(&rot), start.t + start.r * dp)?;
+    let xs = chain.model().features_from_point(&pose.t)?;
+    let reference = VisualReference {
+        xs,
+        r_s: frame_of(&pose.r, chain.options().ysign),
+        dw: Vec6::zeros(),
+        ddw: Vec6::zeros(),
+    };
+    Ok((pose, reference))
+}
+
+/// Counters of the cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counters {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Feature samples accepted.
+    pub features_accepted: u64,
+    /// Feature samples rejected (validation, or unusable corners).
+    pub features_rejected: u64,
+    /// Older feature samples skipped because a newer one was there.
+    pub features_skipped: u64,
+    /// Joint states accepted.
+    pub joints_accepted: u64,
+    /// Joint states rejected.
+    pub joints_rejected: u64,
+    /// Older joint states skipped.
+    pub joints_skipped: u64,
+    /// Control-law errors (singular, behind camera, ...).
+    pub controller_errors: u64,
+    /// Commands changed by a limit.
+    pub commands_clamped: u64,
+    /// Non-finite requested commands (replaced by a ramp).
+    pub non_finite: u64,
+    /// Commands published.
+    pub commands_sent: u64,
+    /// Commands that failed to publish.
+    pub commands_failed: u64,
+    /// Receive errors.
+    pub receive_errors: u64,
+}
+
+/// What one cycle produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutput {
+    /// The command to publish.
+    pub command: JointCommand,
+    /// The state transition, if any.
+    pub transition: Option<Transition>,
+}
+
+/// The pre-allocated state of the cycle.
+#[derive(Debug, Clone)]
+pub struct Cycle {
+    ctrl: Controller,
+    reference: VisualReference,
+    features: Validator<StereoFeatures>,
+    joints: Validator<JointState>,
+    held: Option<MarkerFeatures>,
+    held_seq: u64,
+    last_joint: Option<JointState>,
+    since_features: u64,
+    since_joint: u64,
+    supervisor: Supervisor,
+    shaper: Shaper,
+    overspeed: [f64; JOINTS],
+    dt: f64,
+    cmd_seq: u64,
+    conditioning: f64,
+    /// The counters.
+    pub counters: Counters,
+    /// Age (now - capture) of the newest accepted features, ns.
+    pub feature_age_ns: u64,
+    /// Largest such age, ns.
+    pub feature_age_max_ns: u64,
+}
+
+fn vec6(a: &[f64; JOINTS]) -> Vec6 {
+    Vec6::from(*a)
+}
+
+impl Cycle {
+    /// A cycle for `cfg` with the given controller, reference and validation rules.
+    pub fn new(
+        cfg: &Config,
+        ctrl: Controller,
+        reference: VisualReference,
+        feature_rules: FeatureRules,
+        joint_rules: JointStateRules,
+    ) -> Self {
+        let dt = cfg.period_ns() as f64 * 1e-9;
+        Self {
+            ctrl,
+            reference,
+            features: Validator::new(feature_rules),
+            joints: Validator::new(joint_rules),
+            held: None,
+            held_seq: 0,
+            last_joint: None,
+            since_features: u64::MAX,
+            since_joint: u64::MAX,
+            supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
+            shaper: Shaper::new(&cfg.limits, dt),
+            overspeed: cfg.limits.velocity.map(|v| v * cfg.safety.overspeed_factor),
+            dt,
+            cmd_seq: 0,
+            conditioning: f64::NAN,
+            counters: Counters::default(),
+            feature_age_ns: 0,
+            feature_age_max_ns: 0,
+        }
+    }
+
+    /// The state machine.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+
+    /// The state.
+    pub fn state(&self) -> State {
+        self.supervisor.state()
+    }
+
+    /// Cycles since the last valid frame (`u64::MAX` = none yet).
+    pub fn cycles_since_features(&self) -> u64 {
+        self.since_features
+    }
+
+    /// The newest accepted joint state.
+    pub fn last_joint(&self) -> Option<&JointState> {
+        self.last_joint.as_ref()
+    }
+
+    /// `max(cond J, cond J_X)` of the last evaluation (NaN = none, infinity = singular).
+    pub fn conditioning(&self) -> f64 {
+        self.conditioning
+    }
+
+    /// The visual reference.
+    pub fn reference(&self) -> &VisualReference {
+        &self.reference
+    }
+
+    fn intake_features(
+        &mut self,
+        r: Option<Received<StereoFeatures>>,
+        now_ns: u64,
+    ) -> (bool, bool) {
+        let Some(r) = r else { return (false, false) };
+        let ok = self.features.accept(&r, now_ns).ok().and_then(|a| {
+            let obs = r.msg.to_observation().ok()?;
+            let f = self.ctrl.chain().model().marker_features(&obs).ok()?;
+            Some((a, f))
+        });
+        match ok {
+            Some((a, f)) => {
+                self.counters.features_accepted += 1;
+                self.held = Some(f);
+                self.held_seq = r.msg.seq;
+                self.since_features = 0;
+                self.feature_age_ns = a.age_ns;
+                self.feature_age_max_ns = self.feature_age_max_ns.max(a.age_ns);
+                (true, false)
+            }
+            None => {
+                self.counters.features_rejected += 1;
+                (false, true)
+            }
+        }
+    }
+
+    fn intake_joint(&mut self, r: Option<Received<JointState>>, now_ns: u64) -> bool {
+        let Some(r) = r else { return false };
+        match self.joints.accept(&r, now_ns) {
+            Ok(_) => {
+                self.counters.joints_accepted += 1;
+                self.last_joint = Some(r.msg);
+                self.since_joint = 0;
+                false
+            }
+            Err(_) => {
+                self.counters.joints_rejected += 1;
+                true
+            }
+        }
+    }
+
+    /// The request of the control law (Servoing) and the conditioning (every state).
+    fn evaluate(&mut self, cycle: u64) -> Option<Command> {
+        let (Some(f), Some(j)) = (self.held.as_ref(), self.last_joint.as_ref()) else {
+            self.conditioning = f64::NAN;
+            return None;
+        };
+        let q = vec6(&j.q);
+        let qdot = vec6(&j.qdot);
+        if self.supervisor.state() != State::Servoing {
+            let chain = self.ctrl.chain();
+            self.conditioning = chain
+                .measure(f, &self.reference)
+                .and_then(|m| {
+                    chain
+                        .factor(&q, &m.p_o)
+                        .map(|fac| fac.cond_j().max(m.cond_jx))
+                })
+                .unwrap_or(f64::INFINITY);
+            return None;
+        }
+        let result = match &mut self.ctrl {
+            Controller::Kinematic(k) => k.step(f, &q, &self.reference).map(|c| {
+                let d = k.diagnostics();
+                (c, d.cond_j.max(d.cond_jx))
+            }),
+            Controller::Smc(s) => s
+                .step(&SmcInputs {
+                    features: f,
+                    q,
+                    qdot,
+                    reference: &self.reference,
+                    t: cycle as f64 * self.dt,
+                    dt: self.dt,
+                })
+                .map(|c| {
+                    let d = s.diagnostics();
+                    (c, d.cond_j.max(d.cond_jx))
+                }),
+        };
+        match result {
+            Ok((c, cond)) => {
+                self.conditioning = cond;
+                Some(match c.output {
+                    OutputMode::Torque => Command::Torque(c.tau.into()),
+                    OutputMode::Velocity => Command::Velocity(c.qdot.into()),
+                })
+            }
+            Err(_) => {
+                self.counters.controller_errors += 1;
+                self.conditioning = f64::INFINITY;
+                None
+            }
+        }
+    }
+
+    /// Restarts the SMC's surface on (re-)entering Servoing (keeps the parameter estimate).
+    fn restart_controller(&mut self, cycle: u64) {
+        if let (Controller::Smc(s), Some(f), Some(j)) =
+            (&mut self.ctrl, self.held.as_ref(), self.last_joint.as_ref())
+        {
+            let _ = s.reset_keep_estimate(&SmcInputs {
+                features: f,
+                q: vec6(&j.q),
+                qdot: vec6(&j.qdot),
+                reference: &self.reference,
+                t: cycle as f64 * self.dt,
+                dt: self.dt,
+            });
+        }
+    }
+
+    /// One cycle at `now_ns` with the newest samples taken this cycle (`None` = nothing new) and
+    /// the current run of consecutive overruns.
+    pub fn step(
+        &mut self,
+        now_ns: u64,
+        features: Option<Received<StereoFeatures>>,
+        joint: Option<Received<JointState>>,
+        consecutive_overruns: u32,
+    ) -> StepOutput {
+        let cycle = self.counters.cycles;
+        self.counters.cycles += 1;
+        self.since_features = self.since_features.saturating_add(1);
+        self.since_joint = self.since_joint.saturating_add(1);
+        let (features_new, features_rejected) = self.intake_features(features, now_ns);
+        let joint_rejected = self.intake_joint(joint, now_ns);
+        let limit_violated = self.last_joint.as_ref().is_some_and(|j| {
+            self.since_joint == 0
+                && j.qdot
+                    .iter()
+                    .zip(&self.overspeed)
+                    .any(|(v, lim)| !(v.abs() <= *lim))
+        });
+
+        let was = self.supervisor.state();
+        let request = self.evaluate(cycle);
+        let shaped = request.map(|r| self.shaper.shape(&r));
+        let non_finite = matches!(shaped, Some(Shaped::NonFinite(_)));
+        if non_finite {
+            self.counters.non_finite += 1;
+        }
+        if matches!(shaped, Some(Shaped::Ok { clamped: true, .. })) {
+            self.counters.commands_clamped += 1;
+        }
+        let obs = Observation {
+            features_new,
+            features_rejected,
+            cycles_since_features: self.since_features,
+            joint_rejected,
+            cycles_since_joint: self.since_joint,
+            conditioning: (!self.conditioning.is_nan()).then_some(self.conditioning),
+            consecutive_overruns,
+            limit_violated,
+            non_finite_output: non_finite,
+        };
+        let transition = self.supervisor.step(&obs);
+        let now = self.supervisor.state();
+        if was == State::Servoing
+            && now != State::Servoing
+            && matches!(request, Some(Command::Torque(_)))
+        {
+            // Leaving torque control: ramp down from the measured velocity.
+            if let Some(j) = self.last_joint.as_ref() {
+                self.shaper.set_velocity(&j.qdot);
+            }
+        }
+        if was != State::Servoing && now == State::Servoing {
+            self.restart_controller(cycle);
+        }
+        let command = match (now, shaped) {
+            (State::Servoing, Some(Shaped::Ok { command, .. })) => command,
+            _ => self.shaper.ramp_down(),
+        };
+        StepOutput {
+            command: self.message(now_ns, cycle, &command),
+            transition,
+        }
+    }
+
+    /// Starts the shutdown ramp: after torque control it starts from the measured velocity,
+    /// after velocity commands from the last command.
+    pub fn begin_ramp(&mut self) {
+        let torque =
+            matches!(&self.ctrl, Controller::Smc(s) if s.config().output == OutputMode::Torque);
+        if torque
+            && self.supervisor.state() == State::Servoing
+            && let Some(j) = self.last_joint.as_ref()
+        {
+            self.shaper.set_velocity(&j.qdot);
+        }
+    }
+
+    /// The final command of a shutdown or fault: the next step of the ramp (hold at rest).
+    pub fn ramp_command(&mut self, now_ns: u64) -> (JointCommand, bool) {
+        let c = self.shaper.ramp_down();
+        let cycle = self.counters.cycles;
+        (self.message(now_ns, cycle, &c), self.shaper.at_rest())
+    }
+
+    /// A hold command.
+    pub fn hold_command(&mut self, now_ns: u64) -> JointCommand {
+        let cycle = self.counters.cycles;
+        self.message(now_ns, cycle, &Command::Hold)
+    }
+
+    fn message(&mut self, now_ns: u64, cycle: u64, c: &Command) -> JointCommand {
+        self.cmd_seq += 1;
+        let (mode, values) = match c {
+            Command::Velocity(v) => (CommandMode::Velocity, *v),
+            Command::Torque(t) => (CommandMode::Torque, *t),
+            Command::Hold => (CommandMode::Hold, [0.0; JOINTS]),
+        };
+        JointCommand {
+            t_ns: now_ns,
+            seq: self.cmd_seq,
+            cycle,
+            state_seq: self.last_joint.as_ref().map_or(0, |j| j.seq),
+            mode: mode as u32,
+            reserved: 0,
+            values,
+        }
+    }
+
+    /// Fills the cycle's part of a [`ControllerStatus`].
+    pub fn fill_status(&self, s: &mut ControllerStatus) {
+        let c = &self.counters;
+        s.state = self.supervisor.state().wire() as u32;
+        s.faults = self.supervisor.fault_bits();
+        s.cycles = c.cycles;
+        s.features_accepted = c.features_accepted;
+        s.features_rejected = c.features_rejected;
+        s.joint_states_accepted = c.joints_accepted;
+        s.joint_states_rejected = c.joints_rejected;
+        s.commands_sent = c.commands_sent;
+        s.commands_failed = c.commands_failed;
+        s.feature_age_last_ns = self.feature_age_ns;
+        s.feature_age_max_ns = self.feature_age_max_ns;
+        s.last_features_seq = self.features.last_seq().unwrap_or(0);
+        s.last_joint_state_seq = self.joints.last_seq().unwrap_or(0);
+    }
+}
+
+/// The iceoryx2 ports of the real-time thread (created before arming, on that thread).
+#[derive(Debug)]
+pub struct CyclePorts {
+    /// Stereo features in.
+    pub features: Subscriber<StereoFeatures>,
+    /// Joint state in.
+    pub joints: Subscriber<JointState>,
+    /// Joint commands out.
+    pub commands: Publisher<JointCommand>,
+}
+
+/// The newest samples of one poll.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Polled {
+    /// Newest features.
+    pub features: Option<Received<StereoFeatures>>,
+    /// Newest joint state.
+    pub joint: Option<Received<JointState>>,
+}
+
+impl CyclePorts {
+    /// Takes the newest sample of each input without blocking; older ones are counted as skipped
+    /// in `counters`, receive errors too.
+    pub fn poll(&self, counters: &mut Counters) -> Polled {
+        let features = match self.features.receive_latest() {
+            Ok(Some((r, skipped))) => {
+                counters.features_skipped += skipped as u64;
+                Some(r)
+            }
+            Ok(None) => None,
+            Err(_) => {
+                counters.receive_errors += 1;
+                None
+            }
+        };
+        let joint = match self.joints.receive_latest() {
+            Ok(Some((r, skipped))) => {
+                counters.joints_skipped += skipped as u64;
+                Some(r)
+            }
+            Ok(None) => None,
+            Err(_) => {
+                counters.receive_errors += 1;
+                None
+            }
+        };
+        Polled { features, joint }
+    }
+
+    /// Publishes a command, counting success or failure.
+    pub fn publish(&self, cmd: &JointCommand, counters: &mut Counters) {
+        match self.commands.publish(cmd) {
+            Ok(_) => counters.commands_sent += 1,
+            Err(_) => counters.commands_failed += 1,
+        }
+    }
+
+    /// Connects to peers that appeared (allocates: only before arming).
+    pub fn update_connections(&self) -> vcc_ipc::Result<()> {
+        self.features.update_connections()?;
+        self.joints.update_connections()?;
+        self.commands.update_connections()
+    }
+
+    /// A full cycle: poll, step, publish.
+    pub fn run_cycle(
+        &self,
+        cycle: &mut Cycle,
+        now_ns: u64,
+        consecutive_overruns: u32,
+    ) -> Option<Transition> {
+        let p = self.poll(&mut cycle.counters);
+        let out = cycle.step(now_ns, p.features, p.joint, consecutive_overruns);
+        self.publish(&out.command, &mut cycle.counters);
+        out.transition
+    }
+}
+
+/// Wake-up lateness and compute time, pre-sized histograms (1 ns to 10 s, 3 digits), overruns.
+#[derive(Debug, Clone)]
+pub struct LoopStats {
+    /// Wake-up lateness (actual - deadline), ns.
+    pub lateness: Histogram<u64>,
+    /// Compute time of the cycle (wake-up to command published), ns.
+    pub compute: Histogram<u64>,
+    /// Cycles whose deadline was missed (the wake-up came after the next deadline).
+    pub overruns: u64,
+    /// Deadlines skipped by re-phasing.
+    pub skipped_deadlines: u64,
+    /// Current run of consecutive overruns.
+    pub consecutive: u32,
+    /// Longest run.
+    pub max_consecutive: u32,
+    /// Last lateness, ns.
+    pub lateness_last: u64,
+    /// Last compute time, ns.
+    pub compute_last: u64,
+}
+
+impl LoopStats {
+    /// Empty statistics (allocates the histograms: before arming).
+    pub fn new() -> Self {
+        let h = || {
+            Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)
+                .expect("1 ns .. 10 s with 3 digits is a valid histogram range")
+        };
+        Self {
+            lateness: h(),
+            compute: h(),
+            overruns: 0,
+            skipped_deadlines: 0,
+            consecutive: 0,
+            max_consecutive: 0,
+            lateness_last: 0,
+            compute_last: 0,
+        }
+    }
+
+    /// Records a wake-up `late_ns` after its deadline, with period `period_ns`; returns whether
+    /// it was an overrun (later than one period).
+    pub fn record_wakeup(&mut self, late_ns: u64, period_ns: u64) -> bool {
+        self.lateness_last = late_ns;
+        self.lateness.saturating_record(late_ns.max(1));
+        let overrun = late_ns >= period_ns;
+        if overrun {
+            self.overruns += 1;
+            self.consecutive = self.consecutive.saturating_add(1);
+            self.max_consecutive = self.max_consecutive.max(self.consecutive);
+        } else {
+            self.consecutive = 0;
+        }
+        overrun
+    }
+
+    /// Records a compute time.
+    pub fn record_compute(&mut self, ns: u64) {
+        self.compute_last = ns;
+        self.compute.saturating_record(ns.max(1));
+    }
+
+    /// Fills the timing part of a [`ControllerStatus`].
+    pub fn fill_status(&self, s: &mut ControllerStatus) {
+        s.overruns = self.overruns;
+        s.consecutive_overruns = self.consecutive;
+        s.max_consecutive_overruns = self.max_consecutive;
+        s.compute_last_ns = self.compute_last;
+        s.compute_max_ns = self.compute.max();
+        s.lateness_last_ns = self.lateness_last;
+        s.lateness_max_ns = self.lateness.max();
+    }
+}
+
+impl Default for LoopStats {
+    fn default() -> Self {
+        Self::new()
+    }
+}

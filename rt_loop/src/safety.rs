@@ -1,0 +1,676 @@
+//! The safety state machine, as pure logic (no I/O, no allocation, no clock: the cycle passes
+//! in what it observed).
+//!
+//! ```text
+//! Waiting --(both inputs fresh, conditioning ok)--> Servoing
+//! Servoing --(features invalid | stale, joint state invalid | stale, near-singular)--> Holding
+//! Holding --(recovery_frames fresh valid frames in a row, all conditions clear,
+//!            conditioning below cond_exit)--> Servoing
+//! any --(overrun limit | limit violated | non-finite output)--> Fault   (latched)
+//! ```
+//!
+//! Hysteresis: Holding is entered when the conditioning exceeds `cond_enter` and left only once
+//! it is below `cond_exit < cond_enter` (and the recovery frames have been seen). A fault is
+//! latched: nothing but [`Supervisor::reset_fault`] leaves it. Every transition is counted per
+//! `(from, to)` and per [`Reason`], and returned to the caller to be logged (off the real-time
+//! thread).
+
+/// The controller's state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum State {
+    /// No (fresh) inputs yet; commanding hold.
+    Waiting,
+    /// Commands follow the control law.
+    Servoing,
+    /// An input is stale or invalid, or the geometry is near-singular: ramping down to zero
+    /// velocity and holding until the inputs recover.
+    Holding,
+    /// Latched fault: ramping down and holding until an explicit reset.
+    Fault,
+}
+
+impl State {
+    /// All states, index order.
+    pub const ALL: [State; 4] = [
+        State::Waiting,
+        State::Servoing,
+        State::Holding,
+        State::Fault,
+    ];
+
+    /// Index into [`State::ALL`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Lower-case name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            State::Waiting => "waiting",
+            State::Servoing => "servoing",
+            State::Holding => "holding",
+            State::Fault => "fault",
+        }
+    }
+
+    /// The wire value of [`vcc_ipc::msgs::ControllerState`].
+    pub fn wire(self) -> vcc_ipc::msgs::ControllerState {
+        use vcc_ipc::msgs::ControllerState as C;
+        match self {
+            State::Waiting => C::Waiting,
+            State::Servoing => C::Running,
+            State::Holding => C::Holding,
+            State::Fault => C::Fault,
+        }
+    }
+}
+
+/// Why a transition happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Reason {
+    /// Both inputs arrived fresh (Waiting -> Servoing).
+    InputsReady,
+    /// Recovery frames seen (Holding -> Servoing).
+    Recovered,
+    /// No new valid frame for longer than the limit.
+    FeaturesStale,
+    /// A frame was rejected by validation (or has too few valid corners).
+    FeaturesInvalid,
+    /// No new valid joint state for longer than the limit.
+    JointStateStale,
+    /// A joint state was rejected by validation.
+    JointStateInvalid,
+    /// `cond(J)` or `cond(J_X)` above `cond_enter`, or the control law reported a singularity.
+    NearSingular,
+    /// More than `max_consecutive_overruns` consecutive overruns.
+    OverrunLimit,
+    /// A measured joint speed beyond the overspeed limit.
+    LimitViolated,
+    /// The controller produced a non-finite command.
+    NonFiniteOutput,
+    /// [`Supervisor::reset_fault`].
+    FaultReset,
+}
+
+impl Reason {
+    /// All reasons, index order.
+    pub const ALL: [Reason; 11] = [
+        Reason::InputsReady,
+        Reason::Recovered,
+        Reason::FeaturesStale,
+        Reason::FeaturesInvalid,
+        Reason::JointStateStale,
+        Reason::JointStateInvalid,
+        Reason::NearSingular,
+        Reason::OverrunLimit,
+        Reason::LimitViolated,
+        Reason::NonFiniteOutput,
+        Reason::FaultReset,
+    ];
+
+    /// Index into [`Reason::ALL`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Snake-case name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Reason::InputsReady => "inputs_ready",
+            Reason::Recovered => "recovered",
+            Reason::FeaturesStale => "features_stale",
+            Reason::FeaturesInvalid => "features_invalid",
+            Reason::JointStateStale => "joint_state_stale",
+            Reason::JointStateInvalid => "joint_state_invalid",
+            Reason::NearSingular => "near_singular",
+            Reason::OverrunLimit => "overrun_limit",
+            Reason::LimitViolated => "limit_violated",
+            Reason::NonFiniteOutput => "non_finite_output",
+            Reason::FaultReset => "fault_reset",
+        }
+    }
+
+    /// The [`vcc_ipc::msgs::FaultReasons`] bit of a reason that holds or faults (0 otherwise).
+    pub const fn fault_bit(self) -> u32 {
+        use vcc_ipc::msgs::FaultReasons as F;
+        match self {
+            Reason::FeaturesStale => F::FEATURES_STALE,
+            Reason::FeaturesInvalid => F::FEATURES_INVALID,
+            Reason::JointStateStale => F::JOINT_STATE_STALE,
+            Reason::JointStateInvalid => F::JOINT_STATE_INVALID,
+            Reason::NearSingular => F::SINGULAR,
+            Reason::OverrunLimit => F::OVERRUN_LIMIT,
+            Reason::LimitViolated | Reason::NonFiniteOutput => F::LIMIT,
+            _ => 0,
+        }
+    }
+}
+
+/// Thresholds of the state machine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyLimits {
+    /// Stale when no new valid frame for more than this many cycles.
+    pub feature_stale_cycles: u64,
+    /// Stale when no new valid joint state for more than this many cycles.
+    pub joint_stale_cycles: u64,
+    /// Fresh valid frames in a row needed to leave Holding.
+    pub recovery_frames: u32,
+    /// Enter Holding above this conditioning.
+    pub cond_enter: f64,
+    /// Leave Holding only below this conditioning.
+    pub cond_exit: f64,
+    /// Fault after more than this many consecutive overruns.
+    pub max_consecutive_overruns: u32,
+}
+
+impl SafetyLimits {
+    /// The limits of a configuration.
+    pub fn from_config(c: &crate::config::Config) -> Self {
+        Self {
+            feature_stale_cycles: c.feature_stale_cycles(),
+            joint_stale_cycles: u64::from(c.safety.joint_state_stale_cycles),
+            recovery_frames: c.safety.recovery_frames,
+            cond_enter: c.safety.cond_enter,
+            cond_exit: c.safety.cond_exit,
+            max_consecutive_overruns: c.safety.max_consecutive_overruns,
+        }
+    }
+}
+
+/// What one cycle observed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// A new valid frame was accepted this cycle.
+    pub features_new: bool,
+    /// A frame was rejected this cycle.
+    pub features_rejected: bool,
+    /// Cycles since the last valid frame (`u64::MAX` = never).
+    pub cycles_since_features: u64,
+    /// A joint state was rejected this cycle.
+    pub joint_rejected: bool,
+    /// Cycles since the last valid joint state (`u64::MAX` = never).
+    pub cycles_since_joint: u64,
+    /// `max(cond J, cond J_X)` of the last control evaluation (`None` = not evaluated; infinity
+    /// = the law reported a singularity).
+    pub conditioning: Option<f64>,
+    /// Current run of consecutive overruns.
+    pub consecutive_overruns: u32,
+    /// A measured joint speed is beyond the overspeed limit.
+    pub limit_violated: bool,
+    /// The last controller output was non-finite.
+    pub non_finite_output: bool,
+}
+
+impl Observation {
+    /// Nothing seen yet, nothing wrong.
+    pub const NONE: Observation = Observation {
+        features_new: false,
+        features_rejected: false,
+        cycles_since_features: u64::MAX,
+        joint_rejected: false,
+        cycles_since_joint: u64::MAX,
+        conditioning: None,
+        consecutive_overruns: 0,
+        limit_violated: false,
+        non_finite_output: false,
+    };
+}
+
+/// One transition.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition {
+    /// From.
+    pub from: State,
+    /// To.
+    pub to: State,
+    /// Why.
+    pub reason: Reason,
+}
+
+/// The state machine with its counters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Supervisor {
+    limits: SafetyLimits,
+    state: State,
+    good_frames: u32,
+    /// Transitions per `(from, to)`.
+    counts: [[u64; 4]; 4],
+    /// Transitions per reason.
+    reasons: [u64; Reason::ALL.len()],
+    /// The latched fault's reason.
+    fault: Option<Reason>,
+    /// Fault bits of the current Holding/Fault reasons.
+    fault_bits: u32,
+}
+
+impl Supervisor {
+    /// A supervisor in `Waiting`.
+    pub fn new(limits: SafetyLimits) -> Self {
+        Self {
+            limits,
+            state: State::Waiting,
+            good_frames: 0,
+            counts: [[0; 4]; 4],
+            reasons: [0; Reason::ALL.len()],
+            fault: None,
+            fault_bits: 0,
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// The latched fault's reason.
+    pub fn fault(&self) -> Option<Reason> {
+        self.fault
+    }
+
+    /// [`vcc_ipc::msgs::FaultReasons`] bits of the reason for the current Holding or Fault.
+    pub fn fault_bits(&self) -> u32 {
+        self.fault_bits
+    }
+
+    /// Transitions from `from` to `to`.
+    pub fn count(&self, from: State, to: State) -> u64 {
+        self.counts[from.index()][to.index()]
+    }
+
+    /// Transitions for `reason`.
+    pub fn reason_count(&self, reason: Reason) -> u64 {
+        self.reasons[reason.index()]
+    }
+
+    /// All transitions.
+    pub fn total_transitions(&self) -> u64 {
+        self.reasons.iter().sum()
+    }
+
+    /// Fresh valid frames counted towards recovery.
+    pub fn good_frames(&self) -> u32 {
+        self.good_frames
+    }
+
+    fn go(&mut self, to: State, reason: Reason) -> Transition {
+        let t = Transition {
+            from: self.state,
+            to,
+            reason,
+        };
+        self.counts[self.state.index()][to.index()] += 1;
+        self.reasons[reason.index()] += 1;
+        self.state = to;
+        self.good_frames = 0;
+        self.fault_bits = reason.fault_bit();
+        if to == State::Fault {
+            self.fault = Some(reason);
+        }
+        t
+    }
+
+    /// The first fault condition of an observation.
+    fn fault_condition(&self, o: &Observation) -> Option<Reason> {
+        if o.non_finite_output {
+            Some(Reason::NonFiniteOutput)
+        } else if o.limit_violated {
+            Some(Reason::LimitViolated)
+        } else if o.consecutive_overruns > self.limits.max_consecutive_overruns {
+            Some(Reason::OverrunLimit)
+        } else {
+            None
+        }
+    }
+
+    /// The first hold condition; `cond_limit` is `cond_enter` or `cond_exit` (hysteresis).
+    fn hold_condition(&self, o: &Observation, cond_limit: f64) -> Option<Reason> {
+        if o.features_rejected {
+            Some(Reason::FeaturesInvalid)
+        } else if o.cycles_since_features > self.limits.feature_stale_cycles {
+            Some(Reason::FeaturesStale)
+        } else if o.joint_rejected {
+            Some(Reason::JointStateInvalid)
+        } else if o.cycles_since_joint > self.limits.joint_stale_cycles {
+            Some(Reason::JointStateStale)
+        } else if o.conditioning.is_some_and(|c| !(c <= cond_limit)) {
+            Some(Reason::NearSingular)
+        } else {
+            None
+        }
+    }
+
+    /// Advances by one cycle; returns the transition, if any.
+    pub fn step(&mut self, o: &Observation) -> Option<Transition> {
+        if self.state == State::Fault {
+            return None;
+        }
+        if let Some(r) = self.fault_condition(o) {
+            return Some(self.go(State::Fault, r));
+        }
+        match self.state {
+            State::Waiting => {
+                let seen = o.cycles_since_features != u64::MAX && o.cycles_since_joint != u64::MAX;
+                (seen && self.hold_condition(o, self.limits.cond_enter).is_none())
+                    .then(|| self.go(State::Servoing, Reason::InputsReady))
+            }
+            State::Servoing => self
+                .hold_condition(o, self.limits.cond_enter)
+                .map(|r| self.go(State::Holding, r)),
+            State::Holding => {
+                if let Some(r) = self.hold_condition(o, self.limits.cond_exit) {
+                    self.good_frames = 0;
+                    self.fault_bits = r.fault_bit();
+                    None
+                } else {
+                    if o.features_new {
+                        self.good_frames += 1;
+                    }
+                    (self.good_frames >= self.limits.recovery_frames)
+                        .then(|| self.go(State::Servoing, Reason::Recovered))
+                }
+            }
+            State::Fault => None,
+        }
+    }
+
+    /// Clears a latched fault (an explicit operator action): Fault -> Waiting.
+    pub fn reset_fault(&mut self) -> Option<Transition> {
+        (self.state == State::Fault).then(|| {
+            let t = self.go(State::Waiting, Reason::FaultReset);
+            self.fault = None;
+            t
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIM: SafetyLimits = SafetyLimits {
+        feature_stale_cycles: 84,
+        joint_stale_cycles: 20,
+        recovery_frames: 3,
+        cond_enter: 500.0,
+        cond_exit: 300.0,
+        max_consecutive_overruns: 20,
+    };
+
+    fn good() -> Observation {
+        Observation {
+            features_new: true,
+            cycles_since_features: 0,
+            cycles_since_joint: 0,
+            conditioning: Some(50.0),
+            ..Observation::NONE
+        }
+    }
+
+    fn servoing() -> Supervisor {
+        let mut s = Supervisor::new(LIM);
+        assert_eq!(s.step(&good()).map(|t| t.reason), Some(Reason::InputsReady));
+        assert_eq!(s.state(), State::Servoing);
+        s
+    }
+
+    #[test]
+    fn waits_until_both_inputs_arrive() {
+        let mut s = Supervisor::new(LIM);
+        assert_eq!(s.step(&Observation::NONE), None);
+        let only_features = Observation {
+            cycles_since_joint: u64::MAX,
+            ..good()
+        };
+        assert_eq!(s.step(&only_features), None);
+        let only_joints = Observation {
+            cycles_since_features: u64::MAX,
+            ..good()
+        };
+        assert_eq!(s.step(&only_joints), None);
+        // Both, but near-singular: still waiting.
+        let singular = Observation {
+            conditioning: Some(1e4),
+            ..good()
+        };
+        assert_eq!(s.step(&singular), None);
+        assert_eq!(s.state(), State::Waiting);
+        let t = s.step(&good()).unwrap();
+        assert_eq!((t.from, t.to), (State::Waiting, State::Servoing));
+        assert_eq!(s.count(State::Waiting, State::Servoing), 1);
+    }
+
+    #[test]
+    fn every_hold_reason() {
+        let cases = [
+            (
+                Observation {
+                    features_rejected: true,
+                    ..good()
+                },
+                Reason::FeaturesInvalid,
+            ),
+            (
+                Observation {
+                    features_new: false,
+                    cycles_since_features: 85,
+                    ..good()
+                },
+                Reason::FeaturesStale,
+            ),
+            (
+                Observation {
+                    joint_rejected: true,
+                    ..good()
+                },
+                Reason::JointStateInvalid,
+            ),
+            (
+                Observation {
+                    cycles_since_joint: 21,
+                    ..good()
+                },
+                Reason::JointStateStale,
+            ),
+            (
+                Observation {
+                    conditioning: Some(501.0),
+                    ..good()
+                },
+                Reason::NearSingular,
+            ),
+            (
+                Observation {
+                    conditioning: Some(f64::INFINITY),
+                    ..good()
+                },
+                Reason::NearSingular,
+            ),
+            (
+                Observation {
+                    conditioning: Some(f64::NAN),
+                    ..good()
+                },
+                Reason::NearSingular,
+            ),
+        ];
+        for (o, r) in cases {
+            let mut s = servoing();
+            let t = s.step(&o).unwrap();
+            assert_eq!(
+                (t.from, t.to, t.reason),
+                (State::Servoing, State::Holding, r)
+            );
+            assert_eq!(s.reason_count(r), 1);
+            assert_ne!(s.fault_bits(), 0);
+        }
+    }
+
+    #[test]
+    fn limits_are_exclusive() {
+        let mut s = servoing();
+        let at_limit = Observation {
+            features_new: false,
+            cycles_since_features: 84,
+            cycles_since_joint: 20,
+            conditioning: Some(500.0),
+            consecutive_overruns: 20,
+            ..good()
+        };
+        assert_eq!(s.step(&at_limit), None);
+        assert_eq!(s.state(), State::Servoing);
+    }
+
+    #[test]
+    fn recovery_needs_m_fresh_frames_in_a_row() {
+        let mut s = servoing();
+        s.step(&Observation {
+            features_rejected: true,
+            ..good()
+        });
+        assert_eq!(s.state(), State::Holding);
+        let between = Observation {
+            features_new: false,
+            cycles_since_features: 10,
+            ..good()
+        };
+        s.step(&good());
+        s.step(&between);
+        s.step(&good());
+        assert_eq!(s.good_frames(), 2);
+        // A bad frame restarts the count.
+        assert_eq!(
+            s.step(&Observation {
+                features_rejected: true,
+                ..good()
+            }),
+            None
+        );
+        assert_eq!(s.good_frames(), 0);
+        s.step(&good());
+        s.step(&good());
+        assert_eq!(s.state(), State::Holding);
+        let t = s.step(&good()).unwrap();
+        assert_eq!(
+            (t.from, t.to, t.reason),
+            (State::Holding, State::Servoing, Reason::Recovered)
+        );
+        assert_eq!(s.count(State::Holding, State::Servoing), 1);
+        assert_eq!(s.count(State::Servoing, State::Holding), 1);
+    }
+
+    #[test]
+    fn conditioning_hysteresis() {
+        let mut s = servoing();
+        s.step(&Observation {
+            conditioning: Some(600.0),
+            ..good()
+        });
+        assert_eq!(s.state(), State::Holding);
+        // Below cond_enter but above cond_exit: no recovery however many frames.
+        for _ in 0..10 {
+            assert_eq!(
+                s.step(&Observation {
+                    conditioning: Some(400.0),
+                    ..good()
+                }),
+                None
+            );
+        }
+        assert_eq!(s.state(), State::Holding);
+        for _ in 0..2 {
+            s.step(&Observation {
+                conditioning: Some(299.0),
+                ..good()
+            });
+        }
+        let t = s
+            .step(&Observation {
+                conditioning: Some(299.0),
+                ..good()
+            })
+            .unwrap();
+        assert_eq!(t.to, State::Servoing);
+        // Back in Servoing, 400 is fine again.
+        assert_eq!(
+            s.step(&Observation {
+                conditioning: Some(400.0),
+                ..good()
+            }),
+            None
+        );
+    }
+
+    #[test]
+    fn faults_latch_from_every_state() {
+        let faults = [
+            (
+                Observation {
+                    consecutive_overruns: 21,
+                    ..good()
+                },
+                Reason::OverrunLimit,
+            ),
+            (
+                Observation {
+                    limit_violated: true,
+                    ..good()
+                },
+                Reason::LimitViolated,
+            ),
+            (
+                Observation {
+                    non_finite_output: true,
+                    ..good()
+                },
+                Reason::NonFiniteOutput,
+            ),
+        ];
+        for (o, r) in faults {
+            for start in [State::Waiting, State::Servoing, State::Holding] {
+                let mut s = Supervisor::new(LIM);
+                if start != State::Waiting {
+                    s.step(&good());
+                }
+                if start == State::Holding {
+                    s.step(&Observation {
+                        features_rejected: true,
+                        ..good()
+                    });
+                }
+                assert_eq!(s.state(), start);
+                let t = s.step(&o).unwrap();
+                assert_eq!((t.from, t.to, t.reason), (start, State::Fault, r));
+                assert_eq!(s.fault(), Some(r));
+                // Latched: good inputs do not leave Fault.
+                for _ in 0..100 {
+                    assert_eq!(s.step(&good()), None);
+                }
+                assert_eq!(s.state(), State::Fault);
+                assert_eq!(s.count(start, State::Fault), 1);
+                let t = s.reset_fault().unwrap();
+                assert_eq!((t.to, t.reason), (State::Waiting, Reason::FaultReset));
+                assert_eq!(s.fault(), None);
+                assert_eq!(s.reset_fault(), None);
+            }
+        }
+    }
+
+    #[test]
+    fn counters_add_up() {
+        let mut s = servoing();
+        for _ in 0..5 {
+            s.step(&Observation {
+                cycles_since_joint: 100,
+                ..good()
+            });
+            for _ in 0..3 {
+                s.step(&good());
+            }
+        }
+        assert_eq!(s.count(State::Servoing, State::Holding), 5);
+        assert_eq!(s.count(State::Holding, State::Servoing), 5);
+        assert_eq!(s.reason_count(Reason::JointStateStale), 5);
+        assert_eq!(s.reason_count(Reason::Recovered), 5);
+        assert_eq!(s.total_transitions(), 11);
+    }
+}

@@ -1,0 +1,181 @@
+//! `vcc-rt`: the real-time visual-servo loop process (issue 6).
+//!
+//! ```text
+//! vcc-rt --config FILE [--check] [--domain NAME] [--duration S] [--summary FILE.json]
+//! ```
+//!
+//! Loads and validates the configuration ([`vcc_rt::config`]), resolves the rig (a built-in
+//! name or a rig file, relative to the configuration file) and the robot base (`auto`: the
+//! simulator's placement for the rig), builds the controller and runs [`vcc_rt::app::run`].
+//! `--check` stops after validation and prints what would run.
+//!
+//! Exit codes: 0 clean stop (or a valid `--check`), 2 bad arguments, 64 configuration error
+//! (the message names the field and its allowed range), 70 real-time set-up required
+//! (`loop.realtime = "require"`) but refused, 71 a fault was latched during the run, 1 other
+//! failures (IPC set-up).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::Parser;
+use vcc_core::Vec3;
+use vcc_core::control::{ChainOptions, MarkerMount, VisualChain};
+use vcc_core::pose::Pose;
+use vcc_core::robot::Chain;
+use vcc_core::so3::exp;
+use vcc_core::vcc::VccModel;
+use vcc_ipc::validate::{FeatureRules, JointStateRules};
+use vcc_rt::app::{self, exit};
+use vcc_rt::config::{BaseMode, Config};
+use vcc_rt::cycle::{Controller, Cycle, goal};
+use vcc_sim::rig_file::resolve_rig_document;
+use vcc_sim::ur5_scenario::{Ur5Scene, tuned_smc};
+
+/// The real-time visual-servo loop.
+#[derive(Debug, Parser)]
+#[command(name = "vcc-rt", version, about, long_about = None)]
+struct Args {
+    /// The configuration file (TOML; see configs/rt-demo.toml).
+    #[arg(long, value_name = "FILE")]
+    config: PathBuf,
+    /// Validate the configuration and exit (0 if valid, 64 if not).
+    #[arg(long)]
+    check: bool,
+    /// Override `ipc.domain`.
+    #[arg(long, value_name = "NAME")]
+    domain: Option<String>,
+    /// Override `loop.duration_s` (0 = until SIGINT/SIGTERM).
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// Write the end-of-run summary as JSON.
+    #[arg(long, value_name = "FILE")]
+    summary: Option<PathBuf>,
+    /// Log debug messages too.
+    #[arg(long)]
+    verbose: bool,
+}
+
+fn config_error(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("vcc-rt: configuration error: {msg}");
+    ExitCode::from(exit::CONFIG)
+}
+
+/// Resolves the rig relative to the configuration file's directory.
+fn rig_path(config: &Path, rig: &str) -> String {
+    if vcc_core::rigs::builtin(rig).is_some() || Path::new(rig).is_absolute() {
+        return rig.to_owned();
+    }
+    let candidate = config.parent().unwrap_or(Path::new(".")).join(rig);
+    if candidate.exists() {
+        candidate.display().to_string()
+    } else {
+        rig.to_owned()
+    }
+}
+
+struct Built {
+    cycle: Cycle,
+    rig_name: String,
+    base: Pose,
+    goal: Pose,
+}
+
+fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
+    let doc = resolve_rig_document(&rig_path(config_path, &cfg.rig.0))
+        .map_err(|e| format!("rig: {e}"))?;
+    let setup = doc.setup;
+    let mount = MarkerMount::default();
+    let base = match cfg.robot.base {
+        BaseMode::Auto => {
+            Ur5Scene::new(&doc.name, setup, setup)
+                .map_err(|e| {
+                    format!(
+                        "robot.base: no automatic placement for rig `{}`: {e:?}",
+                        doc.name
+                    )
+                })?
+                .base
+        }
+        BaseMode::Explicit => {
+            let rv = Vec3::from(cfg.robot.base_rotvec_deg).map(f64::to_radians);
+            Pose::new(exp(&rv), Vec3::from(cfg.robot.base_position))
+                .map_err(|e| format!("robot.base_position: {e:?}"))?
+        }
+    };
+    let model = VccModel::from_setup(&setup).map_err(|e| format!("rig: {e:?}"))?;
+    let chain = VisualChain::new(model, Chain::ur5(), base, mount, ChainOptions::default())
+        .map_err(|e| format!("robot: {e:?}"))?;
+    let (goal_pose, reference) =
+        goal(cfg, &chain).map_err(|e| format!("goal: not reachable in view: {e:?}"))?;
+    let ctrl = Controller::build(cfg, chain, tuned_smc(chain.chain()))
+        .map_err(|e| format!("controller: {e:?}"))?;
+    let cycle = Cycle::new(
+        cfg,
+        ctrl,
+        reference,
+        FeatureRules::for_rig(&setup.rig),
+        JointStateRules::UR5,
+    );
+    Ok(Built {
+        cycle,
+        rig_name: doc.name,
+        base,
+        goal: goal_pose,
+    })
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    app::init_logging(if args.verbose {
+        app::LevelFilter::Debug
+    } else {
+        app::LevelFilter::Info
+    });
+    let mut cfg = match Config::load(&args.config) {
+        Ok(c) => c,
+        Err(e) => return config_error(e),
+    };
+    if let Some(d) = &args.domain {
+        cfg.ipc.domain.clone_from(d);
+    }
+    if let Some(d) = args.duration {
+        cfg.loop_.duration_s = d;
+    }
+    if let Err(e) = cfg.validate() {
+        return config_error(e);
+    }
+    let built = match build(&cfg, &args.config) {
+        Ok(b) => b,
+        Err(e) => return config_error(e),
+    };
+    if args.check {
+        println!(
+            "vcc-rt: configuration OK: {} Hz, controller {}, realtime {:?}, rig `{}`, domain `{}`, \
+             base at {:?} m, goal at {:?} m",
+            cfg.loop_.rate_hz,
+            cfg.controller.kind.name(),
+            cfg.loop_.realtime,
+            built.rig_name,
+            cfg.ipc.domain,
+            built.base.t.as_slice(),
+            built.goal.t.as_slice(),
+        );
+        return ExitCode::SUCCESS;
+    }
+    match app::run(&cfg, built.cycle) {
+        Ok(summary) => {
+            print!("{}", summary.text());
+            if let Some(p) = &args.summary {
+                let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
+                if let Err(e) = std::fs::write(p, json) {
+                    eprintln!("vcc-rt: writing {}: {e}", p.display());
+                }
+            }
+            ExitCode::from(summary.exit_code())
+        }
+        Err(e) => {
+            eprintln!("vcc-rt: {e}");
+            ExitCode::from(e.code())
+        }
+    }
+}

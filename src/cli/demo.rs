@@ -1,0 +1,565 @@
+//! `vcc demo`: the UR5 regulation scenario as three processes over iceoryx2: `vcc sim-robot`
+//! (the plant), `vcc sim-camera` (30 Hz features) and `vcc-rt` (the real-time loop), with the
+//! demo itself watching the true marker pose until the visual error has converged.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use clap::Args;
+use vcc_core::Vec3;
+use vcc_core::control::{ChainOptions, MarkerMount, VisualChain};
+use vcc_core::pose::Pose;
+use vcc_core::robot::Chain;
+use vcc_core::so3::{angle, log};
+use vcc_core::vcc::VccModel;
+use vcc_core::{Mat3, Vec6};
+use vcc_ipc::msgs::{ControllerState, ControllerStatus, JointState, MarkerPose};
+use vcc_rt::config::Config;
+use vcc_sim::rig_file::resolve_rig_document;
+use vcc_sim::ur5_scenario::{
+    ControllerKind, GoalOffset, Task, Ur5Config, Ur5Metrics, Ur5Record, Ur5Run, Ur5Scene,
+};
+
+use super::Failure;
+use super::ipc_common::{self, ipc};
+
+/// Long help of `vcc demo`.
+pub const LONG_ABOUT: &str = "\
+The main demonstration: the UR5 regulation scenario (method.md §9, `vcc scenario ur5-regulate`) \
+as three processes talking over iceoryx2 shared memory.
+
+Starts `vcc sim-robot` (the simulated UR5 at 1 kHz), `vcc sim-camera` (30 Hz stereo features \
+with noise, latency and drops) and `vcc-rt` (the real-time control loop, found next to this \
+executable) with the configuration --config (default: configs/rt-demo.toml, built in), in a \
+domain of their own. The demo subscribes to the true marker pose and computes the visual error \
+(px, rad) and the Cartesian error (mm, deg) against the goal; once |e_lin| < 2 px and the \
+orientation error < 1 deg have held for 1 s (converged), or after --timeout, it stops vcc-rt \
+(SIGTERM: ramp down, hold, exit), then the simulators, and prints a summary: final errors, \
+cycles, overruns, wake-up latency and compute time p50/p99/max, state transitions. It writes a \
+plot (PNG) and the sampled errors (CSV).
+
+Works without real-time privileges: vcc-rt then warns and runs with normal scheduling, and the \
+summary says so. Exit codes: 0 converged, 1 not converged or a process failed, 2 bad arguments.";
+
+/// Arguments of `vcc demo`.
+#[derive(Debug, Clone, Args)]
+pub struct DemoArgs {
+    /// vcc-rt configuration (default: the built-in configs/rt-demo.toml).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Domain of the three processes (default: `demo-<pid>`).
+    #[arg(long, value_name = "NAME")]
+    domain: Option<String>,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 60.0, value_name = "S")]
+    timeout: f64,
+    /// The plot (PNG); its CSV goes next to it.
+    #[arg(long, default_value = "demo.png", value_name = "FILE")]
+    plot: PathBuf,
+    /// Do not write the plot and CSV.
+    #[arg(long)]
+    no_plot: bool,
+    /// Camera frame-drop probability passed to vcc sim-camera.
+    #[arg(long, default_value_t = 0.05, value_name = "P")]
+    drop: f64,
+}
+
+/// The built-in demo configuration.
+pub const DEMO_CONFIG: &str = include_str!("../../configs/rt-demo.toml");
+
+/// A child process, stopped with SIGTERM (then SIGKILL after 5 s) on drop.
+struct Proc {
+    name: &'static str,
+    child: Child,
+}
+
+impl Proc {
+    fn spawn(name: &'static str, exe: &Path, args: &[&str], log: &Path) -> Result<Self, Failure> {
+        let f = std::fs::File::create(log)?;
+        let child = Command::new(exe)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(f.try_clone()?)
+            .stderr(f)
+            .spawn()
+            .map_err(|e| Failure::other(anyhow::anyhow!("starting {}: {e}", exe.display())))?;
+        Ok(Self { name, child })
+    }
+
+    fn alive(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
+    }
+
+    /// SIGTERM and a bounded wait; the exit code (None: killed or timed out).
+    fn stop(&mut self, wait: Duration) -> Option<i32> {
+        if self.alive()
+            && let Ok(pid) = i32::try_from(self.child.id())
+        {
+            // SAFETY: kill(2) on our own child's pid.
+            unsafe {
+                libc::kill(pid, libc::SIGTERM);
+            }
+        }
+        let t0 = Instant::now();
+        while t0.elapsed() < wait {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                return s.code();
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        None
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if self.alive() {
+            self.stop(Duration::from_secs(5));
+        }
+    }
+}
+
+fn sibling(name: &str) -> Result<PathBuf, Failure> {
+    let me = std::env::current_exe()?;
+    let p = me.with_file_name(name);
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(Failure::other(anyhow::anyhow!(
+            "{name} not found next to {} (build it: cargo build --bins)",
+            me.display()
+        )))
+    }
+}
+
+fn rows(r: &[[f64; 3]; 3]) -> Mat3 {
+    Mat3::new(
+        r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
+    )
+}
+
+/// Errors of a marker pose against the goal.
+#[derive(Debug, Clone, Copy, Default)]
+struct Errors {
+    e: Vec6,
+    px: f64,
+    rad: f64,
+    mm: f64,
+    deg: f64,
+}
+
+fn errors(model: &VccModel, goal: &Pose, xs_goal: &Vec3, p: &Vec3, r: &Mat3) -> Option<Errors> {
+    let xs = model.features_from_point(p).ok()?;
+    let el = xs - xs_goal;
+    let ew = log(&(r * goal.r.transpose())).ok()?;
+    let rad = angle(&(r * goal.r.transpose()));
+    Some(Errors {
+        e: Vec6::new(el.x, el.y, el.z, ew.x, ew.y, ew.z),
+        px: el.norm(),
+        rad,
+        mm: (p - goal.t).norm() * 1e3,
+        deg: rad.to_degrees(),
+    })
+}
+
+/// Runs `vcc demo`.
+pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
+    let pid = std::process::id();
+    let domain_name = args.domain.clone().unwrap_or_else(|| format!("demo-{pid}"));
+    let domain = vcc_ipc::Domain::new(&domain_name)
+        .map_err(|e| Failure::usage(anyhow::anyhow!("--domain: {e}")))?;
+    if !(args.timeout > 0.0 && args.timeout.is_finite()) {
+        return Err(Failure::usage(anyhow::anyhow!(
+            "--timeout: must be > 0, got {}",
+            args.timeout
+        )));
+    }
+    let tmp = std::env::temp_dir().join(format!("vcc-demo-{pid}"));
+    std::fs::create_dir_all(&tmp)?;
+    let config_path = match &args.config {
+        Some(p) => p.clone(),
+        None => {
+            let p = tmp.join("rt-demo.toml");
+            std::fs::write(&p, DEMO_CONFIG)?;
+            p
+        }
+    };
+    let cfg =
+        Config::load(&config_path).map_err(|e| Failure::usage(anyhow::anyhow!("--config: {e}")))?;
+    let doc = resolve_rig_document(&cfg.rig.0)
+        .map_err(|e| Failure::usage(anyhow::anyhow!("rig: {e}")))?;
+    let scene = Ur5Scene::new(&doc.name, doc.setup, doc.setup)
+        .map_err(|e| Failure::other(anyhow::anyhow!("scene: {e:?}")))?;
+    let model = VccModel::from_setup(&doc.setup)
+        .map_err(|e| Failure::other(anyhow::anyhow!("rig: {e:?}")))?;
+    let chain = VisualChain::new(
+        model,
+        Chain::ur5(),
+        scene.base,
+        MarkerMount::default(),
+        ChainOptions::default(),
+    )
+    .map_err(|e| Failure::other(anyhow::anyhow!("chain: {e:?}")))?;
+    let (goal, reference) = vcc_rt::cycle::goal(&cfg, &chain)
+        .map_err(|e| Failure::other(anyhow::anyhow!("goal: {e:?}")))?;
+
+    let vcc = std::env::current_exe()?;
+    let vcc_rt = sibling("vcc-rt")?;
+    let summary_path = tmp.join("summary.json");
+    let _ = std::fs::remove_file(&summary_path);
+    let rig = cfg.rig.0.clone();
+    let drop_p = args.drop.to_string();
+    writeln!(
+        out,
+        "demo: domain `{domain_name}`, rig `{rig}`, controller {}, {} Hz; logs in {}",
+        cfg.controller.kind.name(),
+        cfg.loop_.rate_hz,
+        tmp.display()
+    )?;
+    out.flush()?;
+    let mut robot = Proc::spawn(
+        "sim-robot",
+        &vcc,
+        &[
+            "sim-robot",
+            "--domain",
+            &domain_name,
+            "--rig",
+            &rig,
+            "--quiet",
+        ],
+        &tmp.join("sim-robot.log"),
+    )?;
+    let mut camera = Proc::spawn(
+        "sim-camera",
+        &vcc,
+        &[
+            "sim-camera",
+            "--domain",
+            &domain_name,
+            "--rig",
+            &rig,
+            "--source",
+            "robot",
+            "--drop",
+            &drop_p,
+            "--quiet",
+        ],
+        &tmp.join("sim-camera.log"),
+    )?;
+    let config_str = config_path.display().to_string();
+    let summary_str = summary_path.display().to_string();
+    let mut rt = Proc::spawn(
+        "vcc-rt",
+        &vcc_rt,
+        &[
+            "--config",
+            &config_str,
+            "--domain",
+            &domain_name,
+            "--summary",
+            &summary_str,
+        ],
+        &tmp.join("vcc-rt.log"),
+    )?;
+
+    let node = ipc_common::start_node(&domain, "vcc-demo")?;
+    let pose_sub = ipc_common::open::<MarkerPose>(&node, &domain)?
+        .subscriber(None)
+        .map_err(ipc)?;
+    let joint_sub = ipc_common::open::<JointState>(&node, &domain)?
+        .subscriber(None)
+        .map_err(ipc)?;
+    let status_sub = ipc_common::open::<ControllerStatus>(&node, &domain)?
+        .subscriber(None)
+        .map_err(ipc)?;
+
+    let t0 = Instant::now();
+    let timeout = Duration::from_secs_f64(args.timeout);
+    let mut records: Vec<Ur5Record> = Vec::new();
+    let mut samples: Vec<(f64, Errors)> = Vec::new();
+    let mut last: Option<Errors> = None;
+    let mut good_since: Option<Instant> = None;
+    let mut converged_at: Option<f64> = None;
+    let mut status: Option<ControllerStatus> = None;
+    let mut joint: Option<JointState> = None;
+    let mut r_s0: Option<Mat3> = None;
+    let ysign = chain.options().ysign;
+    let frame = |r: &Mat3| r * Mat3::from_diagonal(&Vec3::new(1.0, ysign, ysign));
+    let mut next_print = Duration::from_secs(2);
+    let theta = Chain::ur5().theta_friction();
+    let mut failure: Option<String> = None;
+    while t0.elapsed() < timeout {
+        if !vcc_ipc_sleep(&node, Duration::from_millis(10))? {
+            failure = Some("interrupted".to_owned());
+            break;
+        }
+        for p in [&mut robot, &mut camera, &mut rt] {
+            if !p.alive() {
+                failure = Some(format!("{} exited", p.name));
+            }
+        }
+        if failure.is_some() {
+            break;
+        }
+        while let Ok(Some((s, _))) = status_sub.receive_latest() {
+            status = Some(s.msg);
+        }
+        while let Ok(Some((j, _))) = joint_sub.receive_latest() {
+            joint = Some(j.msg);
+        }
+        let Ok(Some((mp, _))) = pose_sub.receive_latest() else {
+            continue;
+        };
+        let p = Vec3::from(mp.msg.position);
+        let r = rows(&mp.msg.rotation);
+        let Some(e) = errors(chain.model(), &goal, &reference.xs, &p, &r) else {
+            continue;
+        };
+        let t = t0.elapsed().as_secs_f64();
+        let r0 = *r_s0.get_or_insert_with(|| frame(&r));
+        let xs = chain
+            .model()
+            .features_from_point(&p)
+            .unwrap_or(reference.xs);
+        let j = joint.unwrap_or_default();
+        records.push(Ur5Record {
+            t,
+            q: Vec6::from(j.q),
+            qdot: Vec6::from(j.qdot),
+            tau: Vec6::from(j.tau),
+            qdot_cmd: Vec6::zeros(),
+            xs,
+            xs_meas: xs,
+            xs_des: reference.xs,
+            xs_target: reference.xs,
+            rot: log(&(frame(&r) * r0.transpose())).unwrap_or_default(),
+            rot_des: log(&(reference.r_s * r0.transpose())).unwrap_or_default(),
+            e: e.e,
+            pos_err_mm: e.mm,
+            ang_err_deg: e.deg,
+            masses: Vec6::from_fn(|i, _| theta.get(10 * i).copied().unwrap_or(1.0)),
+            theta_dev: 0.0,
+            torque_saturated: false,
+            speed_scale: 1.0,
+            error: None,
+        });
+        samples.push((t, e));
+        last = Some(e);
+        let servoing = status
+            .and_then(|s| s.controller_state())
+            .is_some_and(|s| s == ControllerState::Running);
+        if e.px < 2.0 && e.deg < 1.0 && servoing {
+            let since = *good_since.get_or_insert_with(Instant::now);
+            if since.elapsed() >= Duration::from_secs(1) {
+                converged_at = Some(t);
+                break;
+            }
+        } else {
+            good_since = None;
+        }
+        if t0.elapsed() >= next_print {
+            next_print += Duration::from_secs(2);
+            writeln!(
+                out,
+                "demo: t = {t:5.1} s  |e_lin| = {:7.2} px  |e_w| = {:6.2} deg  state {}",
+                e.px,
+                e.deg,
+                status
+                    .and_then(|s| s.controller_state())
+                    .map_or("-", ControllerState::name)
+            )?;
+            out.flush()?;
+        }
+    }
+    drop(pose_sub);
+    drop(joint_sub);
+    drop(status_sub);
+    let rt_code = rt.stop(Duration::from_secs(30));
+    camera.stop(Duration::from_secs(5));
+    robot.stop(Duration::from_secs(5));
+    drop(node);
+    if args.domain.is_none() {
+        remove_domain_files(&domain);
+    }
+
+    let summary: Option<serde_json::Value> = std::fs::read_to_string(&summary_path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok());
+    let e = last.unwrap_or_default();
+    writeln!(out, "--- vcc demo summary ---")?;
+    match converged_at {
+        Some(t) => writeln!(out, "converged: yes, after {t:.1} s (held 1 s)")?,
+        None => writeln!(
+            out,
+            "converged: NO{}",
+            failure
+                .as_deref()
+                .map(|f| format!(" ({f})"))
+                .unwrap_or_else(|| format!(" within {} s", args.timeout))
+        )?,
+    }
+    writeln!(
+        out,
+        "final visual error: |e_lin| = {:.3} px, |e_w| = {:.4} rad; Cartesian error: {:.2} mm, {:.3} deg",
+        e.px, e.rad, e.mm, e.deg
+    )?;
+    if let Some(s) = &summary {
+        let g = |a: &str, b: &str| s[a][b].as_u64().unwrap_or(0) as f64 / 1e3;
+        writeln!(
+            out,
+            "vcc-rt: {} cycles at {} Hz, {} overruns (longest run {}), exit code {}",
+            s["cycles"],
+            s["rate_hz"],
+            s["overruns"],
+            s["max_consecutive_overruns"],
+            rt_code.map_or("killed".to_owned(), |c| c.to_string())
+        )?;
+        writeln!(
+            out,
+            "wake-up latency: p50 {:.1} us, p99 {:.1} us, max {:.1} us; compute: p50 {:.1} us, p99 {:.1} us, max {:.1} us",
+            g("lateness_ns", "p50"),
+            g("lateness_ns", "p99"),
+            g("lateness_ns", "max"),
+            g("compute_ns", "p50"),
+            g("compute_ns", "p99"),
+            g("compute_ns", "max"),
+        )?;
+        let tr: Vec<String> = s["transitions"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|t| {
+                        format!(
+                            "{}->{} x{}",
+                            t["from"].as_str().unwrap_or("?"),
+                            t["to"].as_str().unwrap_or("?"),
+                            t["count"]
+                        )
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let reasons: Vec<String> = s["reasons"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|r| format!("{} x{}", r[0].as_str().unwrap_or("?"), r[1]))
+                    .collect()
+            })
+            .unwrap_or_default();
+        writeln!(
+            out,
+            "state transitions: {} ({})",
+            tr.join(", "),
+            reasons.join(", ")
+        )?;
+        let warnings = s["rt"]["warnings"].as_array().cloned().unwrap_or_default();
+        if warnings.is_empty() {
+            writeln!(
+                out,
+                "real time: memory locked {}, policy {}, priority {}; kernel PREEMPT_RT: {}",
+                s["rt"]["memory_locked"],
+                s["rt"]["policy"].as_str().unwrap_or("?"),
+                s["rt"]["fifo_priority"],
+                s["preempt_rt"]
+            )?;
+        } else {
+            writeln!(
+                out,
+                "real time: NOT available on this machine, ran with normal scheduling ({}); timing is best effort",
+                warnings
+                    .iter()
+                    .map(|w| w.as_str().unwrap_or("?"))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            )?;
+        }
+    } else {
+        writeln!(
+            out,
+            "vcc-rt: no summary (see {})",
+            tmp.join("vcc-rt.log").display()
+        )?;
+    }
+    if !args.no_plot && !records.is_empty() {
+        write_outputs(args, &scene, &records, &samples, out)?;
+    }
+    if converged_at.is_some() {
+        Ok(())
+    } else {
+        Err(Failure::other(anyhow::anyhow!("the demo did not converge")))
+    }
+}
+
+/// Removes what a finished demo domain leaves in /dev/shm (the dead-node clean-up first, then
+/// iceoryx2's per-prefix management segment), so repeated demos do not accumulate files.
+fn remove_domain_files(domain: &vcc_ipc::Domain) {
+    vcc_ipc::node::cleanup_dead_nodes(domain);
+    let Some(prefix) = vcc_ipc::Domain::file_prefix_of(domain.name()) else {
+        return;
+    };
+    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
+fn vcc_ipc_sleep(node: &vcc_ipc::IpcNode, d: Duration) -> Result<bool, Failure> {
+    ipc_common::sleep_until(node, Instant::now() + d)
+}
+
+fn write_outputs(
+    args: &DemoArgs,
+    scene: &Ur5Scene,
+    records: &[Ur5Record],
+    samples: &[(f64, Errors)],
+    out: &mut dyn Write,
+) -> Result<(), Failure> {
+    let csv = args.plot.with_extension("csv");
+    let mut w = std::io::BufWriter::new(std::fs::File::create(&csv)?);
+    writeln!(w, "t_s,e_lin_px,e_w_rad,pos_err_mm,ang_err_deg")?;
+    for (t, e) in samples {
+        writeln!(
+            w,
+            "{t:.4},{:.4},{:.6},{:.3},{:.4}",
+            e.px, e.rad, e.mm, e.deg
+        )?;
+    }
+    w.flush()?;
+    let nominal = Chain::ur5();
+    let theta = nominal.theta_friction();
+    let duration = records.last().map_or(0.0, |r| r.t);
+    let run = Ur5Run {
+        task: Task::Regulate(GoalOffset::default()),
+        config: Ur5Config::new(ControllerKind::Kinematic, duration),
+        scene: *scene,
+        records: records.to_vec(),
+        metrics: Ur5Metrics::default(),
+        theta0: theta,
+        theta_final: theta,
+        theta_true: theta,
+    };
+    match vcc_sim::ur5_plot::plot_ur5(
+        &args.plot,
+        &run,
+        "vcc demo: UR5 regulation over iceoryx2 (sim-robot + sim-camera + vcc-rt)",
+        "measured from the true marker pose published by vcc sim-robot",
+    ) {
+        Ok(()) => writeln!(
+            out,
+            "plot: {} (samples: {})",
+            args.plot.display(),
+            csv.display()
+        )?,
+        Err(e) => writeln!(out, "plot: not written ({e}); samples: {}", csv.display())?,
+    }
+    Ok(())
+}

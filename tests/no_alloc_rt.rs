@@ -1,0 +1,151 @@
+//! The real-time cycle of `vcc-rt` does not allocate: 10,000 cycles of poll (iceoryx2 receive of
+//! the newest joint state and features), validation, the control law, the safety state machine,
+//! command shaping and publication (iceoryx2 loan/write/send), all in-process, under
+//! `assert_no_alloc` (own test binary so `AllocDisabler` is the global allocator; warn mode
+//! counts violations).
+//!
+//! The run also goes through the state machine on the way: Waiting -> Servoing, a NaN frame
+//! (rejected, Holding, recovery), a camera silence (stale, Holding, recovery); the clock is
+//! synthetic (1 ms per cycle), so the test asserts counts and order, never wall-clock times.
+
+mod ipc_support;
+
+use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
+use vcc_core::Vec6;
+use vcc_core::marker::{SquareMarker, StereoObservation};
+use vcc_core::rigs::rig_o;
+use vcc_ipc::Topic;
+use vcc_ipc::msgs::{JointCommand, JointState, StereoFeatures};
+use vcc_ipc::validate::{FeatureRules, JointStateRules};
+use vcc_rt::config::Config;
+use vcc_rt::cycle::{Controller, Cycle, CyclePorts, goal};
+use vcc_rt::safety::{Reason, State};
+use vcc_sim::ur5::Q_START;
+use vcc_sim::ur5_scenario::{Ur5Scene, tuned_smc};
+
+#[global_allocator]
+static A: AllocDisabler = AllocDisabler;
+
+const N: u64 = 10_000;
+const PERIOD_NS: u64 = 1_000_000;
+const T0: u64 = 1_000_000_000_000;
+
+fn run(kind: &str) {
+    let td = ipc_support::TestDomain::new(&format!("noalloc-{kind}"));
+    let domain = td.domain();
+    let cfg = Config::from_toml(&format!("[controller]\nkind = \"{kind}\"\n")).unwrap();
+    let rig = rig_o().unwrap();
+    let scene = Ur5Scene::new("o", rig, rig).unwrap();
+    let chain = scene.visual_chain().unwrap();
+    let (_, reference) = goal(&cfg, &chain).unwrap();
+    let ctrl = Controller::build(&cfg, chain, tuned_smc(chain.chain())).unwrap();
+    let mut cycle = Cycle::new(
+        &cfg,
+        ctrl,
+        reference,
+        FeatureRules::for_rig(&rig.rig),
+        JointStateRules::UR5,
+    );
+
+    let (node, _) = vcc_ipc::create_node(&domain, "ut-rt-noalloc").unwrap();
+    let f_t = Topic::<StereoFeatures>::open(&node, &domain).unwrap();
+    let j_t = Topic::<JointState>::open(&node, &domain).unwrap();
+    let c_t = Topic::<JointCommand>::open(&node, &domain).unwrap();
+    let f_pub = f_t.publisher().unwrap();
+    let j_pub = j_t.publisher().unwrap();
+    let c_sub = c_t.subscriber(None).unwrap();
+    let ports = CyclePorts {
+        features: f_t.subscriber(Some(1)).unwrap(),
+        joints: j_t.subscriber(Some(1)).unwrap(),
+        commands: c_t.publisher().unwrap(),
+    };
+    f_pub.update_connections().unwrap();
+    j_pub.update_connections().unwrap();
+    ports.update_connections().unwrap();
+    c_sub.update_connections().unwrap();
+
+    // The frame of the arm at rest at Q_START (the controller then commands towards the goal).
+    let q = Vec6::from(Q_START);
+    let pose = chain.marker_pose(&q).unwrap();
+    let obs =
+        StereoObservation::project(&rig.rig, &SquareMarker::default(), &pose.t, &pose.r).unwrap();
+    let mut frame = StereoFeatures::default();
+    frame.set_observation(&obs);
+    let mut nan_frame = StereoFeatures::default();
+    nan_frame.set_observation(&obs);
+    nan_frame.left[1] = [f64::NAN, 10.0];
+
+    let mut fseq = 0u64;
+    let mut jseq = 0u64;
+    let mut received = 0u64;
+    let mut non_finite = 0u64;
+    let mut step = |k: u64| {
+        let now = T0 + k * PERIOD_NS;
+        jseq += 1;
+        j_pub
+            .publish(&JointState {
+                t_ns: now,
+                seq: jseq,
+                q: Q_START,
+                ..JointState::default()
+            })
+            .unwrap();
+        // 30 Hz frames, 33 ms latency; a NaN frame at 3003; silence from 5000 to 5500.
+        if k.is_multiple_of(33) && !(5000..5500).contains(&k) {
+            fseq += 1;
+            let mut f = if k == 3003 { nan_frame } else { frame };
+            f.seq = fseq;
+            f.frame_id = fseq;
+            f.t_capture_ns = now - 33_000_000;
+            f.t_publish_ns = now;
+            f_pub.publish(&f).unwrap();
+        }
+        let _ = ports.run_cycle(&mut cycle, now, 0);
+        while let Ok(Some(c)) = c_sub.receive() {
+            received += 1;
+            if !c.msg.values.iter().all(|v| v.is_finite()) {
+                non_finite += 1;
+            }
+        }
+    };
+    // Warm-up (the first samples through each port), then the measured run.
+    for k in 0..100 {
+        step(k);
+    }
+    reset_violation_count();
+    assert_no_alloc(|| {
+        for k in 100..100 + N {
+            step(k);
+        }
+    });
+    let violations = violation_count();
+    assert_eq!(violations, 0, "allocations in the {kind} cycle");
+
+    let c = cycle.counters;
+    let s = cycle.supervisor();
+    assert_eq!(c.cycles, N + 100);
+    assert_eq!(c.commands_sent, N + 100);
+    assert_eq!(c.commands_failed, 0);
+    assert_eq!(received, N + 100);
+    assert_eq!(non_finite, 0);
+    assert_eq!(c.features_rejected, 1, "the NaN frame");
+    assert_eq!(c.joints_rejected, 0);
+    assert_eq!(s.count(State::Waiting, State::Servoing), 1);
+    assert_eq!(s.reason_count(Reason::FeaturesInvalid), 1);
+    assert_eq!(s.reason_count(Reason::FeaturesStale), 1);
+    assert_eq!(s.reason_count(Reason::Recovered), 2);
+    assert_eq!(s.state(), State::Servoing);
+    assert_eq!(s.fault(), None);
+    drop(ports);
+    drop(node);
+}
+
+#[test]
+fn kinematic_cycle_does_not_allocate() {
+    run("kinematic");
+}
+
+#[test]
+fn smc_cycle_does_not_allocate() {
+    run("smc");
+}

@@ -1,0 +1,212 @@
+//! `vcc-rt` under a CPU hog: a thread of this test spins at SCHED_FIFO 50 on the CPU the loop
+//! is pinned to (`loop.cpu = 0`, `fifo_priority = 10`) for 300 ms, so the loop misses about 300
+//! deadlines. With `overrun_policy = "late"` it runs them late, in a row, and more than
+//! `max_consecutive_overruns` (20) latch an `overrun_limit` fault (exit code 71); with `"skip"`
+//! it re-phases (one overrun, the deadlines counted as skipped) and goes on (exit code 0).
+//!
+//! Own test binary: cargo runs test binaries one after another, so the hog cannot starve the
+//! processes of the other multi-process tests. Without SCHED_FIFO (no privileges) the hog
+//! cannot preempt the loop and the assertions are skipped (said on standard error).
+
+mod ipc_support;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use ipc_support::{LONG, TestDomain, VccProcess, wait_for};
+
+const VCC_RT: &str = env!("CARGO_BIN_EXE_vcc-rt");
+const DEMO_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/rt-demo.toml");
+
+/// A running `vcc-rt`; standard output and error are collected into one list of lines.
+struct RtProcess {
+    child: Child,
+    lines: Arc<Mutex<Vec<String>>>,
+}
+
+impl RtProcess {
+    fn spawn(args: &[&str]) -> Self {
+        let mut child = Command::new(VCC_RT)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn vcc-rt");
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        for r in [
+            Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
+            Box::new(child.stderr.take().unwrap()),
+        ] {
+            let l = Arc::clone(&lines);
+            std::thread::spawn(move || {
+                for line in BufReader::new(r).lines() {
+                    let Ok(line) = line else { break };
+                    l.lock().unwrap().push(line);
+                }
+            });
+        }
+        Self { child, lines }
+    }
+
+    fn lines(&self) -> Vec<String> {
+        self.lines.lock().unwrap().clone()
+    }
+
+    /// Waits (bounded) for a line at index >= `from` satisfying `pred`; its index and text.
+    fn wait_line(
+        &self,
+        from: usize,
+        timeout: Duration,
+        pred: impl Fn(&str) -> bool,
+    ) -> Option<(usize, String)> {
+        wait_for(timeout, || {
+            self.lines()
+                .into_iter()
+                .enumerate()
+                .skip(from)
+                .find(|(_, l)| pred(l))
+        })
+    }
+
+    fn signal(&self, sig: i32) {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(self.child.id() as i32, sig);
+        }
+    }
+
+    fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let s = wait_for(timeout, || self.child.try_wait().ok().flatten());
+        std::thread::sleep(Duration::from_millis(100));
+        s
+    }
+}
+
+impl Drop for RtProcess {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            self.signal(libc::SIGTERM);
+            if wait_for(Duration::from_secs(10), || {
+                self.child.try_wait().ok().flatten()
+            })
+            .is_some()
+            {
+                return;
+            }
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn robot(d: &TestDomain) -> VccProcess {
+    VccProcess::spawn(&["sim-robot", "--domain", &d.name, "--quiet"])
+}
+
+fn camera(d: &TestDomain) -> VccProcess {
+    VccProcess::spawn(&[
+        "sim-camera",
+        "--domain",
+        &d.name,
+        "--source",
+        "robot",
+        "--drop",
+        "0",
+        "--quiet",
+    ])
+}
+
+/// Spins on CPU `cpu` at SCHED_FIFO 50 for `ms` milliseconds (the hog stops itself).
+fn cpu_hog(cpu: usize, ms: u64) -> std::thread::JoinHandle<bool> {
+    std::thread::spawn(move || {
+        // SAFETY: plain libc calls on the calling thread with valid, owned arguments.
+        let ok = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            let a = libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+            let p = libc::sched_param { sched_priority: 50 };
+            let f = libc::sched_setscheduler(0, libc::SCHED_FIFO, &p);
+            a == 0 && f == 0
+        };
+        let t0 = Instant::now();
+        let mut x = 0u64;
+        while t0.elapsed() < Duration::from_millis(ms) {
+            x = std::hint::black_box(x.wrapping_add(1));
+        }
+        ok
+    })
+}
+
+fn hog_config(policy: &str) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(DEMO_CONFIG)
+        .unwrap()
+        .replace("[loop]\n", "[loop]\ncpu = 0\n")
+        .replace("fifo_priority = 80", "fifo_priority = 10")
+        .replace(
+            "overrun_policy = \"skip\"",
+            &format!("overrun_policy = \"{policy}\""),
+        );
+    let p = std::env::temp_dir().join(format!("vcc-rt-hog-{policy}-{}.toml", std::process::id()));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn hogged_run(policy: &str) -> (Option<i32>, Vec<String>, bool) {
+    let d = TestDomain::new(&format!("rt-hog-{policy}"));
+    let _robot = robot(&d);
+    let _cam = camera(&d);
+    let cfg = hog_config(policy);
+    let mut rtp = RtProcess::spawn(&["--config", &cfg.display().to_string(), "--domain", &d.name]);
+    rtp.wait_line(0, LONG, |l| l.contains("waiting -> servoing"))
+        .unwrap_or_else(|| panic!("never servoing: {:#?}", rtp.lines()));
+    let privileged = rtp.lines().iter().any(|l| l.contains("policy SCHED_FIFO"));
+    let hog_ok = cpu_hog(0, 300).join().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    rtp.signal(libc::SIGTERM);
+    let st = rtp.wait_exit(LONG).expect("exits");
+    let _ = std::fs::remove_file(&cfg);
+    (st.code(), rtp.lines(), privileged && hog_ok)
+}
+
+fn summary_number(lines: &[String], prefix: &str, key: &str) -> u64 {
+    let l = lines.iter().find(|l| l.starts_with(prefix)).expect(prefix);
+    l.split(key)
+        .nth(1)
+        .and_then(|s| s.trim_start().split([' ', ',', ')']).next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{key} in {l}"))
+}
+
+#[test]
+fn cpu_hog_with_late_policy_latches_an_overrun_fault() {
+    let (code, lines, effective) = hogged_run("late");
+    if !effective {
+        eprintln!("no SCHED_FIFO here: the hog cannot preempt vcc-rt; skipping the assertions");
+        return;
+    }
+    let overruns = summary_number(&lines, "vcc-rt: ", "Hz (kinematic), ");
+    assert!(overruns > 20, "{lines:#?}");
+    assert!(
+        lines.iter().any(|l| l.contains("-> fault (overrun_limit)")),
+        "{lines:#?}"
+    );
+    assert_eq!(code, Some(71), "{lines:#?}");
+}
+
+#[test]
+fn cpu_hog_with_skip_policy_skips_deadlines_and_goes_on() {
+    let (code, lines, effective) = hogged_run("skip");
+    if !effective {
+        eprintln!("no SCHED_FIFO here: the hog cannot preempt vcc-rt; skipping the assertions");
+        return;
+    }
+    let overruns = summary_number(&lines, "vcc-rt: ", "Hz (kinematic), ");
+    let skipped = summary_number(&lines, "vcc-rt: ", "overruns (");
+    assert!(overruns >= 1, "{lines:#?}");
+    assert!(skipped >= 100, "{lines:#?}");
+    assert!(!lines.iter().any(|l| l.contains("-> fault")), "{lines:#?}");
+    assert_eq!(code, Some(0), "{lines:#?}");
+}

@@ -1,0 +1,470 @@
+//! Multi-process tests of the real-time loop `vcc-rt` (issue 6) with `vcc sim-robot` and
+//! `vcc sim-camera`: the demo converges; a bad configuration gives exit code 64 and names the
+//! field; SIGKILL of the camera -> Holding within 3 frame periods with finite commands, and
+//! Servoing again after it restarts; NaN features are rejected and counted while the loop runs;
+//! vcc-rt restarts (after SIGKILL and SIGTERM) while the producers run. The CPU-hog tests are in
+//! `rt_overruns.rs` (their own test binary, so the hog never starves these tests' processes).
+//!
+//! Each test has its own domain (service prefix and iceoryx2 file prefix), bounded waits, and
+//! kills its children on drop. No wall-clock assertions: counts and order only (the Holding
+//! bound is checked on the loop's own cycle count since the last valid frame).
+
+mod ipc_support;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use ipc_support::{LONG, TestDomain, VCC, VccProcess, wait_for};
+use vcc_ipc::Topic;
+use vcc_ipc::msgs::{CommandMode, JointCommand, StereoFeatures};
+
+const VCC_RT: &str = env!("CARGO_BIN_EXE_vcc-rt");
+const DEMO_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/rt-demo.toml");
+
+/// A running `vcc-rt`; standard output and error are collected into one list of lines.
+struct RtProcess {
+    child: Child,
+    lines: Arc<Mutex<Vec<String>>>,
+}
+
+impl RtProcess {
+    fn spawn(args: &[&str]) -> Self {
+        let mut child = Command::new(VCC_RT)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn vcc-rt");
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        for r in [
+            Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
+            Box::new(child.stderr.take().unwrap()),
+        ] {
+            let l = Arc::clone(&lines);
+            std::thread::spawn(move || {
+                for line in BufReader::new(r).lines() {
+                    let Ok(line) = line else { break };
+                    l.lock().unwrap().push(line);
+                }
+            });
+        }
+        Self { child, lines }
+    }
+
+    fn lines(&self) -> Vec<String> {
+        self.lines.lock().unwrap().clone()
+    }
+
+    /// Waits (bounded) for a line at index >= `from` satisfying `pred`; its index and text.
+    fn wait_line(
+        &self,
+        from: usize,
+        timeout: Duration,
+        pred: impl Fn(&str) -> bool,
+    ) -> Option<(usize, String)> {
+        wait_for(timeout, || {
+            self.lines()
+                .into_iter()
+                .enumerate()
+                .skip(from)
+                .find(|(_, l)| pred(l))
+        })
+    }
+
+    fn signal(&self, sig: i32) {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(self.child.id() as i32, sig);
+        }
+    }
+
+    fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let s = wait_for(timeout, || self.child.try_wait().ok().flatten());
+        std::thread::sleep(Duration::from_millis(100));
+        s
+    }
+}
+
+impl Drop for RtProcess {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            self.signal(libc::SIGTERM);
+            if wait_for(Duration::from_secs(10), || {
+                self.child.try_wait().ok().flatten()
+            })
+            .is_some()
+            {
+                return;
+            }
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn robot(d: &TestDomain) -> VccProcess {
+    VccProcess::spawn(&["sim-robot", "--domain", &d.name, "--quiet"])
+}
+
+fn camera(d: &TestDomain) -> VccProcess {
+    VccProcess::spawn(&[
+        "sim-camera",
+        "--domain",
+        &d.name,
+        "--source",
+        "robot",
+        "--drop",
+        "0",
+        "--quiet",
+    ])
+}
+
+fn rt(d: &TestDomain) -> RtProcess {
+    RtProcess::spawn(&["--config", DEMO_CONFIG, "--domain", &d.name])
+}
+
+/// `last valid frame N cycles` of a transition line.
+fn cycles_since_frame(line: &str) -> u64 {
+    let rest = line.split("last valid frame ").nth(1).expect("detail");
+    rest.split(' ').next().unwrap().parse().expect("count")
+}
+
+#[test]
+fn demo_converges() {
+    let d = TestDomain::new("rt-demo");
+    let dir = std::env::temp_dir().join(format!("vcc-rt-demo-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let plot = dir.join("demo.png");
+    let out = Command::new(VCC)
+        .args(["demo", "--domain", &d.name, "--timeout", "120", "--plot"])
+        .arg(&plot)
+        .output()
+        .expect("run vcc demo");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "vcc demo failed: {text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("converged: yes"), "{text}");
+    assert!(text.contains("wake-up latency: p50"), "{text}");
+    assert!(text.contains("waiting->servoing x1"), "{text}");
+    let final_px: f64 = text
+        .split("|e_lin| = ")
+        .last()
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .expect("final error");
+    assert!(final_px < 2.0, "{text}");
+    assert!(plot.with_extension("csv").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_config_exits_64_and_names_the_field() {
+    let dir = std::env::temp_dir().join(format!("vcc-rt-badcfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cases = [
+        (
+            "[loop]\nrate_hz = 250\n",
+            "loop.rate_hz: must be one of 125, 500, 1000, got 250",
+        ),
+        (
+            "[safety]\nrecovery_frames = 0\n",
+            "safety.recovery_frames: must be in 1..=100",
+        ),
+        (
+            "[limits]\ntorque = [1.0, 1.0, 1.0, 1.0, 1.0]\n",
+            "limits.torque",
+        ),
+        ("[loop]\nrate = 1000\n", "unknown field `rate`"),
+        ("rig = \"no-such-rig\"\n", "rig"),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let p = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&p, text).unwrap();
+        let out = Command::new(VCC_RT)
+            .arg("--config")
+            .arg(&p)
+            .arg("--check")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(64), "{text}: {err}");
+        assert!(err.contains(want), "{text}: {err}");
+    }
+    let out = Command::new(VCC_RT)
+        .args(["--config", "/nonexistent/x.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(64));
+    let out = Command::new(VCC_RT)
+        .args(["--config", DEMO_CONFIG, "--check"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("configuration OK"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn camera_sigkill_holds_within_3_frames_then_recovers() {
+    let d = TestDomain::new("rt-camkill");
+    let _robot = robot(&d);
+    let cam = camera(&d);
+    let mut rtp = rt(&d);
+    let (_, _) = rtp
+        .wait_line(0, LONG, |l| l.contains("waiting -> servoing"))
+        .unwrap_or_else(|| panic!("never servoing: {:#?}", rtp.lines()));
+
+    // Watch the commands from here on.
+    let domain = d.domain();
+    let (node, _) = vcc_ipc::create_node(&domain, "t-cmd-watch").unwrap();
+    let cmd_sub = Topic::<JointCommand>::open(&node, &domain)
+        .unwrap()
+        .subscriber(None)
+        .unwrap();
+    let mut commands = 0u64;
+    let drain = |commands: &mut u64| {
+        while let Ok(Some(c)) = cmd_sub.receive() {
+            *commands += 1;
+            assert!(
+                c.msg.values.iter().all(|v| v.is_finite()),
+                "non-finite command {:?}",
+                c.msg
+            );
+            assert!(CommandMode::from_u32(c.msg.mode).is_some());
+        }
+    };
+    let mark = rtp.lines().len();
+    cam.signal(libc::SIGKILL);
+    let (idx, line) = rtp
+        .wait_line(mark, LONG, |l| {
+            l.contains("servoing -> holding (features_stale)")
+        })
+        .unwrap_or_else(|| panic!("never holding: {:#?}", rtp.lines()));
+    drain(&mut commands);
+    // 3 frame periods at 30 Hz = 100 cycles at 1 kHz.
+    let n = cycles_since_frame(&line);
+    assert!(n <= 100, "{line}");
+    drop(cam);
+
+    // Holding: the commands ramp down and stay finite.
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(500) {
+        drain(&mut commands);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(commands > 0);
+
+    let _cam2 = camera(&d);
+    let (_, back) = rtp
+        .wait_line(idx + 1, LONG, |l| l.contains("holding -> servoing"))
+        .unwrap_or_else(|| panic!("never recovered: {:#?}", rtp.lines()));
+    assert!(back.contains("(recovered)"), "{back}");
+    drain(&mut commands);
+    drop(cmd_sub);
+    drop(node);
+
+    rtp.signal(libc::SIGTERM);
+    let st = rtp.wait_exit(LONG).expect("vcc-rt exits on SIGTERM");
+    assert_eq!(st.code(), Some(0), "{:#?}", rtp.lines());
+    let lines = rtp.lines();
+    assert!(
+        lines.iter().any(|l| l.starts_with("transitions:")
+            && l.contains("servoing->holding")
+            && l.contains("holding->servoing")),
+        "{lines:#?}"
+    );
+}
+
+#[test]
+fn nan_features_are_rejected_and_counted() {
+    let d = TestDomain::new("rt-nan");
+    let _robot = robot(&d);
+    // The test is the camera: valid frames of a fixed marker view, every 10th one with a NaN.
+    let domain = d.domain();
+    let (node, _) = vcc_ipc::create_node(&domain, "t-nan-camera").unwrap();
+    let f_pub = Topic::<StereoFeatures>::open(&node, &domain)
+        .unwrap()
+        .publisher()
+        .unwrap();
+    // The goal's view: the error is zero, so the arm stays where it is.
+    let rig = vcc_core::rigs::rig_o().unwrap();
+    let scene = vcc_sim::ur5_scenario::Ur5Scene::new("o", rig, rig).unwrap();
+    let cfg = vcc_rt::config::Config::load(std::path::Path::new(DEMO_CONFIG)).unwrap();
+    let (goal, _) = vcc_rt::cycle::goal(&cfg, &scene.visual_chain().unwrap()).unwrap();
+    let obs = vcc_core::marker::StereoObservation::project(
+        &rig.rig,
+        &vcc_core::marker::SquareMarker::default(),
+        &goal.t,
+        &goal.r,
+    )
+    .unwrap();
+    let mut frame = StereoFeatures::default();
+    frame.set_observation(&obs);
+    let mut rtp = RtProcess::spawn(&[
+        "--config",
+        DEMO_CONFIG,
+        "--domain",
+        &d.name,
+        "--summary",
+        &std::env::temp_dir()
+            .join(format!("vcc-rt-nan-{}.json", std::process::id()))
+            .display()
+            .to_string(),
+    ]);
+    let mut seq = 0u64;
+    let mut nan_sent = 0u64;
+    let t0 = Instant::now();
+    let mut servoing = false;
+    while t0.elapsed() < LONG {
+        seq += 1;
+        let now = vcc_ipc::clock::monotonic_ns();
+        let mut f = frame;
+        f.seq = seq;
+        f.frame_id = seq;
+        f.t_capture_ns = now.saturating_sub(10_000_000);
+        f.t_publish_ns = now;
+        if servoing && seq.is_multiple_of(10) {
+            f.left[2] = [f64::NAN, 100.0];
+            nan_sent += 1;
+        }
+        f_pub.update_connections().unwrap();
+        f_pub.publish(&f).unwrap();
+        std::thread::sleep(Duration::from_millis(33));
+        servoing = servoing
+            || rtp
+                .lines()
+                .iter()
+                .any(|l| l.contains("waiting -> servoing"));
+        if nan_sent >= 5 {
+            break;
+        }
+    }
+    assert_eq!(nan_sent, 5, "{:#?}", rtp.lines());
+    // A few more good frames for the recovery.
+    for _ in 0..10 {
+        seq += 1;
+        let now = vcc_ipc::clock::monotonic_ns();
+        let mut f = frame;
+        f.seq = seq;
+        f.frame_id = seq;
+        f.t_capture_ns = now.saturating_sub(10_000_000);
+        f.t_publish_ns = now;
+        f_pub.publish(&f).unwrap();
+        std::thread::sleep(Duration::from_millis(33));
+    }
+    rtp.signal(libc::SIGTERM);
+    let st = rtp.wait_exit(LONG).expect("exit");
+    assert_eq!(st.code(), Some(0), "{:#?}", rtp.lines());
+    let lines = rtp.lines();
+    let counts = lines
+        .iter()
+        .find(|l| l.starts_with("features accepted"))
+        .expect("summary");
+    let rejected: u64 = counts
+        .split("rejected ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap();
+    assert_eq!(rejected, nan_sent, "{counts}");
+    let reasons = lines.iter().find(|l| l.starts_with("reasons:")).unwrap();
+    assert!(reasons.contains("features_invalid x5"), "{reasons}");
+    assert!(reasons.contains("recovered x5"), "{reasons}");
+    // The loop kept cycling: every cycle published a command.
+    let cyc = lines.iter().find(|l| l.starts_with("vcc-rt: ")).unwrap();
+    let cycles: u64 = cyc
+        .trim_start_matches("vcc-rt: ")
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let sent: u64 = counts
+        .split("commands sent ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap();
+    assert!(sent >= cycles, "{cyc} / {counts}");
+}
+
+#[test]
+fn restarting_vcc_rt_while_the_producers_run() {
+    let d = TestDomain::new("rt-restart");
+    let _robot = robot(&d);
+    let _cam = camera(&d);
+    // A hard kill leaves a dead node holding the only JointCommand publisher slot: the next
+    // vcc-rt can only reach Servoing (it publishes commands) after the dead node's resources
+    // were removed at its start. Then a clean stop and a third start.
+    for (round, sig) in [(0, libc::SIGKILL), (1, libc::SIGTERM), (2, libc::SIGTERM)] {
+        let mut rtp = rt(&d);
+        rtp.wait_line(0, LONG, |l| l.contains("waiting -> servoing"))
+            .unwrap_or_else(|| panic!("round {round}: never servoing: {:#?}", rtp.lines()));
+        rtp.signal(sig);
+        let st = rtp.wait_exit(LONG).expect("exits");
+        if sig == libc::SIGTERM {
+            assert_eq!(st.code(), Some(0), "{:#?}", rtp.lines());
+        }
+    }
+}
+
+/// `setpriv` without CAP_SYS_NICE: SCHED_FIFO is refused as on a machine without real-time
+/// privileges (skipped if `setpriv` is missing).
+fn without_sys_nice(args: &[&str]) -> Option<std::process::Output> {
+    let out = Command::new("setpriv")
+        .args(["--inh-caps=-sys_nice", "--bounding-set=-sys_nice", VCC_RT])
+        .args(args)
+        .output()
+        .ok()?;
+    Some(out)
+}
+
+#[test]
+fn realtime_required_but_refused_exits_70_and_warn_goes_on() {
+    let d = TestDomain::new("rt-noprio");
+    let dir = std::env::temp_dir().join(format!("vcc-rt-noprio-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(DEMO_CONFIG).unwrap();
+    let require = dir.join("require.toml");
+    std::fs::write(
+        &require,
+        text.replace("realtime = \"warn\"", "realtime = \"require\""),
+    )
+    .unwrap();
+    let req = require.display().to_string();
+    let Some(out) = without_sys_nice(&["--config", &req, "--domain", &d.name, "--duration", "1"])
+    else {
+        eprintln!("setpriv not available: skipped");
+        return;
+    };
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(70), "{err}");
+    assert!(
+        err.contains("real-time set-up required but refused"),
+        "{err}"
+    );
+    // The default (warn): the same refusal is logged and the loop runs (no producers: Waiting).
+    let out = without_sys_nice(&[
+        "--config",
+        DEMO_CONFIG,
+        "--domain",
+        &d.name,
+        "--duration",
+        "0.5",
+    ])
+    .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{err}{text}");
+    assert!(err.contains("SCHED_FIFO priority 80 refused"), "{err}");
+    assert!(err.contains("without full real-time privileges"), "{err}");
+    assert!(text.contains("500 cycles at 1000 Hz"), "{text}");
+    assert!(text.contains("final state waiting"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
