@@ -367,7 +367,9 @@ impl Default for SafetyConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// The rig: a built-in name (`o`, `a`, `tripod`) or a rig file (resolved by the binary,
-    /// relative paths against the configuration file's directory).
+    /// relative paths against the configuration file's directory): a TOML rig file, an OpenCV
+    /// stereo-calibration YAML (a path ending in `.yaml` or `.yml`, `T` in metres) or two ROS
+    /// `camera_info` files as `ros:LEFT.yaml,RIGHT.yaml` (see `vcc_sim::rig_import`).
     pub rig: RigName,
     /// `[loop]`.
     #[serde(rename = "loop")]

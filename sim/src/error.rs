@@ -27,6 +27,10 @@ pub enum Error {
     /// mistyped field). toml's message gives the line, the column and the key.
     #[error(transparent)]
     Toml(#[from] toml::de::Error),
+    /// The text is not valid YAML (rig import, [`crate::rig_import`]); the message gives the
+    /// line and the column.
+    #[error("invalid YAML: {0}")]
+    Yaml(String),
     /// A field has a value outside its allowed range, or the fields contradict each other.
     #[error("{field}: {message}")]
     InvalidField {

@@ -1,6 +1,7 @@
 //! # vcc-sim
 //!
-//! The `std` side of vcc-servo: rig files ([`rig_file`]) and, later, the object, stereo-camera
+//! The `std` side of vcc-servo: rig files ([`rig_file`]), rig import from OpenCV and ROS
+//! calibration YAML ([`rig_import`]) and, later, the object, stereo-camera
 //! and robot simulators and the scenarios of method.md §9.
 //!
 //! Units and frames follow method.md §1 (m, rad, s, px; everything in frame 0 unless stated).
@@ -14,6 +15,7 @@ pub mod outcome;
 pub mod plot;
 pub(crate) mod plot_common;
 pub mod rig_file;
+pub mod rig_import;
 pub mod scenario;
 pub mod stereo_sim;
 pub mod ur5;

@@ -57,6 +57,7 @@ use vcc_core::vcc::VccModel;
 use vcc_core::{Mat3, Vec3};
 
 use crate::error::{Error, Result};
+use crate::rig_import;
 
 /// Tolerance of the orthonormality check of every rotation in a rig file: `max |R^T R - I|`.
 pub const ROTATION_TOLERANCE: f64 = 1e-6;
@@ -210,7 +211,7 @@ fn matrix(field: &str, m: &Matrix) -> Result<Mat3> {
 }
 
 /// Checks that `r` is a proper rotation to [`ROTATION_TOLERANCE`], naming `field` otherwise.
-fn check_rotation(field: &str, r: &Mat3) -> Result<()> {
+pub(crate) fn check_rotation(field: &str, r: &Mat3) -> Result<()> {
     let e = (r.transpose() * r - Mat3::identity()).abs().max();
     if !(e <= ROTATION_TOLERANCE) {
         return Err(Error::invalid(
@@ -527,7 +528,7 @@ fn stereo(left: Camera, right: Camera) -> Result<StereoRig> {
 }
 
 /// Checks that the VCC model can be built for the set-up (method.md §2.4).
-fn check_model(setup: &RigSetup) -> Result<()> {
+pub(crate) fn check_model(setup: &RigSetup) -> Result<()> {
     VccModel::from_setup(setup).map(|_| ()).map_err(|cause| {
         let b = setup.rig.baseline_left();
         let message = if cause == vcc_core::Error::DegenerateRig {
@@ -589,7 +590,11 @@ fn builtin_description(name: &str) -> &'static str {
 
 /// A built-in rig (`o`, `a`, `tripod`, see [`rigs::builtin`]) or a rig file, with its name.
 ///
-/// A built-in name wins over a file of the same name; write `./o` for such a file.
+/// A built-in name wins over a file of the same name; write `./o` for such a file. A path ending
+/// in `.yaml` or `.yml` is read as an OpenCV stereo-calibration YAML
+/// ([`rig_import::load_opencv_yaml_document`], `T` in metres) and `ros:LEFT.yaml,RIGHT.yaml` as
+/// two ROS `camera_info` files ([`rig_import::load_ros_camera_info_document`]); any other path
+/// as a TOML rig file.
 pub fn resolve_rig_document(name_or_path: &str) -> Result<RigDocument> {
     if let Some(setup) = rigs::builtin(name_or_path) {
         return Ok(RigDocument {
@@ -598,7 +603,14 @@ pub fn resolve_rig_document(name_or_path: &str) -> Result<RigDocument> {
             setup,
         });
     }
+    if let Some(pair) = name_or_path.strip_prefix("ros:") {
+        let (left, right) = rig_import::split_ros_pair(pair)?;
+        return rig_import::load_ros_camera_info_document(left, right);
+    }
     let path = Path::new(name_or_path);
+    if rig_import::is_yaml_path(path) {
+        return rig_import::load_opencv_yaml_document(path);
+    }
     if !path.exists() && path.extension().is_none() && path.components().count() == 1 {
         return Err(Error::UnknownRig {
             name: name_or_path.to_owned(),

@@ -60,8 +60,16 @@ fn config_error(msg: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(exit::CONFIG)
 }
 
-/// Resolves the rig relative to the configuration file's directory.
+/// Resolves the rig relative to the configuration file's directory (for `ros:LEFT,RIGHT`, each
+/// of the two files).
 fn rig_path(config: &Path, rig: &str) -> String {
+    if let Some((left, right)) = rig.strip_prefix("ros:").and_then(|p| p.split_once(',')) {
+        return format!(
+            "ros:{},{}",
+            rig_path(config, left.trim()),
+            rig_path(config, right.trim())
+        );
+    }
     if vcc_core::rigs::builtin(rig).is_some() || Path::new(rig).is_absolute() {
         return rig.to_owned();
     }
