@@ -10,117 +10,15 @@
 //! bound is checked on the loop's own cycle count since the last valid frame).
 
 mod ipc_support;
+mod rt_support;
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
-use ipc_support::{LONG, TestDomain, VCC, VccProcess, wait_for};
+use ipc_support::{LONG, TestDomain, VCC};
+use rt_support::{DEMO_CONFIG, RtProcess, VCC_RT, camera, robot};
 use vcc_ipc::Topic;
 use vcc_ipc::msgs::{CommandMode, JointCommand, StereoFeatures};
-
-const VCC_RT: &str = env!("CARGO_BIN_EXE_vcc-rt");
-const DEMO_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/rt-demo.toml");
-
-/// A running `vcc-rt`; standard output and error are collected into one list of lines.
-struct RtProcess {
-    child: Child,
-    lines: Arc<Mutex<Vec<String>>>,
-}
-
-impl RtProcess {
-    fn spawn(args: &[&str]) -> Self {
-        let mut child = Command::new(VCC_RT)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("spawn vcc-rt");
-        let lines = Arc::new(Mutex::new(Vec::new()));
-        for r in [
-            Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
-            Box::new(child.stderr.take().unwrap()),
-        ] {
-            let l = Arc::clone(&lines);
-            std::thread::spawn(move || {
-                for line in BufReader::new(r).lines() {
-                    let Ok(line) = line else { break };
-                    l.lock().unwrap().push(line);
-                }
-            });
-        }
-        Self { child, lines }
-    }
-
-    fn lines(&self) -> Vec<String> {
-        self.lines.lock().unwrap().clone()
-    }
-
-    /// Waits (bounded) for a line at index >= `from` satisfying `pred`; its index and text.
-    fn wait_line(
-        &self,
-        from: usize,
-        timeout: Duration,
-        pred: impl Fn(&str) -> bool,
-    ) -> Option<(usize, String)> {
-        wait_for(timeout, || {
-            self.lines()
-                .into_iter()
-                .enumerate()
-                .skip(from)
-                .find(|(_, l)| pred(l))
-        })
-    }
-
-    fn signal(&self, sig: i32) {
-        // SAFETY: kill(2) on our own child's pid.
-        unsafe {
-            libc::kill(self.child.id() as i32, sig);
-        }
-    }
-
-    fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
-        let s = wait_for(timeout, || self.child.try_wait().ok().flatten());
-        std::thread::sleep(Duration::from_millis(100));
-        s
-    }
-}
-
-impl Drop for RtProcess {
-    fn drop(&mut self) {
-        if matches!(self.child.try_wait(), Ok(None)) {
-            self.signal(libc::SIGTERM);
-            if wait_for(Duration::from_secs(10), || {
-                self.child.try_wait().ok().flatten()
-            })
-            .is_some()
-            {
-                return;
-            }
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn robot(d: &TestDomain) -> VccProcess {
-    VccProcess::spawn(&["sim-robot", "--domain", &d.name, "--quiet"])
-}
-
-fn camera(d: &TestDomain) -> VccProcess {
-    VccProcess::spawn(&[
-        "sim-camera",
-        "--domain",
-        &d.name,
-        "--source",
-        "robot",
-        "--drop",
-        "0",
-        "--quiet",
-    ])
-}
 
 fn rt(d: &TestDomain) -> RtProcess {
     RtProcess::spawn(&["--config", DEMO_CONFIG, "--domain", &d.name])

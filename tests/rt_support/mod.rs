@@ -1,0 +1,113 @@
+//! Helpers of the multi-process tests of the real-time loop (`rt_processes.rs`,
+//! `rt_overruns.rs`): a `vcc-rt` child whose output is collected and which is always killed, and
+//! the simulated robot and camera producers of a test domain.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use crate::ipc_support::{TestDomain, VccProcess, wait_for};
+
+pub const VCC_RT: &str = env!("CARGO_BIN_EXE_vcc-rt");
+pub const DEMO_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/rt-demo.toml");
+
+/// A running `vcc-rt`; standard output and error are collected into one list of lines.
+pub struct RtProcess {
+    child: Child,
+    lines: Arc<Mutex<Vec<String>>>,
+}
+
+impl RtProcess {
+    pub fn spawn(args: &[&str]) -> Self {
+        let mut child = Command::new(VCC_RT)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn vcc-rt");
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        for r in [
+            Box::new(child.stdout.take().unwrap()) as Box<dyn std::io::Read + Send>,
+            Box::new(child.stderr.take().unwrap()),
+        ] {
+            let l = Arc::clone(&lines);
+            std::thread::spawn(move || {
+                for line in BufReader::new(r).lines() {
+                    let Ok(line) = line else { break };
+                    l.lock().unwrap().push(line);
+                }
+            });
+        }
+        Self { child, lines }
+    }
+
+    pub fn lines(&self) -> Vec<String> {
+        self.lines.lock().unwrap().clone()
+    }
+
+    /// Waits (bounded) for a line at index >= `from` satisfying `pred`; its index and text.
+    pub fn wait_line(
+        &self,
+        from: usize,
+        timeout: Duration,
+        pred: impl Fn(&str) -> bool,
+    ) -> Option<(usize, String)> {
+        wait_for(timeout, || {
+            self.lines()
+                .into_iter()
+                .enumerate()
+                .skip(from)
+                .find(|(_, l)| pred(l))
+        })
+    }
+
+    pub fn signal(&self, sig: i32) {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(self.child.id() as i32, sig);
+        }
+    }
+
+    pub fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let s = wait_for(timeout, || self.child.try_wait().ok().flatten());
+        std::thread::sleep(Duration::from_millis(100));
+        s
+    }
+}
+
+impl Drop for RtProcess {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            self.signal(libc::SIGTERM);
+            if wait_for(Duration::from_secs(10), || {
+                self.child.try_wait().ok().flatten()
+            })
+            .is_some()
+            {
+                return;
+            }
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub fn robot(d: &TestDomain) -> VccProcess {
+    VccProcess::spawn(&["sim-robot", "--domain", &d.name, "--quiet"])
+}
+
+pub fn camera(d: &TestDomain) -> VccProcess {
+    VccProcess::spawn(&[
+        "sim-camera",
+        "--domain",
+        &d.name,
+        "--source",
+        "robot",
+        "--drop",
+        "0",
+        "--quiet",
+    ])
+}
