@@ -138,6 +138,24 @@ pub fn metric_frame(p: &[Vec3; 3], ysign: f64) -> Result<Mat3> {
     gram_schmidt(&(p1 - p2), &((p3 - p2) * ysign))
 }
 
+/// The visual frame of a checked marker: for [`FrameKind::Tri`] from its already triangulated
+/// corners, otherwise [`visual_frame`].
+pub fn checked_frame(
+    model: &VccModel,
+    f: &MarkerFeatures,
+    m: &crate::vcc::CheckedMarker,
+    kind: FrameKind,
+    ysign: f64,
+) -> Result<Mat3> {
+    match kind {
+        FrameKind::Tri => {
+            let [p1, p2, p3, _] = m.corners;
+            metric_frame(&[p1, p2, p3], ysign)
+        }
+        kind => visual_frame(model, f, kind, ysign),
+    }
+}
+
 /// The orientation error `e_w` (rad, frame-0 axes for the log map) between the current visual
 /// frame `r_s` and the desired `r_sd` (method.md §4.3).
 pub fn orientation_error(kind: ErrorKind, r_s: &Mat3, r_sd: &Mat3) -> Result<Vec3> {

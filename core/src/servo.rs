@@ -10,7 +10,7 @@ use crate::error::{Error, Result, finite};
 use crate::ibvs::{self, LhatVariant};
 use crate::marker::{CORNERS, StereoObservation};
 use crate::orientation::{
-    ErrorKind, FrameKind, metric_frame, orientation_error, visual_frame, zyz_sin_theta,
+    ErrorKind, FrameKind, checked_frame, orientation_error, visual_frame, zyz_sin_theta,
 };
 use crate::vcc::{JwOption, MarkerFeatures, VccModel};
 use crate::{Mat3, Vec2, Vec3, Vec6};
@@ -260,27 +260,10 @@ impl VccLaw {
 
     /// One control step from composite features.
     pub fn step_features(&mut self, f: &MarkerFeatures) -> Result<Twist> {
-        let p_o = self.model.triangulate(&f.centre)?;
-        let (_, j_x_inv, chk) = self.model.jacobian_checked_inverse(&p_o)?;
-        let mut min_z = chk.z;
-        let mut min_d = chk.d;
-        let mut p = [Vec3::zeros(); CORNERS];
-        for (pi, c) in p.iter_mut().zip(f.corners.iter()) {
-            *pi = self.model.triangulate(c)?;
-            self.model.check_depths(pi)?;
-            min_z = min_z.min(self.model.left_depth(pi));
-            min_d = min_d.min(self.model.virtual_depth(pi));
-        }
+        let m = self.model.check_marker(f)?;
         let e_p = f.centre - self.xs_d;
-        let v = -(j_x_inv * e_p * self.cfg.lambda);
-        let r_s = match self.cfg.frame {
-            // the corners are triangulated already: reuse them
-            FrameKind::Tri => {
-                let [p1, p2, p3, _] = p;
-                metric_frame(&[p1, p2, p3], self.cfg.ysign)?
-            }
-            kind => visual_frame(&self.model, f, kind, self.cfg.ysign)?,
-        };
+        let v = -(m.j_x_inv * e_p * self.cfg.lambda);
+        let r_s = checked_frame(&self.model, f, &m, self.cfg.frame, self.cfg.ysign)?;
         let e_w = orientation_error(self.cfg.error, &r_s, &self.r_sd)?;
         let w = -(self.j_w_inv * e_w * self.cfg.lambda_w);
         let t = Twist { v, w };
@@ -288,13 +271,13 @@ impl VccLaw {
             return Err(Error::NonFinite);
         }
         self.diag = VccDiagnostics {
-            cond: chk.cond,
-            near_singular: chk.near_singular,
-            min_depth: min_z,
-            min_virtual_depth: min_d,
+            cond: m.check.cond,
+            near_singular: m.check.near_singular,
+            min_depth: m.min_depth,
+            min_virtual_depth: m.min_virtual_depth,
             error: Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z),
             sin_theta: zyz_sin_theta(&r_s),
-            p_o,
+            p_o: m.p_o,
         };
         Ok(t)
     }

@@ -425,6 +425,55 @@ impl VccModel {
     }
 }
 
+/// A marker observation after the validity checks of method.md §2.4: the triangulated centre and
+/// corners (m, frame 0), `J_X(p_o)` and its inverse, and the smallest depths. Built by
+/// [`VccModel::check_marker`]; shared by the kinematic VCC laws and the robot visual chain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckedMarker {
+    /// Triangulated centre `p_o`, m, frame 0 (§2.3).
+    pub p_o: Vec3,
+    /// Triangulated corners `p_1..p_4`, m, frame 0.
+    pub corners: [Vec3; CORNERS],
+    /// `J_X(p_o)`, px/m.
+    pub j_x: Mat3,
+    /// `J_X(p_o)^-1`, m/px.
+    pub j_x_inv: Mat3,
+    /// The check of the centre (depths, condition number, near-singular flag).
+    pub check: PointCheck,
+    /// Smallest left depth `Z` over o and the corners, m.
+    pub min_depth: f64,
+    /// Smallest virtual depth `D` over o and the corners, m.
+    pub min_virtual_depth: f64,
+}
+
+impl VccModel {
+    /// Triangulates the centre and every corner of a marker and checks them (method.md §2.4: `Z`
+    /// and `D` of o and of every corner, `cond(J_X(p_o))`), returning everything a control law
+    /// needs from them.
+    pub fn check_marker(&self, f: &MarkerFeatures) -> Result<CheckedMarker> {
+        let p_o = self.triangulate(&f.centre)?;
+        let (j_x, j_x_inv, check) = self.jacobian_checked_inverse(&p_o)?;
+        let mut min_depth = check.z;
+        let mut min_virtual_depth = check.d;
+        let mut corners = [Vec3::zeros(); CORNERS];
+        for (pi, c) in corners.iter_mut().zip(f.corners.iter()) {
+            *pi = self.triangulate(c)?;
+            self.check_depths(pi)?;
+            min_depth = min_depth.min(self.left_depth(pi));
+            min_virtual_depth = min_virtual_depth.min(self.virtual_depth(pi));
+        }
+        Ok(CheckedMarker {
+            p_o,
+            corners,
+            j_x,
+            j_x_inv,
+            check,
+            min_depth,
+            min_virtual_depth,
+        })
+    }
+}
+
 /// The composite features of a marker (px): each corner `X_sj` and the centre `X_s(o)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MarkerFeatures {

@@ -21,8 +21,7 @@
 
 use crate::error::{Error, Result, finite};
 use crate::linalg::{Lu, cond6};
-use crate::marker::CORNERS;
-use crate::orientation::{ErrorKind, FrameKind, metric_frame, orientation_error, visual_frame};
+use crate::orientation::{ErrorKind, FrameKind, checked_frame, orientation_error, visual_frame};
 use crate::pose::Pose;
 use crate::robot::Chain;
 use crate::robot::kinematics::jacobian_from_frames;
@@ -439,35 +438,19 @@ impl VisualChain {
         reference: &VisualReference,
     ) -> Result<VisualMeasurement> {
         finite(&reference.xs)?;
-        let p_o = self.model.triangulate(&f.centre)?;
-        let (j_x, chk) = self.model.jacobian_checked(&p_o)?;
-        let mut min_z = chk.z;
-        let mut min_d = chk.d;
-        let mut p = [Vec3::zeros(); CORNERS];
-        for (pi, c) in p.iter_mut().zip(f.corners.iter()) {
-            *pi = self.model.triangulate(c)?;
-            self.model.check_depths(pi)?;
-            min_z = min_z.min(self.model.left_depth(pi));
-            min_d = min_d.min(self.model.virtual_depth(pi));
-        }
-        let r_s = match self.opts.frame {
-            FrameKind::Tri => {
-                let [p1, p2, p3, _] = p;
-                metric_frame(&[p1, p2, p3], self.opts.ysign)?
-            }
-            kind => visual_frame(&self.model, f, kind, self.opts.ysign)?,
-        };
+        let m = self.model.check_marker(f)?;
+        let r_s = checked_frame(&self.model, f, &m, self.opts.frame, self.opts.ysign)?;
         let e_w = orientation_error(self.opts.error, &r_s, &reference.r_s)?;
         let e_p = f.centre - reference.xs;
         Ok(VisualMeasurement {
             e: Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z),
             xs: f.centre,
             r_s,
-            p_o,
-            j_x,
-            cond_jx: chk.cond,
-            min_depth: min_z,
-            min_virtual_depth: min_d,
+            p_o: m.p_o,
+            j_x: m.j_x,
+            cond_jx: m.check.cond,
+            min_depth: m.min_depth,
+            min_virtual_depth: m.min_virtual_depth,
         })
     }
 
