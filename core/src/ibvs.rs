@@ -236,6 +236,24 @@ pub fn triangulate_corners<const N: usize>(
     Ok((pts, o))
 }
 
+/// The input checks shared by [`pinv_solve`] and [`dls_solve`]: finite `l` and `e`, and a finite,
+/// non-negative `param` (the threshold or the damping).
+fn check_solve_inputs<const R: usize>(
+    l: &SMatrix<f64, R, 6>,
+    e: &SVector<f64, R>,
+    param: f64,
+) -> Result<()> {
+    finite(l)?;
+    finite(e)?;
+    if !param.is_finite() {
+        return Err(Error::NonFinite);
+    }
+    if param < 0.0 {
+        return Err(Error::InvalidParameter);
+    }
+    Ok(())
+}
+
 /// Least-squares solution `x = pinv(L) e` by SVD, and the 2-norm condition number
 /// `cond = s_max / s_min` of `L` (method.md §5 "Control", Sec IV-A.1; method.md §3 item 6).
 ///
@@ -261,14 +279,7 @@ pub fn pinv_solve<const R: usize>(
 where
     Const<R>: DimMin<Const<6>, Output = Const<6>>,
 {
-    finite(l)?;
-    finite(e)?;
-    if !rel_threshold.is_finite() {
-        return Err(Error::NonFinite);
-    }
-    if rel_threshold < 0.0 {
-        return Err(Error::InvalidParameter);
-    }
+    check_solve_inputs(l, e, rel_threshold)?;
     // Only V and the singular values are computed (U of a 16x6 matrix costs as much again):
     // pinv(L) e = V S^+ U^T e, and V^T (L^T e) = S U^T e, so component k of S^+ U^T e is
     // (V^T L^T e)_k / s_k^2 for the retained s_k.
@@ -314,14 +325,7 @@ pub fn dls_solve<const R: usize>(
     e: &SVector<f64, R>,
     damping: f64,
 ) -> Result<Vec6> {
-    finite(l)?;
-    finite(e)?;
-    if !damping.is_finite() {
-        return Err(Error::NonFinite);
-    }
-    if damping < 0.0 {
-        return Err(Error::InvalidParameter);
-    }
+    check_solve_inputs(l, e, damping)?;
     let lt = l.transpose();
     let a: Mat6 = lt * l + Mat6::identity() * (damping * damping);
     let b: Vec6 = lt * e;

@@ -191,13 +191,7 @@ pub fn run(args: &MapArgs, out: &mut dyn Write) -> Result<(), Failure> {
         vcc_sim::map::plot_map(path, &map, &setup)
             .map_err(|e| Failure::other(anyhow::anyhow!("--plot: {e}")))?;
         writeln!(out, "wrote {}", path.display())?;
-        if vcc_sim::plot::font_path().is_none() {
-            writeln!(
-                out,
-                "note: no font found (set {} to a .ttf file): the plot has no text",
-                vcc_sim::plot::FONT_ENV
-            )?;
-        }
+        super::note_missing_font(out)?;
     }
     Ok(())
 }

@@ -158,6 +158,18 @@ impl From<std::io::Error> for Failure {
     }
 }
 
+/// Tells the user when no font was found for the plots just written (they are drawn without text).
+pub fn note_missing_font(out: &mut dyn Write) -> std::io::Result<()> {
+    if vcc_sim::plot::font_path().is_none() {
+        writeln!(
+            out,
+            "note: no font found (set {} to a .ttf file): the plots have no text",
+            vcc_sim::plot::FONT_ENV
+        )?;
+    }
+    Ok(())
+}
+
 /// Runs a parsed command line, writing its output to `out`.
 pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
     match cli.command {

@@ -258,13 +258,7 @@ fn paper(args: &PaperArgs, out: &mut dyn Write) -> Result<(), Failure> {
             vcc_sim::plot::plot_comparison(path, &runs, &title).map_err(fail)?;
             writeln!(out, "wrote {}", path.display())?;
         }
-        if vcc_sim::plot::font_path().is_none() {
-            writeln!(
-                out,
-                "note: no font found (set {} to a .ttf file): the plots have no text",
-                vcc_sim::plot::FONT_ENV
-            )?;
-        }
+        super::note_missing_font(out)?;
     }
     Ok(())
 }

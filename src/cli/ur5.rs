@@ -264,13 +264,7 @@ fn run(c: &Ur5Common, task: Task, default_t: f64, out: &mut dyn Write) -> Result
         vcc_sim::ur5_plot::plot_ur5(path, &main, &title, &sub)
             .map_err(|e| Failure::other(anyhow::anyhow!("--plot: {e}")))?;
         writeln!(out, "wrote {}", path.display())?;
-        if vcc_sim::plot::font_path().is_none() {
-            writeln!(
-                out,
-                "note: no font found (set {} to a .ttf file): the plot has no text",
-                vcc_sim::plot::FONT_ENV
-            )?;
-        }
+        super::note_missing_font(out)?;
     }
     Ok(())
 }
