@@ -129,6 +129,13 @@ fn run(kind: &str) {
     assert_eq!(received, N + 100);
     assert_eq!(non_finite, 0);
     assert_eq!(c.features_rejected, 1, "the NaN frame");
+    assert_eq!(
+        c.feature_rejects
+            .get(vcc_ipc::reject::RejectCause::NonFinite),
+        1,
+        "counted as non-finite"
+    );
+    assert_eq!(c.feature_rejects.total(), c.features_rejected);
     assert_eq!(c.joints_rejected, 0);
     assert_eq!(s.count(State::Waiting, State::Servoing), 1);
     assert_eq!(s.reason_count(Reason::FeaturesInvalid), 1);

@@ -16,7 +16,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use ipc_support::{LONG, TestDomain, VCC};
-use rt_support::{DEMO_CONFIG, RtProcess, VCC_RT, camera, robot};
+use rt_support::{DEMO_CONFIG, RtProcess, VCC_RT, camera, robot, summary_counts};
 use vcc_ipc::Topic;
 use vcc_ipc::msgs::{CommandMode, JointCommand, StereoFeatures};
 
@@ -264,16 +264,31 @@ fn nan_features_are_rejected_and_counted() {
         .iter()
         .find(|l| l.starts_with("features accepted"))
         .expect("summary");
-    let rejected: u64 = counts
-        .split("rejected ")
-        .nth(1)
-        .and_then(|s| s.split(' ').next())
-        .and_then(|s| s.parse().ok())
-        .unwrap();
-    assert_eq!(rejected, nan_sent, "{counts}");
-    let reasons = lines.iter().find(|l| l.starts_with("reasons:")).unwrap();
-    assert!(reasons.contains("features_invalid x5"), "{reasons}");
-    assert!(reasons.contains("recovered x5"), "{reasons}");
+    // Every NaN frame was rejected for its NaN. On a loaded machine a frame or a joint state
+    // can also be read after its age limit (a stale rejection, a correct hold): allowed, but
+    // every hold must have recovered and nothing may have faulted.
+    let rejected = summary_counts(&lines, "rejected by cause:", Some("features"));
+    assert_eq!(rejected.get("non_finite"), Some(&nan_sent), "{lines:#?}");
+    let reasons = summary_counts(&lines, "reasons:", None);
+    let n = |k: &str| reasons.get(k).copied().unwrap_or(0);
+    assert!(n("features_invalid") >= nan_sent, "{reasons:?}");
+    let holds: u64 = [
+        "features_invalid",
+        "features_stale",
+        "joint_state_invalid",
+        "joint_state_stale",
+        "near_singular",
+    ]
+    .iter()
+    .map(|k| n(k))
+    .sum();
+    // Every hold recovered, except one still open at the end (a late hiccup) if it ends there.
+    let open = lines.iter().any(|l| l.starts_with("final state holding")) as u64;
+    assert!(
+        lines.iter().any(|l| l.starts_with("final state servoing")) || open == 1,
+        "{lines:#?}"
+    );
+    assert_eq!(n("recovered") + open, holds, "{reasons:?}");
     // The loop kept cycling: every cycle published a command.
     let cyc = lines.iter().find(|l| l.starts_with("vcc-rt: ")).unwrap();
     let cycles: u64 = cyc

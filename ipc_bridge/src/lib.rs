@@ -11,7 +11,7 @@
 //! * [`ports`]: typed services, publishers and subscribers; [`node`]: node creation with
 //!   dead-node clean-up and SIGINT/SIGTERM handling, node listing.
 //! * [`validate`]: every received message is checked and turned into a typed [`IpcError`],
-//!   never a panic.
+//!   never a panic; [`reject`] groups the errors into causes and counts them per input.
 //! * [`clock`]: `CLOCK_MONOTONIC` nanoseconds, the time base of every message.
 //!
 //! Units and frames follow method.md §1 (m, rad, s, px; frame 0 unless stated).
@@ -33,6 +33,7 @@ pub mod msgs;
 pub mod node;
 pub mod ports;
 pub mod qos;
+pub mod reject;
 pub mod services;
 pub mod validate;
 

@@ -29,6 +29,7 @@ use std::time::Duration;
 
 use heapless::spsc::{Consumer, Producer, Queue};
 use vcc_ipc::msgs::{ControllerState, ControllerStatus, JointCommand, JointState, StereoFeatures};
+use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::{Domain, IpcError, Topic};
 
 use crate::config::{Config, OverrunPolicy, RealtimeMode};
@@ -179,6 +180,10 @@ pub struct Summary {
     pub features: [u64; 3],
     /// Joint states accepted / rejected / skipped.
     pub joint_states: [u64; 3],
+    /// Rejected features by cause ([`RejectCause::name`]), causes seen only.
+    pub feature_rejects: Vec<(&'static str, u64)>,
+    /// Rejected joint states by cause, causes seen only.
+    pub joint_state_rejects: Vec<(&'static str, u64)>,
     /// Commands sent / failed / clamped.
     pub commands: [u64; 3],
     /// Controller errors.
@@ -233,6 +238,8 @@ impl Summary {
                 .collect(),
             features: [c.features_accepted, c.features_rejected, c.features_skipped],
             joint_states: [c.joints_accepted, c.joints_rejected, c.joints_skipped],
+            feature_rejects: by_cause(&c.feature_rejects),
+            joint_state_rejects: by_cause(&c.joint_rejects),
             commands: [c.commands_sent, c.commands_failed, c.commands_clamped],
             controller_errors: c.controller_errors,
             dropped_events: dropped,
@@ -288,6 +295,23 @@ impl Summary {
                 .map(|f| format!(" (fault: {f})"))
                 .unwrap_or_default(),
         );
+        if !self.feature_rejects.is_empty() || !self.joint_state_rejects.is_empty() {
+            t.push_str("rejected by cause:");
+            for (what, list) in [
+                ("features", &self.feature_rejects),
+                ("joint states", &self.joint_state_rejects),
+            ] {
+                if !list.is_empty() {
+                    t.push_str(&format!(" {what}"));
+                    for (c, n) in list {
+                        t.push_str(&format!(" {c} x{n}"));
+                    }
+                    t.push(';');
+                }
+            }
+            t.pop();
+            t.push('\n');
+        }
         t.push_str("transitions:");
         for tc in &self.transitions {
             t.push_str(&format!(" {}->{} x{}", tc.from, tc.to, tc.count));
@@ -318,6 +342,13 @@ impl log::Log for StderrLogger {
 }
 
 static LOGGER: StderrLogger = StderrLogger;
+
+/// The causes seen in `c`, named.
+fn by_cause(c: &RejectCounts) -> Vec<(&'static str, u64)> {
+    c.nonzero()
+        .map(|(r, n)| (RejectCause::name(r), n))
+        .collect()
+}
 
 /// Installs the standard-error logger at `level` (once; later calls only change the level).
 pub fn init_logging(level: log::LevelFilter) {

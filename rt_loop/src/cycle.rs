@@ -20,6 +20,7 @@ use vcc_core::so3::exp;
 use vcc_core::vcc::MarkerFeatures;
 use vcc_core::{Mat3, Vec3, Vec6};
 use vcc_ipc::msgs::{CommandMode, ControllerStatus, JointCommand, JointState, StereoFeatures};
+use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::validate::{FeatureRules, JointStateRules, Validator};
 use vcc_ipc::{Publisher, Received, Subscriber};
 
@@ -110,12 +111,16 @@ pub struct Counters {
     pub features_accepted: u64,
     /// Feature samples rejected (validation, or unusable corners).
     pub features_rejected: u64,
+    /// The feature rejections by cause (sum = `features_rejected`).
+    pub feature_rejects: RejectCounts,
     /// Older feature samples skipped because a newer one was there.
     pub features_skipped: u64,
     /// Joint states accepted.
     pub joints_accepted: u64,
     /// Joint states rejected.
     pub joints_rejected: u64,
+    /// The joint-state rejections by cause (sum = `joints_rejected`).
+    pub joint_rejects: RejectCounts,
     /// Older joint states skipped.
     pub joints_skipped: u64,
     /// Control-law errors (singular, behind camera, ...).
@@ -239,13 +244,17 @@ impl Cycle {
         now_ns: u64,
     ) -> (bool, bool) {
         let Some(r) = r else { return (false, false) };
-        let ok = self.features.accept(&r, now_ns).ok().and_then(|a| {
-            let obs = r.msg.to_observation().ok()?;
-            let f = self.ctrl.chain().model().marker_features(&obs).ok()?;
-            Some((a, f))
-        });
+        let ok = self
+            .features
+            .accept(&r, now_ns)
+            .and_then(|a| Ok((a, r.msg.to_observation()?)))
+            .map_err(|e| RejectCause::of(&e))
+            .and_then(|(a, obs)| {
+                let f = self.ctrl.chain().model().marker_features(&obs);
+                f.map(|f| (a, f)).map_err(|_| RejectCause::Unusable)
+            });
         match ok {
-            Some((a, f)) => {
+            Ok((a, f)) => {
                 self.counters.features_accepted += 1;
                 self.held = Some(f);
                 self.held_seq = r.msg.seq;
@@ -254,8 +263,9 @@ impl Cycle {
                 self.feature_age_max_ns = self.feature_age_max_ns.max(a.age_ns);
                 (true, false)
             }
-            None => {
+            Err(cause) => {
                 self.counters.features_rejected += 1;
+                self.counters.feature_rejects.add(cause);
                 (false, true)
             }
         }
@@ -270,8 +280,9 @@ impl Cycle {
                 self.since_joint = 0;
                 false
             }
-            Err(_) => {
+            Err(e) => {
                 self.counters.joints_rejected += 1;
+                self.counters.joint_rejects.add_error(&e);
                 true
             }
         }

@@ -111,3 +111,33 @@ pub fn camera(d: &TestDomain) -> VccProcess {
         "--quiet",
     ])
 }
+
+/// The `name xN` counts of the summary line that starts with `prefix` (e.g. `"reasons:"`),
+/// restricted to the part after `section` when given (e.g. `Some("features")` of
+/// `rejected by cause: features non_finite x5; joint states stale x1`). Empty if the line is
+/// absent (nothing to count).
+pub fn summary_counts(
+    lines: &[String],
+    prefix: &str,
+    section: Option<&str>,
+) -> std::collections::BTreeMap<String, u64> {
+    let mut out = std::collections::BTreeMap::new();
+    let Some(line) = lines.iter().find(|l| l.starts_with(prefix)) else {
+        return out;
+    };
+    let body = &line[prefix.len()..];
+    let part = match section {
+        None => body,
+        Some(s) => match body.split(';').find(|p| p.trim_start().starts_with(s)) {
+            Some(p) => &p.trim_start()[s.len()..],
+            None => return out,
+        },
+    };
+    let words: Vec<&str> = part.split_whitespace().collect();
+    for w in words.windows(2) {
+        if let Some(n) = w[1].strip_prefix('x').and_then(|n| n.parse().ok()) {
+            out.insert(w[0].to_string(), n);
+        }
+    }
+    out
+}
