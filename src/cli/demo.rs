@@ -444,20 +444,33 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
                     .collect()
             })
             .unwrap_or_default();
-        let reasons: Vec<String> = s["reasons"]
-            .as_array()
-            .map(|a| {
-                a.iter()
-                    .map(|r| format!("{} x{}", r[0].as_str().unwrap_or("?"), r[1]))
-                    .collect()
-            })
-            .unwrap_or_default();
+        // `[[name, count], ...]` lists of the summary as `name xN`.
+        let counts = |key: &str| -> Vec<String> {
+            s[key]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .map(|r| format!("{} x{}", r[0].as_str().unwrap_or("?"), r[1]))
+                        .collect()
+                })
+                .unwrap_or_default()
+        };
+        let reasons = counts("reasons");
         writeln!(
             out,
             "state transitions: {} ({})",
             tr.join(", "),
             reasons.join(", ")
         )?;
+        for (what, key) in [
+            ("features", "feature_rejects"),
+            ("joint states", "joint_state_rejects"),
+        ] {
+            let causes = counts(key);
+            if !causes.is_empty() {
+                writeln!(out, "rejected {what}: {}", causes.join(", "))?;
+            }
+        }
         let warnings = s["rt"]["warnings"].as_array().cloned().unwrap_or_default();
         if warnings.is_empty() {
             writeln!(
