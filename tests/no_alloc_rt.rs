@@ -5,7 +5,8 @@
 //! counts violations).
 //!
 //! The run also goes through the state machine on the way: Waiting -> Servoing, a NaN frame
-//! (rejected, Holding, recovery), a camera silence (stale, Holding, recovery); the clock is
+//! (rejected, Holding, recovery), a camera silence (stale, Holding, recovery), a frame and a
+//! joint state read after their age limits (rejected as stale, Holding, recovery); the clock is
 //! synthetic (1 ms per cycle), so the test asserts counts and order, never wall-clock times.
 
 mod ipc_support;
@@ -16,6 +17,7 @@ use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::rigs::rig_o;
 use vcc_ipc::Topic;
 use vcc_ipc::msgs::{JointCommand, JointState, StereoFeatures};
+use vcc_ipc::reject::RejectCause;
 use vcc_ipc::validate::{FeatureRules, JointStateRules};
 use vcc_rt::config::Config;
 use vcc_rt::cycle::{Controller, Cycle, CyclePorts, goal};
@@ -82,21 +84,24 @@ fn run(kind: &str) {
     let mut step = |k: u64| {
         let now = T0 + k * PERIOD_NS;
         jseq += 1;
+        // One joint state read 30 ms after it was sampled (limit 20 ms) at cycle 8000.
+        let t_joint = if k == 8000 { now - 30_000_000 } else { now };
         j_pub
             .publish(&JointState {
-                t_ns: now,
+                t_ns: t_joint,
                 seq: jseq,
                 q: Q_START,
                 ..JointState::default()
             })
             .unwrap();
-        // 30 Hz frames, 33 ms latency; a NaN frame at 3003; silence from 5000 to 5500.
+        // 30 Hz frames, 33 ms latency; a NaN frame at 3003; silence from 5000 to 5500; a frame
+        // captured 300 ms before it arrives (limit 200 ms) at 7029.
         if k.is_multiple_of(33) && !(5000..5500).contains(&k) {
             fseq += 1;
             let mut f = if k == 3003 { nan_frame } else { frame };
             f.seq = fseq;
             f.frame_id = fseq;
-            f.t_capture_ns = now - 33_000_000;
+            f.t_capture_ns = now - if k == 7029 { 300_000_000 } else { 33_000_000 };
             f.t_publish_ns = now;
             f_pub.publish(&f).unwrap();
         }
@@ -128,19 +133,26 @@ fn run(kind: &str) {
     assert_eq!(c.commands_failed, 0);
     assert_eq!(received, N + 100);
     assert_eq!(non_finite, 0);
-    assert_eq!(c.features_rejected, 1, "the NaN frame");
-    assert_eq!(
-        c.feature_rejects
-            .get(vcc_ipc::reject::RejectCause::NonFinite),
-        1,
-        "counted as non-finite"
-    );
+    assert_eq!(c.features_rejected, 2, "the NaN frame and the late one");
+    assert_eq!(c.feature_rejects.get(RejectCause::NonFinite), 1);
+    assert_eq!(c.feature_rejects.get(RejectCause::Stale), 1);
     assert_eq!(c.feature_rejects.total(), c.features_rejected);
-    assert_eq!(c.joints_rejected, 0);
+    assert_eq!(c.joints_rejected, 1, "the late joint state");
+    assert_eq!(c.joint_rejects.get(RejectCause::Stale), 1);
     assert_eq!(s.count(State::Waiting, State::Servoing), 1);
-    assert_eq!(s.reason_count(Reason::FeaturesInvalid), 1);
-    assert_eq!(s.reason_count(Reason::FeaturesStale), 1);
-    assert_eq!(s.reason_count(Reason::Recovered), 2);
+    assert_eq!(s.reason_count(Reason::FeaturesInvalid), 1, "the NaN frame");
+    assert_eq!(
+        s.reason_count(Reason::FeaturesStale),
+        2,
+        "the silence, the late frame"
+    );
+    assert_eq!(
+        s.reason_count(Reason::JointStateStale),
+        1,
+        "the late joint state"
+    );
+    assert_eq!(s.reason_count(Reason::JointStateInvalid), 0);
+    assert_eq!(s.reason_count(Reason::Recovered), 4);
     assert_eq!(s.state(), State::Servoing);
     assert_eq!(s.fault(), None);
     drop(ports);

@@ -242,8 +242,8 @@ impl Cycle {
         &mut self,
         r: Option<Received<StereoFeatures>>,
         now_ns: u64,
-    ) -> (bool, bool) {
-        let Some(r) = r else { return (false, false) };
+    ) -> (bool, Option<RejectCause>) {
+        let Some(r) = r else { return (false, None) };
         let ok = self
             .features
             .accept(&r, now_ns)
@@ -261,29 +261,34 @@ impl Cycle {
                 self.since_features = 0;
                 self.feature_age_ns = a.age_ns;
                 self.feature_age_max_ns = self.feature_age_max_ns.max(a.age_ns);
-                (true, false)
+                (true, None)
             }
             Err(cause) => {
                 self.counters.features_rejected += 1;
                 self.counters.feature_rejects.add(cause);
-                (false, true)
+                (false, Some(cause))
             }
         }
     }
 
-    fn intake_joint(&mut self, r: Option<Received<JointState>>, now_ns: u64) -> bool {
-        let Some(r) = r else { return false };
+    fn intake_joint(
+        &mut self,
+        r: Option<Received<JointState>>,
+        now_ns: u64,
+    ) -> Option<RejectCause> {
+        let r = r?;
         match self.joints.accept(&r, now_ns) {
             Ok(_) => {
                 self.counters.joints_accepted += 1;
                 self.last_joint = Some(r.msg);
                 self.since_joint = 0;
-                false
+                None
             }
             Err(e) => {
+                let cause = RejectCause::of(&e);
                 self.counters.joints_rejected += 1;
-                self.counters.joint_rejects.add_error(&e);
-                true
+                self.counters.joint_rejects.add(cause);
+                Some(cause)
             }
         }
     }

@@ -15,6 +15,8 @@
 //! `(from, to)` and per [`Reason`], and returned to the caller to be logged (off the real-time
 //! thread).
 
+use vcc_ipc::reject::RejectCause;
+
 /// The controller's state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum State {
@@ -182,12 +184,14 @@ impl SafetyLimits {
 pub struct Observation {
     /// A new valid frame was accepted this cycle.
     pub features_new: bool,
-    /// A frame was rejected this cycle.
-    pub features_rejected: bool,
+    /// A frame was rejected this cycle, and why (a frame read after its age limit,
+    /// [`RejectCause::Stale`], holds as `features_stale`; any other cause as `features_invalid`).
+    pub features_rejected: Option<RejectCause>,
     /// Cycles since the last valid frame (`u64::MAX` = never).
     pub cycles_since_features: u64,
-    /// A joint state was rejected this cycle.
-    pub joint_rejected: bool,
+    /// A joint state was rejected this cycle, and why (stale: `joint_state_stale`, otherwise
+    /// `joint_state_invalid`).
+    pub joint_rejected: Option<RejectCause>,
     /// Cycles since the last valid joint state (`u64::MAX` = never).
     pub cycles_since_joint: u64,
     /// `max(cond J, cond J_X)` of the last control evaluation (`None` = not evaluated; infinity
@@ -205,9 +209,9 @@ impl Observation {
     /// Nothing seen yet, nothing wrong.
     pub const NONE: Observation = Observation {
         features_new: false,
-        features_rejected: false,
+        features_rejected: None,
         cycles_since_features: u64::MAX,
-        joint_rejected: false,
+        joint_rejected: None,
         cycles_since_joint: u64::MAX,
         conditioning: None,
         consecutive_overruns: 0,
@@ -324,12 +328,20 @@ impl Supervisor {
 
     /// The first hold condition; `cond_limit` is `cond_enter` or `cond_exit` (hysteresis).
     fn hold_condition(&self, o: &Observation, cond_limit: f64) -> Option<Reason> {
-        if o.features_rejected {
-            Some(Reason::FeaturesInvalid)
+        if let Some(cause) = o.features_rejected {
+            Some(if cause == RejectCause::Stale {
+                Reason::FeaturesStale
+            } else {
+                Reason::FeaturesInvalid
+            })
         } else if o.cycles_since_features > self.limits.feature_stale_cycles {
             Some(Reason::FeaturesStale)
-        } else if o.joint_rejected {
-            Some(Reason::JointStateInvalid)
+        } else if let Some(cause) = o.joint_rejected {
+            Some(if cause == RejectCause::Stale {
+                Reason::JointStateStale
+            } else {
+                Reason::JointStateInvalid
+            })
         } else if o.cycles_since_joint > self.limits.joint_stale_cycles {
             Some(Reason::JointStateStale)
         } else if o.conditioning.is_some_and(|c| !(c <= cond_limit)) {
@@ -444,7 +456,7 @@ mod tests {
         let cases = [
             (
                 Observation {
-                    features_rejected: true,
+                    features_rejected: Some(RejectCause::NonFinite),
                     ..good()
                 },
                 Reason::FeaturesInvalid,
@@ -459,7 +471,7 @@ mod tests {
             ),
             (
                 Observation {
-                    joint_rejected: true,
+                    joint_rejected: Some(RejectCause::OutOfRange),
                     ..good()
                 },
                 Reason::JointStateInvalid,
@@ -470,6 +482,29 @@ mod tests {
                     ..good()
                 },
                 Reason::JointStateStale,
+            ),
+            // A sample read after its age limit is a stale input, not an invalid one.
+            (
+                Observation {
+                    features_new: false,
+                    features_rejected: Some(RejectCause::Stale),
+                    ..good()
+                },
+                Reason::FeaturesStale,
+            ),
+            (
+                Observation {
+                    joint_rejected: Some(RejectCause::Stale),
+                    ..good()
+                },
+                Reason::JointStateStale,
+            ),
+            (
+                Observation {
+                    features_rejected: Some(RejectCause::Unusable),
+                    ..good()
+                },
+                Reason::FeaturesInvalid,
             ),
             (
                 Observation {
@@ -524,7 +559,7 @@ mod tests {
     fn recovery_needs_m_fresh_frames_in_a_row() {
         let mut s = servoing();
         s.step(&Observation {
-            features_rejected: true,
+            features_rejected: Some(RejectCause::NonFinite),
             ..good()
         });
         assert_eq!(s.state(), State::Holding);
@@ -540,7 +575,7 @@ mod tests {
         // A bad frame restarts the count.
         assert_eq!(
             s.step(&Observation {
-                features_rejected: true,
+                features_rejected: Some(RejectCause::NonFinite),
                 ..good()
             }),
             None
@@ -633,7 +668,7 @@ mod tests {
                 }
                 if start == State::Holding {
                     s.step(&Observation {
-                        features_rejected: true,
+                        features_rejected: Some(RejectCause::NonFinite),
                         ..good()
                     });
                 }
