@@ -1,7 +1,9 @@
 //! End-to-end test of the Python side: installs the pinned `iceoryx2` wheel into a virtual
 //! environment (`ipc_bridge/python/setup_venv.sh`), runs the example feature producer
 //! (`ipc_bridge/python/feature_producer.py`) and checks that a Rust subscriber receives every
-//! sample, in order, with content identical to the producer's formula.
+//! sample, in order, with content identical to the producer's formula; then runs the example
+//! listener (`ipc_bridge/python/listener.py`) against a Rust `JointCommand` publisher and checks
+//! every field it prints, to the last bit.
 
 mod ipc_support;
 
@@ -9,7 +11,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use ipc_support::{LONG, TestDomain};
-use vcc_ipc::msgs::{MAX_POINTS, StereoFeatures};
+use vcc_ipc::msgs::{JointCommand, MAX_POINTS, StereoFeatures};
 use vcc_ipc::validate::{FeatureRules, Freshness, Validator};
 use vcc_ipc::{Topic, clock::monotonic_ns};
 
@@ -170,4 +172,105 @@ fn python_producer_samples_arrive_complete_and_identical() {
     }
     let stats = validator.stats();
     assert_eq!((stats.accepted, stats.rejected, stats.missed), (N, 0, 0));
+}
+
+/// The `JointCommand` the Rust side publishes as sample `seq` (values with no short binary
+/// form, so the JSON round trip through Python is checked to the last bit).
+fn command(seq: u64) -> JointCommand {
+    let mut values = [0.0; vcc_ipc::msgs::JOINTS];
+    for (i, v) in values.iter_mut().enumerate() {
+        *v = seq as f64 / 3.0 - i as f64 * 0.1 + 1e-9 * seq as f64;
+    }
+    JointCommand {
+        t_ns: 1_000_000_000 + seq,
+        seq,
+        cycle: 10 * seq,
+        state_seq: seq + 7,
+        mode: (seq % 3) as u32,
+        reserved: 0,
+        values,
+    }
+}
+
+#[test]
+fn python_listener_prints_every_command_exactly() {
+    use std::io::{BufRead, BufReader};
+    const N: u64 = 50;
+    let python = venv_python();
+    let d = TestDomain::new("pylisten");
+    let domain = d.domain();
+    let (node, _) = vcc_ipc::create_node(&domain, "test-python-commander").expect("node");
+    let topic = Topic::<JointCommand>::open(&node, &domain).expect("service");
+    let publisher = topic.publisher().expect("publisher");
+
+    let mut child = Command::new(&python)
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg(format!("{PY_DIR}/listener.py"))
+        .args(["--domain", &d.name, "--service", "joint_command"])
+        .args(["--count", &N.to_string(), "--timeout", "60"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("start the Python listener");
+    struct Kill(std::process::Child);
+    impl Drop for Kill {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let mut lines = BufReader::new(child.stdout.take().expect("stdout")).lines();
+    let mut guard = Kill(child);
+    let mut next_line = || -> serde_json::Value {
+        let line = lines
+            .next()
+            .expect("the listener ended early")
+            .expect("read a line");
+        serde_json::from_str(&line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"))
+    };
+    assert_eq!(next_line(), serde_json::json!({"ready": true}));
+    let t0 = std::time::Instant::now();
+    while topic.number_of_subscribers() == 0 {
+        assert!(t0.elapsed() < LONG, "the listener never subscribed");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    publisher.update_connections().expect("connect");
+
+    // Lockstep: the next command only after the listener printed the previous one (the service
+    // keeps no history and a buffer of 4, so this checks content, not this machine's scheduling).
+    for seq in 1..=N {
+        let sent = command(seq);
+        assert_eq!(publisher.publish(&sent).expect("publish"), 1, "seq {seq}");
+        let got = next_line();
+        let u = |k: &str| got[k].as_u64().unwrap_or_else(|| panic!("{k}: {got}"));
+        assert_eq!(
+            (u("t_ns"), u("seq"), u("cycle"), u("state_seq")),
+            (sent.t_ns, sent.seq, sent.cycle, sent.state_seq),
+            "{got}"
+        );
+        assert_eq!((u("mode"), u("reserved")), (sent.mode as u64, 0), "{got}");
+        let values: Vec<f64> = got["values"]
+            .as_array()
+            .expect("values")
+            .iter()
+            .map(|v| v.as_f64().expect("a number"))
+            .collect();
+        assert_eq!(values.len(), sent.values.len());
+        for (i, (a, b)) in values.iter().zip(sent.values.iter()).enumerate() {
+            assert_eq!(
+                a.to_bits(),
+                b.to_bits(),
+                "seq {seq} values[{i}]: {a} vs {b}"
+            );
+        }
+    }
+    let t0 = std::time::Instant::now();
+    let status = loop {
+        if let Ok(Some(s)) = guard.0.try_wait() {
+            break s;
+        }
+        assert!(t0.elapsed() < LONG, "the Python listener did not exit");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert!(status.success(), "listener failed: {status:?}");
 }
