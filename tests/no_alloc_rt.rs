@@ -12,16 +12,17 @@
 mod ipc_support;
 
 use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
-use vcc_core::Vec6;
 use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::rigs::rig_o;
+use vcc_core::{Vec3, Vec6};
 use vcc_ipc::Topic;
-use vcc_ipc::msgs::{JointCommand, JointState, StereoFeatures};
+use vcc_ipc::msgs::{JointCommand, JointState, StereoFeatures, Target, TargetFrame, TargetKind};
 use vcc_ipc::reject::RejectCause;
-use vcc_ipc::validate::{FeatureRules, JointStateRules};
+use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
 use vcc_rt::config::Config;
 use vcc_rt::cycle::{Controller, Cycle, CyclePorts, goal};
 use vcc_rt::safety::{Reason, State};
+use vcc_rt::target::{TargetIntake, reference_of_pose};
 use vcc_sim::ur5::Q_START;
 use vcc_sim::ur5_scenario::{Ur5Scene, tuned_smc};
 
@@ -39,7 +40,7 @@ fn run(kind: &str) {
     let rig = rig_o().unwrap();
     let scene = Ur5Scene::new("o", rig, rig).unwrap();
     let chain = scene.visual_chain().unwrap();
-    let (_, reference) = goal(&cfg, &chain).unwrap();
+    let (goal_pose, reference) = goal(&cfg, &chain).unwrap();
     let ctrl = Controller::build(&cfg, chain, tuned_smc(chain.chain())).unwrap();
     let mut cycle = Cycle::new(
         &cfg,
@@ -47,12 +48,19 @@ fn run(kind: &str) {
         reference,
         FeatureRules::for_rig(&rig.rig),
         JointStateRules::UR5,
+        TargetIntake::new(
+            TargetRules::for_rig(&rig.rig),
+            rig.world,
+            SquareMarker::default(),
+        ),
     );
 
     let (node, _) = vcc_ipc::create_node(&domain, "ut-rt-noalloc").unwrap();
     let f_t = Topic::<StereoFeatures>::open(&node, &domain).unwrap();
     let j_t = Topic::<JointState>::open(&node, &domain).unwrap();
     let c_t = Topic::<JointCommand>::open(&node, &domain).unwrap();
+    let t_t = Topic::<Target>::open(&node, &domain).unwrap();
+    let t_pub = t_t.publisher().unwrap();
     let f_pub = f_t.publisher().unwrap();
     let j_pub = j_t.publisher().unwrap();
     let c_sub = c_t.subscriber(None).unwrap();
@@ -60,7 +68,9 @@ fn run(kind: &str) {
         features: f_t.subscriber(Some(1)).unwrap(),
         joints: j_t.subscriber(Some(1)).unwrap(),
         commands: c_t.publisher().unwrap(),
+        targets: t_t.subscriber(None).unwrap(),
     };
+    t_pub.update_connections().unwrap();
     f_pub.update_connections().unwrap();
     j_pub.update_connections().unwrap();
     ports.update_connections().unwrap();
@@ -77,6 +87,31 @@ fn run(kind: &str) {
     nan_frame.set_observation(&obs);
     nan_frame.left[1] = [f64::NAN, 10.0];
 
+    // Targets during the run: at 6000 a pose 1 cm beside the goal, at 6300 one with a NaN
+    // position (rejected), at 6600 the same goal as desired pixels (accepted).
+    let mut pose_target = Target {
+        kind: TargetKind::Pose as u32,
+        frame: TargetFrame::Rig as u32,
+        position: (goal_pose.t + Vec3::new(0.01, 0.0, 0.0)).into(),
+        rotation: std::array::from_fn(|i| std::array::from_fn(|j| goal_pose.r[(i, j)])),
+        ..Target::default()
+    };
+    let mut nan_target = pose_target;
+    nan_target.position[1] = f64::NAN;
+    let mut pixel_target = Target {
+        kind: TargetKind::Features as u32,
+        ..Target::default()
+    };
+    pixel_target.set_observation(
+        &StereoObservation::project(
+            &rig.rig,
+            &SquareMarker::default(),
+            &Vec3::from(pose_target.position),
+            &goal_pose.r,
+        )
+        .unwrap(),
+    );
+    let mut tseq = 0u64;
     let mut fseq = 0u64;
     let mut jseq = 0u64;
     let mut received = 0u64;
@@ -104,6 +139,18 @@ fn run(kind: &str) {
             f.t_capture_ns = now - if k == 7029 { 300_000_000 } else { 33_000_000 };
             f.t_publish_ns = now;
             f_pub.publish(&f).unwrap();
+        }
+        let target = match k {
+            6000 => Some(&mut pose_target),
+            6300 => Some(&mut nan_target),
+            6600 => Some(&mut pixel_target),
+            _ => None,
+        };
+        if let Some(t) = target {
+            tseq += 1;
+            t.seq = tseq;
+            t.t_ns = now;
+            t_pub.publish(t).unwrap();
         }
         let _ = ports.run_cycle(&mut cycle, now, 0);
         while let Ok(Some(c)) = c_sub.receive() {
@@ -155,6 +202,33 @@ fn run(kind: &str) {
     assert_eq!(s.reason_count(Reason::Recovered), 4);
     assert_eq!(s.state(), State::Servoing);
     assert_eq!(s.fault(), None);
+    let t = cycle.target_counters();
+    assert_eq!((t.accepted, t.rejected, t.seq), (2, 1, 3), "{t:?}");
+    assert_eq!(t.rejects.get(RejectCause::NonFinite), 1);
+    assert!(!t.last_rejected);
+    // The reference is the pixel target's, which is the pose target's view: the two routes
+    // (pixels, pose) agree.
+    let want = reference_of_pose(
+        &chain,
+        &vcc_core::pose::Pose {
+            r: goal_pose.r,
+            t: Vec3::from(pose_target.position),
+        },
+    )
+    .unwrap();
+    let got = cycle.reference();
+    assert!(
+        (got.xs - want.xs).norm() < 1e-6,
+        "{} vs {}",
+        got.xs,
+        want.xs
+    );
+    assert!(
+        (got.r_s - want.r_s).norm() < 1e-6,
+        "{} vs {}",
+        got.r_s,
+        want.r_s
+    );
     drop(ports);
     drop(node);
 }

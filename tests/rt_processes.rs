@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use ipc_support::{LONG, TestDomain, VCC};
 use rt_support::{DEMO_CONFIG, RtProcess, VCC_RT, camera, robot, summary_counts};
 use vcc_ipc::Topic;
-use vcc_ipc::msgs::{CommandMode, JointCommand, StereoFeatures};
+use vcc_ipc::msgs::{CommandMode, JointCommand, MarkerPose, StereoFeatures};
 
 fn rt(d: &TestDomain) -> RtProcess {
     RtProcess::spawn(&["--config", DEMO_CONFIG, "--domain", &d.name])
@@ -380,4 +380,113 @@ fn realtime_required_but_refused_exits_70_and_warn_goes_on() {
     assert!(text.contains("500 cycles at 1000 Hz"), "{text}");
     assert!(text.contains("final state waiting"), "{text}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn targets_sent_at_run_time_are_servoed_to_and_a_bad_one_is_refused() {
+    let d = TestDomain::new("rt-target");
+    let _robot = robot(&d);
+    let _cam = camera(&d);
+    let mut rtp = rt(&d);
+    rtp.wait_line(0, LONG, |l| l.contains("waiting -> servoing"))
+        .unwrap_or_else(|| panic!("never servoing: {:#?}", rtp.lines()));
+
+    // A goal 2 cm beside the configuration's, 5 deg more about the marker's z.
+    let rig = vcc_core::rigs::rig_o().unwrap();
+    let scene = vcc_sim::ur5_scenario::Ur5Scene::new("o", rig, rig).unwrap();
+    let cfg = vcc_rt::config::Config::load(std::path::Path::new(DEMO_CONFIG)).unwrap();
+    let (goal, _) = vcc_rt::cycle::goal(&cfg, &scene.visual_chain().unwrap()).unwrap();
+    let r = goal.r * vcc_core::so3::exp(&vcc_core::Vec3::new(0.0, 0.0, 5f64.to_radians()));
+    let p = goal.t + vcc_core::Vec3::new(0.02, 0.0, 0.0);
+    let rv = vcc_core::so3::log(&r).unwrap().map(f64::to_degrees);
+    let csv = |v: &vcc_core::Vec3| format!("{},{},{}", v.x, v.y, v.z);
+    let out = Command::new(VCC)
+        .args(["target", "--domain", &d.name, "--position", &csv(&p)])
+        .args(["--rotvec-deg", &csv(&rv)])
+        .output()
+        .expect("run vcc target");
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "vcc target failed: {said}\n{}\n{:#?}",
+        String::from_utf8_lossy(&out.stderr),
+        rtp.lines()
+    );
+    assert!(said.contains("the controller took the target"), "{said}");
+
+    // The marker reaches the new goal (the simulator publishes its true pose).
+    let domain = d.domain();
+    let (node, _) = vcc_ipc::create_node(&domain, "t-target-watch").unwrap();
+    let poses = Topic::<MarkerPose>::open(&node, &domain)
+        .unwrap()
+        .subscriber(None)
+        .unwrap();
+    let t0 = Instant::now();
+    let (mut dp, mut dr) = (f64::INFINITY, f64::INFINITY);
+    while t0.elapsed() < LONG && !(dp < 2e-3 && dr < 0.5) {
+        if let Ok(Some((m, _))) = poses.receive_latest() {
+            let at = vcc_core::Vec3::from(m.msg.position);
+            let rm = vcc_core::Mat3::from_fn(|i, j| m.msg.rotation[i][j]);
+            dp = (at - p).norm();
+            dr = vcc_core::so3::log(&(r.transpose() * rm))
+                .map_or(f64::INFINITY, |w| w.norm().to_degrees());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        dp < 2e-3 && dr < 0.5,
+        "not at the new goal: {dp} m, {dr} deg off\n{:#?}",
+        rtp.lines()
+    );
+    drop(poses);
+    drop(node);
+
+    // A goal out of view is refused, and the controller keeps its reference.
+    let far = p + vcc_core::Vec3::new(0.0, 3.0, 0.0);
+    let out = Command::new(VCC)
+        .args(["target", "--domain", &d.name, "--position", &csv(&far)])
+        .args(["--rotvec-deg", &csv(&rv)])
+        .output()
+        .expect("run vcc target");
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("rejected the target"),
+        "{out:?}"
+    );
+
+    // Teach by showing: the current view as the target (the arm stays where it is).
+    let out = Command::new(VCC)
+        .args(["target", "--domain", &d.name, "--snapshot"])
+        .output()
+        .expect("run vcc target --snapshot");
+    assert!(out.status.success(), "{out:?}\n{:#?}", rtp.lines());
+
+    rtp.signal(libc::SIGTERM);
+    let st = rtp.wait_exit(LONG).expect("exit");
+    assert_eq!(st.code(), Some(0), "{:#?}", rtp.lines());
+    let lines = rtp.lines();
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("target seq 1 (pose) accepted")),
+        "{lines:#?}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("target seq 1 (pose) rejected") && l.contains("out_of_range")),
+        "{lines:#?}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("target seq 1 (features) accepted")),
+        "{lines:#?}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("targets accepted 2 rejected 1; in force: target seq 1")),
+        "{lines:#?}"
+    );
 }

@@ -87,7 +87,8 @@ impl ImageBounds {
         }
     }
 
-    fn contains(&self, p: &[f64; 2]) -> bool {
+    /// Whether pixel `p = (u, v)` lies in `[0, width] x [0, height]` (NaN does not).
+    pub fn contains(&self, p: &[f64; 2]) -> bool {
         p[0] >= 0.0 && p[1] >= 0.0 && p[0] <= self.width && p[1] <= self.height
     }
 }
@@ -212,6 +213,15 @@ impl TargetRules {
         right: ImageBounds::REFERENCE,
         freshness: Freshness::max_age(u64::MAX),
     };
+
+    /// The image sizes of a rig, no age limit.
+    pub fn for_rig(rig: &vcc_core::camera::StereoRig) -> Self {
+        Self {
+            left: ImageBounds::of(&rig.left),
+            right: ImageBounds::of(&rig.right),
+            freshness: Freshness::max_age(u64::MAX),
+        }
+    }
 }
 
 /// Rules for [`MarkerPose`].

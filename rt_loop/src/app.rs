@@ -28,14 +28,16 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use heapless::spsc::{Consumer, Producer, Queue};
-use vcc_ipc::msgs::{ControllerState, ControllerStatus, JointCommand, JointState, StereoFeatures};
+use vcc_ipc::msgs::{
+    ControllerState, ControllerStatus, JointCommand, JointState, StereoFeatures, Target, TargetKind,
+};
 use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::{Domain, IpcError, Topic};
 
 use crate::config::{Config, OverrunPolicy, RealtimeMode};
-use crate::cycle::{Counters, Cycle, CyclePorts, LoopStats};
+use crate::cycle::{Cycle, CyclePorts, LoopStats, TargetEvent};
 use crate::os;
-use crate::safety::{Reason, State, Supervisor, Transition};
+use crate::safety::{Reason, State, Transition};
 
 /// The log level type of [`init_logging`].
 pub use log::LevelFilter;
@@ -105,6 +107,10 @@ enum Event {
         conditioning: f64,
     },
     Status(ControllerStatus),
+    Target {
+        cycle: u64,
+        event: TargetEvent,
+    },
 }
 
 /// Percentiles of a histogram, ns.
@@ -184,6 +190,12 @@ pub struct Summary {
     pub feature_rejects: Vec<(&'static str, u64)>,
     /// Rejected joint states by cause, causes seen only.
     pub joint_state_rejects: Vec<(&'static str, u64)>,
+    /// Targets accepted / rejected.
+    pub targets: [u64; 2],
+    /// Rejected targets by cause, causes seen only.
+    pub target_rejects: Vec<(&'static str, u64)>,
+    /// `seq` of the target in force at the end (0 = the configuration's goal).
+    pub target_seq: u64,
     /// Commands sent / failed / clamped.
     pub commands: [u64; 3],
     /// Controller errors.
@@ -199,11 +211,13 @@ impl Summary {
         cfg: &Config,
         rt: os::RtStatus,
         stats: &LoopStats,
-        c: &Counters,
-        s: &Supervisor,
+        cycle: &Cycle,
         dropped: u64,
         signalled: bool,
     ) -> Self {
+        let c = &cycle.counters;
+        let targets = cycle.target_counters();
+        let s = cycle.supervisor();
         let mut transitions = Vec::new();
         for from in State::ALL {
             for to in State::ALL {
@@ -240,6 +254,9 @@ impl Summary {
             joint_states: [c.joints_accepted, c.joints_rejected, c.joints_skipped],
             feature_rejects: by_cause(&c.feature_rejects),
             joint_state_rejects: by_cause(&c.joint_rejects),
+            targets: [targets.accepted, targets.rejected],
+            target_rejects: by_cause(&targets.rejects),
+            target_seq: targets.seq,
             commands: [c.commands_sent, c.commands_failed, c.commands_clamped],
             controller_errors: c.controller_errors,
             dropped_events: dropped,
@@ -295,11 +312,27 @@ impl Summary {
                 .map(|f| format!(" (fault: {f})"))
                 .unwrap_or_default(),
         );
-        if !self.feature_rejects.is_empty() || !self.joint_state_rejects.is_empty() {
+        if self.targets != [0, 0] {
+            t.push_str(&format!(
+                "targets accepted {} rejected {}; in force: {}\n",
+                self.targets[0],
+                self.targets[1],
+                if self.target_seq == 0 {
+                    "the configuration's goal".to_string()
+                } else {
+                    format!("target seq {}", self.target_seq)
+                }
+            ));
+        }
+        if !self.feature_rejects.is_empty()
+            || !self.joint_state_rejects.is_empty()
+            || !self.target_rejects.is_empty()
+        {
             t.push_str("rejected by cause:");
             for (what, list) in [
                 ("features", &self.feature_rejects),
                 ("joint states", &self.joint_state_rejects),
+                ("targets", &self.target_rejects),
             ] {
                 if !list.is_empty() {
                     t.push_str(&format!(" {what}"));
@@ -407,10 +440,12 @@ fn rt_thread(
     let f_t = Topic::<StereoFeatures>::open(&node, domain).map_err(AppError::Ipc)?;
     let j_t = Topic::<JointState>::open(&node, domain).map_err(AppError::Ipc)?;
     let c_t = Topic::<JointCommand>::open(&node, domain).map_err(AppError::Ipc)?;
+    let t_t = Topic::<Target>::open(&node, domain).map_err(AppError::Ipc)?;
     let ports = CyclePorts {
         features: f_t.subscriber(None).map_err(AppError::Ipc)?,
         joints: j_t.subscriber(None).map_err(AppError::Ipc)?,
         commands: c_t.publisher().map_err(AppError::Ipc)?,
+        targets: t_t.subscriber(None).map_err(AppError::Ipc)?,
     };
     ports.update_connections().map_err(AppError::Ipc)?;
     let mut stats = LoopStats::new();
@@ -453,7 +488,17 @@ fn rt_thread(
             break;
         }
         let now_ns = vcc_ipc::clock::monotonic_ns();
-        if let Some(t) = ports.run_cycle(&mut cycle, now_ns, stats.consecutive) {
+        let events = ports.run_cycle(&mut cycle, now_ns, stats.consecutive);
+        if let Some(event) = events.target {
+            let ev = Event::Target {
+                cycle: cycle.counters.cycles,
+                event,
+            };
+            if tx.enqueue(ev).is_err() {
+                dropped += 1;
+            }
+        }
+        if let Some(t) = events.transition {
             let ev = Event::Transition {
                 cycle: cycle.counters.cycles,
                 transition: t,
@@ -509,21 +554,31 @@ fn rt_thread(
         ControllerState::Stopped as u32
     };
     let _ = tx.enqueue(Event::Status(last));
-    let summary = Summary::new(
-        cfg,
-        rt,
-        &stats,
-        &cycle.counters,
-        cycle.supervisor(),
-        dropped,
-        signalled,
-    );
+    let summary = Summary::new(cfg, rt, &stats, &cycle, dropped, signalled);
     drop(ports);
     drop(node);
     Ok((summary, cycle))
 }
 
 fn log_event(ev: &Event, rate_hz: u32) {
+    if let Event::Target { cycle, event } = ev {
+        let kind = match TargetKind::from_u32(event.kind) {
+            Some(TargetKind::Features) => "features",
+            Some(TargetKind::Pose) => "pose",
+            None => "unknown kind",
+        };
+        match event.outcome {
+            Ok(()) => log::info!(
+                "target seq {} ({kind}) accepted at cycle {cycle}: the new reference",
+                event.seq
+            ),
+            Err(cause) => log::warn!(
+                "target seq {} ({kind}) rejected at cycle {cycle} ({}): the reference is unchanged",
+                event.seq,
+                cause.name()
+            ),
+        }
+    }
     if let Event::Transition {
         cycle,
         transition: t,

@@ -3,8 +3,9 @@
 //! [`Cycle::step`] is the whole cycle without I/O: intake of the newest joint state and
 //! features (validated by vcc-ipc; a rejected sample is counted and never used), the control
 //! law (kinematic or sliding-mode), the safety state machine ([`crate::safety`]), command
-//! shaping ([`crate::shaping`]) and the [`JointCommand`] to publish. [`CyclePorts`] takes the
-//! newest samples without blocking (newest sample wins, older ones are counted as skipped) and
+//! shaping ([`crate::shaping`]) and the [`JointCommand`] to publish; [`Cycle::intake_target`]
+//! takes a new servo target ([`crate::target`]). [`CyclePorts`] takes the newest samples without
+//! blocking (newest sample wins, older ones are counted as skipped) and
 //! publishes the command. [`LoopStats`] records wake-up lateness and compute time into
 //! pre-sized histograms.
 //!
@@ -18,8 +19,10 @@ use vcc_core::control::{
 use vcc_core::pose::Pose;
 use vcc_core::so3::exp;
 use vcc_core::vcc::MarkerFeatures;
-use vcc_core::{Mat3, Vec3, Vec6};
-use vcc_ipc::msgs::{CommandMode, ControllerStatus, JointCommand, JointState, StereoFeatures};
+use vcc_core::{Vec3, Vec6};
+use vcc_ipc::msgs::{
+    CommandMode, ControllerStatus, FaultReasons, JointCommand, JointState, StereoFeatures, Target,
+};
 use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::validate::{FeatureRules, JointStateRules, Validator};
 use vcc_ipc::{Publisher, Received, Subscriber};
@@ -27,6 +30,7 @@ use vcc_ipc::{Publisher, Received, Subscriber};
 use crate::config::{Config, ControllerKind, JOINTS};
 use crate::safety::{Observation, SafetyLimits, State, Supervisor, Transition};
 use crate::shaping::{Command, Shaped, Shaper};
+use crate::target::{TargetIntake, reference_of_pose};
 
 /// The control law.
 #[derive(Debug, Clone)]
@@ -80,11 +84,6 @@ impl Controller {
     }
 }
 
-/// `R_s` of a marker rotation for the `tri` frame with `ysign`: `[x_o, ysign y_o, ysign z_o]`.
-fn frame_of(r: &Mat3, ysign: f64) -> Mat3 {
-    r * Mat3::from_diagonal(&Vec3::new(1.0, ysign, ysign))
-}
-
 /// The goal marker pose of the configuration (relative to the marker pose at `robot.q_ref`, in
 /// its axes) and the static visual reference of that pose, with the controller's model.
 pub fn goal(cfg: &Config, chain: &VisualChain) -> Result<(Pose, VisualReference), vcc_core::Error> {
@@ -92,13 +91,7 @@ pub fn goal(cfg: &Config, chain: &VisualChain) -> Result<(Pose, VisualReference)
     let dp = Vec3::from(cfg.goal.offset_m);
     let rot = Vec3::from(cfg.goal.rotvec_deg).map(f64::to_radians);
     let pose = Pose::new(start.r * exp(&rot), start.t + start.r * dp)?;
-    let xs = chain.model().features_from_point(&pose.t)?;
-    let reference = VisualReference {
-        xs,
-        r_s: frame_of(&pose.r, chain.options().ysign),
-        dw: Vec6::zeros(),
-        ddw: Vec6::zeros(),
-    };
+    let reference = reference_of_pose(chain, &pose)?;
     Ok((pose, reference))
 }
 
@@ -146,11 +139,32 @@ pub struct StepOutput {
     pub transition: Option<Transition>,
 }
 
+/// What became of a received [`Target`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TargetEvent {
+    /// Its `seq`.
+    pub seq: u64,
+    /// Its `kind` wire value.
+    pub kind: u32,
+    /// `Ok`: the reference from now on; `Err`: rejected, why.
+    pub outcome: Result<(), RejectCause>,
+}
+
+/// What [`CyclePorts::run_cycle`] has for the log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleEvents {
+    /// The state transition, if any.
+    pub transition: Option<Transition>,
+    /// The target received this cycle, if any.
+    pub target: Option<TargetEvent>,
+}
+
 /// The pre-allocated state of the cycle.
 #[derive(Debug, Clone)]
 pub struct Cycle {
     ctrl: Controller,
     reference: VisualReference,
+    targets: TargetIntake,
     features: Validator<StereoFeatures>,
     joints: Validator<JointState>,
     held: Option<MarkerFeatures>,
@@ -177,18 +191,21 @@ fn vec6(a: &[f64; JOINTS]) -> Vec6 {
 }
 
 impl Cycle {
-    /// A cycle for `cfg` with the given controller, reference and validation rules.
+    /// A cycle for `cfg` with the given controller, initial reference (the configuration's
+    /// goal), validation rules and target intake.
     pub fn new(
         cfg: &Config,
         ctrl: Controller,
         reference: VisualReference,
         feature_rules: FeatureRules,
         joint_rules: JointStateRules,
+        targets: TargetIntake,
     ) -> Self {
         let dt = cfg.period_ns() as f64 * 1e-9;
         Self {
             ctrl,
             reference,
+            targets,
             features: Validator::new(feature_rules),
             joints: Validator::new(joint_rules),
             held: None,
@@ -236,6 +253,35 @@ impl Cycle {
     /// The visual reference.
     pub fn reference(&self) -> &VisualReference {
         &self.reference
+    }
+
+    /// The target intake's counters.
+    pub fn target_counters(&self) -> &crate::target::TargetCounters {
+        &self.targets.counters
+    }
+
+    /// Takes a received [`Target`]: if it is accepted it replaces the reference from this cycle
+    /// on (restarting the sliding-mode surface while Servoing, so the new error starts a new
+    /// reaching phase; the kinematic law is memoryless), otherwise it is counted and nothing
+    /// changes. Returns what happened, for the log.
+    pub fn intake_target(
+        &mut self,
+        r: Option<Received<Target>>,
+        now_ns: u64,
+    ) -> Option<TargetEvent> {
+        let r = r?;
+        let chain = *self.ctrl.chain();
+        let outcome = self.targets.accept(&r, now_ns, &chain).map(|reference| {
+            self.reference = reference;
+            if self.supervisor.state() == State::Servoing {
+                self.restart_controller(self.counters.cycles);
+            }
+        });
+        Some(TargetEvent {
+            seq: r.msg.seq,
+            kind: r.msg.kind,
+            outcome,
+        })
     }
 
     fn intake_features(
@@ -480,7 +526,12 @@ impl Cycle {
     pub fn fill_status(&self, s: &mut ControllerStatus) {
         let c = &self.counters;
         s.state = self.supervisor.state().wire() as u32;
-        s.faults = self.supervisor.fault_bits();
+        s.faults = self.supervisor.fault_bits()
+            | if self.targets.counters.last_rejected {
+                FaultReasons::TARGET_INVALID
+            } else {
+                0
+            };
         s.cycles = c.cycles;
         s.features_accepted = c.features_accepted;
         s.features_rejected = c.features_rejected;
@@ -504,6 +555,8 @@ pub struct CyclePorts {
     pub joints: Subscriber<JointState>,
     /// Joint commands out.
     pub commands: Publisher<JointCommand>,
+    /// Servo targets in.
+    pub targets: Subscriber<Target>,
 }
 
 /// The newest samples of one poll.
@@ -513,6 +566,8 @@ pub struct Polled {
     pub features: Option<Received<StereoFeatures>>,
     /// Newest joint state.
     pub joint: Option<Received<JointState>>,
+    /// Newest target.
+    pub target: Option<Received<Target>>,
 }
 
 impl CyclePorts {
@@ -541,7 +596,19 @@ impl CyclePorts {
                 None
             }
         };
-        Polled { features, joint }
+        // Only the newest target counts: older ones were replaced before they took effect.
+        let target = match self.targets.receive_latest() {
+            Ok(r) => r.map(|(r, _)| r),
+            Err(_) => {
+                counters.receive_errors += 1;
+                None
+            }
+        };
+        Polled {
+            features,
+            joint,
+            target,
+        }
     }
 
     /// Publishes a command, counting success or failure.
@@ -556,20 +623,25 @@ impl CyclePorts {
     pub fn update_connections(&self) -> vcc_ipc::Result<()> {
         self.features.update_connections()?;
         self.joints.update_connections()?;
+        self.targets.update_connections()?;
         self.commands.update_connections()
     }
 
-    /// A full cycle: poll, step, publish.
+    /// A full cycle: poll, take a new target, step, publish.
     pub fn run_cycle(
         &self,
         cycle: &mut Cycle,
         now_ns: u64,
         consecutive_overruns: u32,
-    ) -> Option<Transition> {
+    ) -> CycleEvents {
         let p = self.poll(&mut cycle.counters);
+        let target = cycle.intake_target(p.target, now_ns);
         let out = cycle.step(now_ns, p.features, p.joint, consecutive_overruns);
         self.publish(&out.command, &mut cycle.counters);
-        out.transition
+        CycleEvents {
+            transition: out.transition,
+            target,
+        }
     }
 }
 

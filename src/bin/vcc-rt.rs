@@ -20,14 +20,16 @@ use std::process::ExitCode;
 use clap::Parser;
 use vcc_core::Vec3;
 use vcc_core::control::{ChainOptions, MarkerMount, VisualChain};
+use vcc_core::marker::SquareMarker;
 use vcc_core::pose::Pose;
 use vcc_core::robot::Chain;
-use vcc_core::so3::exp;
+use vcc_core::so3::{exp, log};
 use vcc_core::vcc::VccModel;
-use vcc_ipc::validate::{FeatureRules, JointStateRules};
+use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
 use vcc_rt::app::{self, exit};
 use vcc_rt::config::{BaseMode, Config};
 use vcc_rt::cycle::{Controller, Cycle, goal};
+use vcc_rt::target::TargetIntake;
 use vcc_sim::rig_file::resolve_rig_document;
 use vcc_sim::ur5_scenario::{Ur5Scene, tuned_smc};
 
@@ -123,6 +125,11 @@ fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
         reference,
         FeatureRules::for_rig(&setup.rig),
         JointStateRules::UR5,
+        TargetIntake::new(
+            TargetRules::for_rig(&setup.rig),
+            setup.world,
+            SquareMarker::default(),
+        ),
     );
     Ok(Built {
         cycle,
@@ -157,9 +164,14 @@ fn main() -> ExitCode {
         Err(e) => return config_error(e),
     };
     if args.check {
+        let v3 = |v: &Vec3| format!("{:.4},{:.4},{:.4}", v.x, v.y, v.z);
+        let rotvec_deg = log(&built.goal.r)
+            .map(|w| v3(&w.map(f64::to_degrees)))
+            .unwrap_or_else(|e| format!("({e:?})"));
         println!(
             "vcc-rt: configuration OK: {} Hz, controller {}, realtime {:?}, rig `{}`, domain `{}`, \
-             base at {:?} m, goal at {:?} m",
+             base at {:?} m, goal at {:?} m\n\
+             goal as `vcc target` takes it (frame 0): --position={} --rotvec-deg={}",
             cfg.loop_.rate_hz,
             cfg.controller.kind.name(),
             cfg.loop_.realtime,
@@ -167,6 +179,8 @@ fn main() -> ExitCode {
             cfg.ipc.domain,
             built.base.t.as_slice(),
             built.goal.t.as_slice(),
+            v3(&built.goal.t),
+            rotvec_deg,
         );
         return ExitCode::SUCCESS;
     }

@@ -79,8 +79,13 @@ pub struct JacobianArgs {
 }
 
 fn parse_point(s: &str) -> Result<Vec3, String> {
+    parse_vec3(s, "m")
+}
+
+/// Parses `x,y,z`: three comma-separated finite numbers (in `unit`, for the message).
+pub(crate) fn parse_vec3(s: &str, unit: &str) -> Result<Vec3, String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    let bad = || format!("expected x,y,z (three comma-separated numbers, m), got `{s}`");
+    let bad = || format!("expected x,y,z (three comma-separated numbers, {unit}), got `{s}`");
     let [x, y, z] = parts.as_slice() else {
         return Err(bad());
     };

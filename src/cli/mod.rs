@@ -14,6 +14,7 @@ pub mod replay;
 pub mod scenario;
 pub mod sim_camera;
 pub mod sim_robot;
+pub mod target;
 pub mod ur5;
 
 use std::io::Write;
@@ -82,6 +83,9 @@ pub enum Command {
     /// The main demo: sim-robot, sim-camera and vcc-rt as three processes, UR5 regulation.
     #[command(long_about = demo::LONG_ABOUT)]
     Demo(demo::DemoArgs),
+    /// Sets a running controller's servo target: a goal pose, or a snapshot of the camera view.
+    #[command(long_about = target::LONG_ABOUT)]
+    Target(target::TargetArgs),
 }
 
 /// The `--rig` option shared by the subcommands that work on a rig.
@@ -183,5 +187,6 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
         Command::Replay(args) => replay::run(&args, out),
         Command::Listen(args) => listen::run(&args, out),
         Command::Demo(args) => demo::run(&args, out),
+        Command::Target(args) => target::run(&args, out),
     }
 }

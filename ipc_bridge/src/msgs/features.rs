@@ -32,44 +32,7 @@ pub struct StereoFeatures {
     pub right: [[f64; 2]; MAX_POINTS],
 }
 
-impl StereoFeatures {
-    /// Whether slot `i` is in use and valid.
-    pub fn is_valid(&self, i: usize) -> bool {
-        i < MAX_POINTS && i < self.n_points as usize && self.valid_mask & (1u32 << i) != 0
-    }
-
-    /// The pixel pair of slot `i` if it is valid.
-    pub fn point(&self, i: usize) -> Option<([f64; 2], [f64; 2])> {
-        if self.is_valid(i) {
-            Some((*self.left.get(i)?, *self.right.get(i)?))
-        } else {
-            None
-        }
-    }
-
-    /// Writes slot `i` (`None` = invalid, coordinates zeroed) and grows `n_points` to cover it.
-    /// Slots at or beyond [`MAX_POINTS`] are ignored.
-    pub fn set_point(&mut self, i: usize, pair: Option<([f64; 2], [f64; 2])>) {
-        let (Some(l), Some(r)) = (self.left.get_mut(i), self.right.get_mut(i)) else {
-            return;
-        };
-        let bit = 1u32 << i;
-        match pair {
-            Some((pl, pr)) => {
-                *l = pl;
-                *r = pr;
-                self.valid_mask |= bit;
-            }
-            None => {
-                *l = [0.0; 2];
-                *r = [0.0; 2];
-                self.valid_mask &= !bit;
-            }
-        }
-        // i < MAX_POINTS = 8, so the cast is exact.
-        self.n_points = self.n_points.max(i as u32 + 1);
-    }
-}
+super::points::point_methods!(StereoFeatures);
 
 impl Message for StereoFeatures {
     const SERVICE: ServiceKind = ServiceKind::StereoFeatures;
@@ -79,34 +42,5 @@ impl Message for StereoFeatures {
     }
     fn t_ns(&self) -> u64 {
         self.t_capture_ns
-    }
-}
-
-impl StereoFeatures {
-    /// The four marker corners `c1..c4` (slots 0..3) as a [`vcc_core::marker::StereoObservation`].
-    /// [`crate::IpcError::PointMissing`] if one of them is not valid. Validate the sample first.
-    pub fn to_observation(&self) -> crate::Result<vcc_core::marker::StereoObservation> {
-        use vcc_core::Vec2;
-        use vcc_core::marker::CORNERS;
-        let mut left = [Vec2::zeros(); CORNERS];
-        let mut right = [Vec2::zeros(); CORNERS];
-        for (i, (l, r)) in left.iter_mut().zip(right.iter_mut()).enumerate() {
-            let Some((pl, pr)) = self.point(i) else {
-                return Err(crate::IpcError::PointMissing {
-                    index: u8::try_from(i).unwrap_or(u8::MAX),
-                });
-            };
-            *l = Vec2::new(pl[0], pl[1]);
-            *r = Vec2::new(pr[0], pr[1]);
-        }
-        Ok(vcc_core::marker::StereoObservation { left, right })
-    }
-
-    /// Slots 0..3 from an observation's corners, all valid; `n_points = 4`. Times and counters
-    /// are left as they are.
-    pub fn set_observation(&mut self, obs: &vcc_core::marker::StereoObservation) {
-        for (i, (l, r)) in obs.left.iter().zip(obs.right.iter()).enumerate() {
-            self.set_point(i, Some(([l.x, l.y], [r.x, r.y])));
-        }
     }
 }

@@ -24,6 +24,7 @@ pub mod features;
 pub mod joint;
 pub mod layout;
 pub mod marker_pose;
+mod points;
 pub mod status;
 pub mod target;
 

@@ -76,6 +76,8 @@ impl Target {
     }
 }
 
+super::points::point_methods!(Target);
+
 impl Message for Target {
     const SERVICE: ServiceKind = ServiceKind::Target;
     const TYPE_NAME: &'static str = "vcc.Target.v1";
