@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use ipc_support::{LONG, TestDomain, VCC};
 use rt_support::{DEMO_CONFIG, RtProcess, VCC_RT, camera, robot, summary_counts};
 use vcc_ipc::Topic;
-use vcc_ipc::msgs::{CommandMode, JointCommand, MarkerPose, StereoFeatures};
+use vcc_ipc::msgs::{CommandMode, JointCommand, JointState, MarkerPose, StereoFeatures};
 
 fn rt(d: &TestDomain) -> RtProcess {
     RtProcess::spawn(&["--config", DEMO_CONFIG, "--domain", &d.name])
@@ -488,5 +488,113 @@ fn targets_sent_at_run_time_are_servoed_to_and_a_bad_one_is_refused() {
             .iter()
             .any(|l| l.starts_with("targets accepted 2 rejected 1; in force: target seq 1")),
         "{lines:#?}"
+    );
+}
+
+#[test]
+fn sigusr1_clears_a_latched_fault_and_the_loop_servos_again() {
+    let d = TestDomain::new("rt-reset");
+    let domain = d.domain();
+    // The test is robot and camera: the arm at rest at q_ref, seen by the camera; one joint
+    // state reports an overspeed, which latches a fault.
+    let rig = vcc_core::rigs::rig_o().unwrap();
+    let scene = vcc_sim::ur5_scenario::Ur5Scene::new("o", rig, rig).unwrap();
+    let cfg = vcc_rt::config::Config::load(std::path::Path::new(DEMO_CONFIG)).unwrap();
+    let chain = scene.visual_chain().unwrap();
+    let q = cfg.robot.q_ref;
+    let pose = chain.marker_pose(&vcc_core::Vec6::from(q)).unwrap();
+    let obs = vcc_core::marker::StereoObservation::project(
+        &rig.rig,
+        &vcc_core::marker::SquareMarker::default(),
+        &pose.t,
+        &pose.r,
+    )
+    .unwrap();
+    let mut frame = StereoFeatures::default();
+    frame.set_observation(&obs);
+    let (node, _) = vcc_ipc::create_node(&domain, "t-reset-producers").unwrap();
+    let f_pub = Topic::<StereoFeatures>::open(&node, &domain)
+        .unwrap()
+        .publisher()
+        .unwrap();
+    let j_pub = Topic::<JointState>::open(&node, &domain)
+        .unwrap()
+        .publisher()
+        .unwrap();
+    let mut rtp = rt(&d);
+
+    // Phases: 0 until Servoing, 1 overspeed sent until Fault, 2 SIGUSR1 sent until the reset
+    // is logged, 3 until Servoing again.
+    let mut phase = 0;
+    let mut mark = 0;
+    let (mut fseq, mut jseq) = (0u64, 0u64);
+    let t0 = Instant::now();
+    while phase < 4 {
+        assert!(
+            t0.elapsed() < LONG,
+            "stuck in phase {phase}: {:#?}",
+            rtp.lines()
+        );
+        for _ in 0..33 {
+            jseq += 1;
+            let mut js = JointState {
+                t_ns: vcc_ipc::clock::monotonic_ns(),
+                seq: jseq,
+                q,
+                ..JointState::default()
+            };
+            if phase == 1 {
+                js.qdot[0] = 3.0; // limit 1 rad/s x overspeed factor 1.5
+            }
+            j_pub.update_connections().unwrap();
+            j_pub.publish(&js).unwrap();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        fseq += 1;
+        let now = vcc_ipc::clock::monotonic_ns();
+        let mut f = frame;
+        f.seq = fseq;
+        f.frame_id = fseq;
+        f.t_capture_ns = now.saturating_sub(10_000_000);
+        f.t_publish_ns = now;
+        f_pub.update_connections().unwrap();
+        f_pub.publish(&f).unwrap();
+        let lines = rtp.lines();
+        let seen = |from: usize, what: &str| {
+            lines
+                .iter()
+                .enumerate()
+                .skip(from)
+                .find(|(_, l)| l.contains(what))
+                .map(|(i, _)| i)
+        };
+        let next = match phase {
+            0 => seen(mark, "waiting -> servoing"),
+            1 => seen(mark, "-> fault (limit_violated)"),
+            2 => seen(mark, "fault -> waiting (fault_reset)"),
+            _ => seen(mark, "waiting -> servoing"),
+        };
+        if let Some(i) = next {
+            mark = i + 1;
+            phase += 1;
+            if phase == 2 {
+                rtp.signal(libc::SIGUSR1);
+            }
+        }
+    }
+    rtp.signal(libc::SIGTERM);
+    let st = rtp.wait_exit(LONG).expect("exit");
+    // No fault latched at the end: exit 0, not 71.
+    assert_eq!(st.code(), Some(0), "{:#?}", rtp.lines());
+    let lines = rtp.lines();
+    let tr = lines
+        .iter()
+        .find(|l| l.starts_with("transitions:"))
+        .expect("summary");
+    assert!(
+        tr.contains("servoing->fault x1")
+            && tr.contains("fault->waiting x1")
+            && tr.contains("waiting->servoing x2"),
+        "{tr}"
     );
 }

@@ -111,6 +111,9 @@ enum Event {
         cycle: u64,
         event: TargetEvent,
     },
+    ResetIgnored {
+        state: State,
+    },
 }
 
 /// Percentiles of a histogram, ns.
@@ -448,6 +451,10 @@ fn rt_thread(
         targets: t_t.subscriber(None).map_err(AppError::Ipc)?,
     };
     ports.update_connections().map_err(AppError::Ipc)?;
+    // After the nodes exist, so that nothing replaces the handler.
+    if let Err(e) = os::install_fault_reset_signal() {
+        log::warn!("SIGUSR1 (fault reset) not available: {e}");
+    }
     let mut stats = LoopStats::new();
     log::info!(
         "armed: {} Hz, controller {}, domain `{}`",
@@ -488,6 +495,22 @@ fn rt_thread(
             break;
         }
         let now_ns = vcc_ipc::clock::monotonic_ns();
+        if os::take_fault_reset_request() {
+            let ev = match cycle.reset_fault() {
+                Some(t) => Event::Transition {
+                    cycle: cycle.counters.cycles,
+                    transition: t,
+                    cycles_since_features: cycle.cycles_since_features(),
+                    conditioning: cycle.conditioning(),
+                },
+                None => Event::ResetIgnored {
+                    state: cycle.state(),
+                },
+            };
+            if tx.enqueue(ev).is_err() {
+                dropped += 1;
+            }
+        }
         let events = ports.run_cycle(&mut cycle, now_ns, stats.consecutive);
         if let Some(event) = events.target {
             let ev = Event::Target {
@@ -561,6 +584,12 @@ fn rt_thread(
 }
 
 fn log_event(ev: &Event, rate_hz: u32) {
+    if let Event::ResetIgnored { state } = ev {
+        log::info!(
+            "fault reset requested (SIGUSR1) but no fault is latched (state {})",
+            state.name()
+        );
+    }
     if let Event::Target { cycle, event } = ev {
         let kind = match TargetKind::from_u32(event.kind) {
             Some(TargetKind::Features) => "features",

@@ -255,6 +255,12 @@ impl Cycle {
         &self.reference
     }
 
+    /// Clears a latched fault (the operator's explicit action): Fault -> Waiting, from where
+    /// fresh valid inputs lead back to Servoing as at start-up. `None` if there was no fault.
+    pub fn reset_fault(&mut self) -> Option<Transition> {
+        self.supervisor.reset_fault()
+    }
+
     /// The target intake's counters.
     pub fn target_counters(&self) -> &crate::target::TargetCounters {
         &self.targets.counters

@@ -162,6 +162,39 @@ pub fn prefault_stack(bytes: usize) {
     touch(bytes);
 }
 
+/// Set by the `SIGUSR1` handler of [`install_fault_reset_signal`].
+static FAULT_RESET_REQUESTED: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_fault_reset_signal(_: libc::c_int) {
+    // An atomic store is async-signal-safe.
+    FAULT_RESET_REQUESTED.store(true, std::sync::atomic::Ordering::Release);
+}
+
+/// Installs a `SIGUSR1` handler that requests a fault reset (the operator's `kill -USR1 <pid>`;
+/// the loop takes the request with [`take_fault_reset_request`]).
+pub fn install_fault_reset_signal() -> io::Result<()> {
+    // SAFETY: sigaction with a zeroed, then filled struct and a handler that only stores an
+    // atomic (async-signal-safe); SA_RESTART keeps the other threads' system calls going.
+    let rc = unsafe {
+        let mut sa: libc::sigaction = std::mem::zeroed();
+        sa.sa_sigaction = on_fault_reset_signal as *const () as libc::sighandler_t;
+        sa.sa_flags = libc::SA_RESTART;
+        libc::sigemptyset(&mut sa.sa_mask);
+        libc::sigaction(libc::SIGUSR1, &sa, std::ptr::null_mut())
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
+/// Whether a fault reset was requested since the last call (clears the request; lock-free).
+pub fn take_fault_reset_request() -> bool {
+    FAULT_RESET_REQUESTED.swap(false, std::sync::atomic::Ordering::AcqRel)
+}
+
 /// Whether the kernel is PREEMPT_RT (`/sys/kernel/realtime` reads `1`).
 pub fn is_preempt_rt() -> bool {
     std::fs::read_to_string("/sys/kernel/realtime").is_ok_and(|s| s.trim() == "1")
