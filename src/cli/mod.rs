@@ -29,7 +29,7 @@ const LONG_ABOUT: &str = "\
 Stereo visual servoing with the Virtual Composite Camera (VCC) model.
 
 Units: m for positions, px for pixels and intrinsics, px/m for the linear Jacobian J_X; degrees \
-appear only in configuration files (keys ending in _deg) and reports.
+appear only in configuration files (keys ending in _deg), in options ending in -deg and in reports.
 
 Frames: frame 0 is the rig reference (the paper's 0_w); everything is in frame 0 unless a \
 subcommand says otherwise. W is the task frame of the rig: p_0 = R_0W p_W + t_0W. Cameras have \
