@@ -16,7 +16,9 @@ use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::rigs::rig_o;
 use vcc_core::{Vec3, Vec6};
 use vcc_ipc::Topic;
-use vcc_ipc::msgs::{JointCommand, JointState, StereoFeatures, Target, TargetFrame, TargetKind};
+use vcc_ipc::msgs::{
+    CommandMode, JointCommand, JointState, StereoFeatures, Target, TargetFrame, TargetKind,
+};
 use vcc_ipc::reject::RejectCause;
 use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
 use vcc_rt::config::Config;
@@ -33,10 +35,13 @@ const N: u64 = 10_000;
 const PERIOD_NS: u64 = 1_000_000;
 const T0: u64 = 1_000_000_000_000;
 
-fn run(kind: &str) {
-    let td = ipc_support::TestDomain::new(&format!("noalloc-{kind}"));
+fn run(kind: &str, hold: &str) {
+    let td = ipc_support::TestDomain::new(&format!("noalloc-{kind}-{hold}"));
     let domain = td.domain();
-    let cfg = Config::from_toml(&format!("[controller]\nkind = \"{kind}\"\n")).unwrap();
+    let cfg = Config::from_toml(&format!(
+        "[controller]\nkind = \"{kind}\"\n[safety]\ntorque_hold = \"{hold}\"\n"
+    ))
+    .unwrap();
     let rig = rig_o().unwrap();
     let scene = Ur5Scene::new("o", rig, rig).unwrap();
     let chain = scene.visual_chain().unwrap();
@@ -115,6 +120,8 @@ fn run(kind: &str) {
     let mut fseq = 0u64;
     let mut jseq = 0u64;
     let mut received = 0u64;
+    let mut torque_seen = false;
+    let mut non_torque_after = 0u64;
     let mut non_finite = 0u64;
     let mut step = |k: u64| {
         let now = T0 + k * PERIOD_NS;
@@ -158,6 +165,12 @@ fn run(kind: &str) {
             if !c.msg.values.iter().all(|v| v.is_finite()) {
                 non_finite += 1;
             }
+            // Commands other than torque once torque control has begun (the holds).
+            if c.msg.mode == CommandMode::Torque as u32 {
+                torque_seen = true;
+            } else if torque_seen {
+                non_torque_after += 1;
+            }
         }
     };
     // Warm-up (the first samples through each port), then the measured run.
@@ -179,6 +192,13 @@ fn run(kind: &str) {
     assert_eq!(c.commands_sent, N + 100);
     assert_eq!(c.commands_failed, 0);
     assert_eq!(received, N + 100);
+    match (kind, hold) {
+        // The torque controller holds in torque mode with the torque hold ...
+        ("smc", "torque") => assert!(torque_seen && non_torque_after == 0, "{non_torque_after}"),
+        // ... and through velocity commands otherwise.
+        ("smc", _) => assert!(torque_seen && non_torque_after > 0),
+        _ => assert!(!torque_seen),
+    }
     assert_eq!(non_finite, 0);
     assert_eq!(c.features_rejected, 2, "the NaN frame and the late one");
     assert_eq!(c.feature_rejects.get(RejectCause::NonFinite), 1);
@@ -235,10 +255,15 @@ fn run(kind: &str) {
 
 #[test]
 fn kinematic_cycle_does_not_allocate() {
-    run("kinematic");
+    run("kinematic", "velocity");
 }
 
 #[test]
 fn smc_cycle_does_not_allocate() {
-    run("smc");
+    run("smc", "velocity");
+}
+
+#[test]
+fn smc_cycle_with_the_torque_hold_does_not_allocate() {
+    run("smc", "torque");
 }

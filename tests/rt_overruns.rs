@@ -14,7 +14,7 @@ mod rt_support;
 use std::time::{Duration, Instant};
 
 use ipc_support::{LONG, TestDomain};
-use rt_support::{DEMO_CONFIG, RtProcess, camera, robot};
+use rt_support::{RtProcess, camera, derived_config, robot};
 
 /// Spins on CPU `cpu` at SCHED_FIFO 50 for `ms` milliseconds (the hog stops itself).
 fn cpu_hog(cpu: usize, ms: u64) -> std::thread::JoinHandle<bool> {
@@ -38,17 +38,15 @@ fn cpu_hog(cpu: usize, ms: u64) -> std::thread::JoinHandle<bool> {
 }
 
 fn hog_config(policy: &str) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(DEMO_CONFIG)
-        .unwrap()
-        .replace("[loop]\n", "[loop]\ncpu = 0\n")
-        .replace("fifo_priority = 80", "fifo_priority = 10")
-        .replace(
-            "overrun_policy = \"skip\"",
-            &format!("overrun_policy = \"{policy}\""),
-        );
-    let p = std::env::temp_dir().join(format!("vcc-rt-hog-{policy}-{}.toml", std::process::id()));
-    std::fs::write(&p, text).unwrap();
-    p
+    let policy_line = format!("overrun_policy = \"{policy}\"");
+    derived_config(
+        &format!("hog-{policy}"),
+        &[
+            ("[loop]\n", "[loop]\ncpu = 0\n"),
+            ("fifo_priority = 80", "fifo_priority = 10"),
+            ("overrun_policy = \"skip\"", &policy_line),
+        ],
+    )
 }
 
 fn hogged_run(policy: &str) -> (Option<i32>, Vec<String>, bool) {

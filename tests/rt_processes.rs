@@ -16,7 +16,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use ipc_support::{LONG, TestDomain, VCC};
-use rt_support::{DEMO_CONFIG, RtProcess, VCC_RT, camera, robot, summary_counts};
+use rt_support::{DEMO_CONFIG, RtProcess, VCC_RT, camera, derived_config, robot, summary_counts};
 use vcc_ipc::Topic;
 use vcc_ipc::msgs::{CommandMode, JointCommand, JointState, MarkerPose, StereoFeatures};
 
@@ -597,4 +597,120 @@ fn sigusr1_clears_a_latched_fault_and_the_loop_servos_again() {
             && tr.contains("waiting->servoing x2"),
         "{tr}"
     );
+}
+
+#[test]
+fn the_torque_controller_holds_in_torque_mode_when_the_camera_dies() {
+    let d = TestDomain::new("rt-torquehold");
+    let _robot = robot(&d);
+    let cam = camera(&d);
+    let cfg = derived_config(
+        "torquehold",
+        &[
+            ("kind = \"kinematic\"", "kind = \"smc\""),
+            ("torque_hold = \"velocity\"", "torque_hold = \"torque\""),
+        ],
+    );
+    let mut rtp = RtProcess::spawn(&["--config", &cfg.display().to_string(), "--domain", &d.name]);
+    rtp.wait_line(0, LONG, |l| l.contains("waiting -> servoing"))
+        .unwrap_or_else(|| panic!("never servoing: {:#?}", rtp.lines()));
+    let domain = d.domain();
+    let (node, _) = vcc_ipc::create_node(&domain, "t-torquehold-watch").unwrap();
+    let commands = Topic::<JointCommand>::open(&node, &domain)
+        .unwrap()
+        .subscriber(None)
+        .unwrap();
+    let states = Topic::<JointState>::open(&node, &domain)
+        .unwrap()
+        .subscriber(None)
+        .unwrap();
+    // Let it servo (and move) for a while, then take the camera away.
+    std::thread::sleep(Duration::from_millis(500));
+    let mark = rtp.lines().len();
+    cam.signal(libc::SIGKILL);
+    rtp.wait_line(mark, LONG, |l| {
+        l.contains("servoing -> holding (features_stale)")
+    })
+    .unwrap_or_else(|| panic!("never holding: {:#?}", rtp.lines()));
+    drop(cam);
+    while commands.receive().unwrap().is_some() {}
+
+    // Holding, 2 s: torque commands only, finite and within the limits; the arm comes to rest
+    // and stays there.
+    let limits = cfg_torque_limits();
+    let (mut n_torque, mut n_other) = (0u64, 0u64);
+    let mut last_q = None;
+    let mut q_at_1500ms = None;
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(2000) {
+        while let Some(c) = commands.receive().unwrap() {
+            if c.msg.mode == CommandMode::Torque as u32 {
+                n_torque += 1;
+                for (v, l) in c.msg.values.iter().zip(limits.iter()) {
+                    assert!(v.is_finite() && v.abs() <= *l + 1e-9, "{:?}", c.msg);
+                }
+            } else {
+                n_other += 1;
+            }
+        }
+        if let Ok(Some((s, _))) = states.receive_latest() {
+            last_q = Some(s.msg);
+            if q_at_1500ms.is_none() && t0.elapsed() > Duration::from_millis(1500) {
+                q_at_1500ms = Some(s.msg.q);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(
+        n_torque > 1000 && n_other == 0,
+        "{n_torque} torque, {n_other} other commands"
+    );
+    let js = last_q.expect("joint states");
+    let speed = js.qdot.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(
+        speed < 0.01,
+        "not at rest after 2 s of holding: {:?}",
+        js.qdot
+    );
+    let q0 = q_at_1500ms.expect("a joint state after 1.5 s");
+    let drift =
+        js.q.iter()
+            .zip(q0.iter())
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    eprintln!(
+        "torque hold: max speed {speed:.2e} rad/s after 2 s, drift {drift:.2e} rad in the last 0.5 s"
+    );
+    assert!(
+        drift < 5e-4,
+        "drifting while holding: {drift} rad in 0.5 s: {:?} -> {:?} (qdot {:?})",
+        q0,
+        js.q,
+        js.qdot
+    );
+
+    // The camera back: servoing again; at the end the last command is a hold.
+    let _cam2 = camera(&d);
+    rtp.wait_line(mark, LONG, |l| l.contains("holding -> servoing"))
+        .unwrap_or_else(|| panic!("never recovered: {:#?}", rtp.lines()));
+    rtp.signal(libc::SIGTERM);
+    let st = rtp.wait_exit(LONG).expect("exit");
+    assert_eq!(st.code(), Some(0), "{:#?}", rtp.lines());
+    let mut last = None;
+    while let Some(c) = commands.receive().unwrap() {
+        last = Some(c.msg);
+    }
+    assert_eq!(
+        last.map(|c| c.mode),
+        Some(CommandMode::Hold as u32),
+        "{last:?}"
+    );
+    let _ = std::fs::remove_file(&cfg);
+}
+
+/// The demo configuration's torque limits, N m.
+fn cfg_torque_limits() -> [f64; 6] {
+    vcc_rt::config::Config::load(std::path::Path::new(DEMO_CONFIG))
+        .unwrap()
+        .limits
+        .torque
 }

@@ -559,7 +559,8 @@ fn rt_thread(
     for _ in 0..ramp_limit {
         let _ = os::sleep_until(&next);
         next = os::add_ns(&next, period_i);
-        let (cmd, at_rest) = cycle.ramp_command(vcc_ipc::clock::monotonic_ns());
+        let joint = ports.poll(&mut cycle.counters).joint;
+        let (cmd, at_rest) = cycle.ramp_command(vcc_ipc::clock::monotonic_ns(), joint);
         ports.publish(&cmd, &mut cycle.counters);
         if at_rest {
             break;

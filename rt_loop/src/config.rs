@@ -49,6 +49,8 @@
 //! cond_exit = 300.0
 //! max_consecutive_overruns = 20
 //! overspeed_factor = 1.5
+//! torque_hold = "velocity"  # velocity | torque: how the torque controller holds
+//! hold_bandwidth = 100.0    # rad/s, the PI of torque_hold = "torque" (<= rate_hz / 5)
 //! ```
 
 use serde::Deserialize;
@@ -345,6 +347,26 @@ pub struct SafetyConfig {
     pub max_consecutive_overruns: u32,
     /// Fault when a measured joint speed exceeds `overspeed_factor * limits.velocity`, in [1, 10].
     pub overspeed_factor: f64,
+    /// How the torque-output controller (`controller.kind = "smc"`) holds.
+    pub torque_hold: TorqueHold,
+    /// Bandwidth of the joint-velocity PI of `torque_hold = "torque"`, rad/s, in
+    /// `[5, rate_hz / 5]` when that hold is used (100 needs 500 Hz or more).
+    pub hold_bandwidth: f64,
+}
+
+/// How the torque-output controller stops in Holding, Fault and at shutdown (the ramp to
+/// standstill at `limits.hold_deceleration` is the same in both).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum TorqueHold {
+    /// Switch to velocity commands that ramp from the measured speed to zero, then a hold command:
+    /// for drivers that take velocity commands too (default).
+    #[default]
+    Velocity,
+    /// Stay in torque mode: gravity feed-forward of the nominal model plus a joint-velocity PI
+    /// ([`vcc_core::control::JointVelocityPi`]) that follows the same ramp and then holds the
+    /// position: for torque-only drivers. The final command at shutdown is still a hold.
+    Torque,
 }
 
 impl Default for SafetyConfig {
@@ -358,6 +380,8 @@ impl Default for SafetyConfig {
             cond_exit: 300.0,
             max_consecutive_overruns: 20,
             overspeed_factor: 1.5,
+            torque_hold: TorqueHold::Velocity,
+            hold_bandwidth: 100.0,
         }
     }
 }
@@ -606,6 +630,11 @@ impl Config {
             10.0,
             false,
         )?;
+        if s.torque_hold == TorqueHold::Torque {
+            // w dt <= 0.2 keeps the discrete PI well inside its stability region.
+            let max = f64::from(l.rate_hz) / 5.0;
+            check_range("safety.hold_bandwidth", s.hold_bandwidth, 5.0, max, false)?;
+        }
         Ok(())
     }
 }
@@ -628,6 +657,24 @@ mod tests {
         let text = include_str!("../../configs/rt-demo.toml");
         let c = Config::from_toml(text).unwrap();
         assert_eq!(c.loop_.rate_hz, 1000);
+    }
+
+    #[test]
+    fn the_torque_hold_bandwidth_is_checked_against_the_rate() {
+        let torque = |extra: &str| {
+            Config::from_toml(&format!("{extra}[safety]\ntorque_hold = \"torque\"\n"))
+        };
+        assert_eq!(torque("").unwrap().safety.torque_hold, TorqueHold::Torque);
+        assert!(torque("[loop]\nrate_hz = 500\n").is_ok());
+        let e = torque("[loop]\nrate_hz = 125\n").unwrap_err().to_string();
+        assert_eq!(
+            e, "safety.hold_bandwidth: must be in [5, 25], got 100.0",
+            "{e}"
+        );
+        // Unused with the velocity hold: not checked.
+        assert!(Config::from_toml("[loop]\nrate_hz = 125\n").is_ok());
+        let e = Config::from_toml("[safety]\ntorque_hold = \"brakes\"\n").unwrap_err();
+        assert!(e.to_string().contains("torque_hold"), "{e}");
     }
 
     #[test]

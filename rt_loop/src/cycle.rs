@@ -14,7 +14,8 @@
 
 use hdrhistogram::Histogram;
 use vcc_core::control::{
-    KinematicLaw, OutputMode, SmcConfig, SmcController, SmcInputs, VisualChain, VisualReference,
+    JointVelocityPi, KinematicLaw, OutputMode, SmcConfig, SmcController, SmcInputs, VisualChain,
+    VisualReference,
 };
 use vcc_core::pose::Pose;
 use vcc_core::so3::exp;
@@ -27,7 +28,7 @@ use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::validate::{FeatureRules, JointStateRules, Validator};
 use vcc_ipc::{Publisher, Received, Subscriber};
 
-use crate::config::{Config, ControllerKind, JOINTS};
+use crate::config::{Config, ControllerKind, JOINTS, TorqueHold};
 use crate::safety::{Observation, SafetyLimits, State, Supervisor, Transition};
 use crate::shaping::{Command, Shaped, Shaper};
 use crate::target::{TargetIntake, reference_of_pose};
@@ -174,6 +175,12 @@ pub struct Cycle {
     since_joint: u64,
     supervisor: Supervisor,
     shaper: Shaper,
+    /// The torque-mode hold (`safety.torque_hold = "torque"` with the torque controller).
+    hold_pi: Option<JointVelocityPi>,
+    /// Torque commands were sent: holds stay in torque mode from then on.
+    torque_active: bool,
+    /// The last hold torque (resent while no new joint state arrives), N m.
+    hold_tau: [f64; JOINTS],
     overspeed: [f64; JOINTS],
     dt: f64,
     cmd_seq: u64,
@@ -202,7 +209,27 @@ impl Cycle {
         targets: TargetIntake,
     ) -> Self {
         let dt = cfg.period_ns() as f64 * 1e-9;
+        // The hold's gains use the controller's model: the nominal mass matrix plus the
+        // sliding-mode controller's known armature.
+        let hold_pi = match &ctrl {
+            Controller::Smc(s)
+                if s.config().output == OutputMode::Torque
+                    && cfg.safety.torque_hold == TorqueHold::Torque =>
+            {
+                JointVelocityPi::new(
+                    *s.chain().chain(),
+                    s.config().armature,
+                    cfg.safety.hold_bandwidth,
+                )
+                .and_then(|p| p.with_torque_limit(Vec6::from(cfg.limits.torque)))
+                .ok()
+            }
+            _ => None,
+        };
         Self {
+            hold_pi,
+            torque_active: false,
+            hold_tau: [0.0; JOINTS],
             ctrl,
             reference,
             targets,
@@ -470,17 +497,54 @@ impl Cycle {
             if let Some(j) = self.last_joint.as_ref() {
                 self.shaper.set_velocity(&j.qdot);
             }
+            if let Some(pi) = self.hold_pi.as_mut() {
+                pi.reset();
+            }
         }
         if was != State::Servoing && now == State::Servoing {
             self.restart_controller(cycle);
         }
         let command = match (now, shaped) {
-            (State::Servoing, Some(Shaped::Ok { command, .. })) => command,
-            _ => self.shaper.ramp_down(),
+            (State::Servoing, Some(Shaped::Ok { command, .. })) => {
+                if matches!(command, Command::Torque(_)) {
+                    self.torque_active = true;
+                }
+                command
+            }
+            _ => self.stop_command(),
         };
         StepOutput {
             command: self.message(now_ns, cycle, &command),
             transition,
+        }
+    }
+
+    /// The next command of the ramp to standstill: the shaper's velocity ramp, or with the
+    /// torque-mode hold (after torque control) the torques that follow it.
+    fn stop_command(&mut self) -> Command {
+        let ramp = self.shaper.ramp_down();
+        if !self.torque_active {
+            return ramp;
+        }
+        let (Some(pi), Some(j)) = (self.hold_pi.as_mut(), self.last_joint.as_ref()) else {
+            return ramp;
+        };
+        if self.since_joint != 0 {
+            // No new joint state this cycle: keep the last torque (the integral must not run on
+            // a stale speed).
+            return Command::Torque(self.hold_tau);
+        }
+        let v = match ramp {
+            Command::Velocity(v) => Vec6::from(v),
+            Command::Hold | Command::Torque(_) => Vec6::zeros(),
+        };
+        match pi.torque(&vec6(&j.q), &vec6(&j.qdot), &v, self.dt) {
+            Ok(tau) => {
+                self.hold_tau = tau.into();
+                Command::Torque(self.hold_tau)
+            }
+            // Not finite: the velocity ramp, which needs no model.
+            Err(_) => ramp,
         }
     }
 
@@ -494,14 +558,32 @@ impl Cycle {
             && let Some(j) = self.last_joint.as_ref()
         {
             self.shaper.set_velocity(&j.qdot);
+            if let Some(pi) = self.hold_pi.as_mut() {
+                pi.reset();
+            }
         }
     }
 
-    /// The final command of a shutdown or fault: the next step of the ramp (hold at rest).
-    pub fn ramp_command(&mut self, now_ns: u64) -> (JointCommand, bool) {
-        let c = self.shaper.ramp_down();
+    /// The commands of a shutdown: the next step of the ramp, and whether the arm is at rest.
+    /// `joint` is the newest joint state (validated here; the torque-mode hold needs it); with
+    /// the torque-mode hold the arm is at rest when the ramp is at zero and every measured speed
+    /// is below 0.01 rad/s (the last valid joint state decides).
+    pub fn ramp_command(
+        &mut self,
+        now_ns: u64,
+        joint: Option<Received<JointState>>,
+    ) -> (JointCommand, bool) {
+        self.since_joint = self.since_joint.saturating_add(1);
+        let _ = self.intake_joint(joint, now_ns);
+        let c = self.stop_command();
+        let at_rest = self.shaper.at_rest()
+            && (!matches!(c, Command::Torque(_))
+                || self
+                    .last_joint
+                    .as_ref()
+                    .is_some_and(|j| j.qdot.iter().all(|v| v.abs() < 0.01)));
         let cycle = self.counters.cycles;
-        (self.message(now_ns, cycle, &c), self.shaper.at_rest())
+        (self.message(now_ns, cycle, &c), at_rest)
     }
 
     /// A hold command.

@@ -38,7 +38,7 @@
 use std::f64::consts::FRAC_PI_2;
 
 use nalgebra::Cholesky;
-use vcc_core::control::MarkerMount;
+use vcc_core::control::{JointVelocityPi, MarkerMount};
 use vcc_core::pose::Pose;
 use vcc_core::rigs::RigSetup;
 use vcc_core::robot::{Chain, CylinderAxis, Friction, InertialParams, LinkInertia, Theta};
@@ -210,14 +210,11 @@ impl Default for VelocityLoop {
     }
 }
 
-/// The state of the inner velocity PI.
+/// The state of the inner velocity PI (the loop of [`vcc_core::control::JointVelocityPi`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VelocityServo {
-    nominal: Chain,
-    armature: Vec6,
-    torque_limit: Vec6,
     mode: VelocityLoop,
-    integral: Vec6,
+    pi: Option<JointVelocityPi>,
     clamped: bool,
 }
 
@@ -225,12 +222,16 @@ impl VelocityServo {
     /// A servo using the nominal model `nominal` and armature (kg m^2) for its feed-forward and
     /// gains.
     pub fn new(nominal: Chain, armature: Vec6, mode: VelocityLoop) -> Self {
+        let pi = match mode {
+            VelocityLoop::Ideal => None,
+            // A bandwidth the PI refuses (not finite or <= 0) leaves the loop ideal.
+            VelocityLoop::Pi { bandwidth } => {
+                JointVelocityPi::new(nominal, armature, bandwidth).ok()
+            }
+        };
         Self {
-            nominal,
-            armature,
-            torque_limit: nominal.limits().torque,
             mode,
-            integral: Vec6::zeros(),
+            pi,
             clamped: false,
         }
     }
@@ -244,22 +245,17 @@ impl VelocityServo {
         dt: f64,
     ) -> Result<Vec6, CoreError> {
         self.clamped = false;
-        match self.mode {
-            VelocityLoop::Ideal => {
+        match (&mut self.pi, self.mode) {
+            (Some(pi), VelocityLoop::Pi { .. }) => {
+                let tau = pi.torque(&plant.q, &plant.qdot, qdot_cmd, dt)?;
+                self.clamped = pi.clamped();
+                plant.step(&tau, dt)?;
+                Ok(tau)
+            }
+            _ => {
                 plant.q += qdot_cmd * dt;
                 plant.qdot = *qdot_cmd;
                 Ok(Vec6::zeros())
-            }
-            VelocityLoop::Pi { bandwidth: w } => {
-                let err = qdot_cmd - plant.qdot;
-                self.integral += err * dt;
-                let m = self.nominal.mass_matrix(&plant.q)?.diagonal() + self.armature;
-                let fb = (err * w + self.integral * (w * w / 4.0)).component_mul(&m);
-                let raw = self.nominal.gravity(&plant.q)? + fb;
-                let tau = raw.zip_map(&self.torque_limit, |t, l| t.clamp(-l, l));
-                self.clamped = tau != raw;
-                plant.step(&tau, dt)?;
-                Ok(tau)
             }
         }
     }

@@ -95,6 +95,19 @@ impl Drop for RtProcess {
     }
 }
 
+/// The demo configuration with each `(from, to)` text replacement applied (each `from` must
+/// occur), written to a temporary file named after `tag`; the caller removes it.
+pub fn derived_config(tag: &str, replacements: &[(&str, &str)]) -> std::path::PathBuf {
+    let mut text = std::fs::read_to_string(DEMO_CONFIG).expect("demo config");
+    for (from, to) in replacements {
+        assert!(text.contains(from), "`{from}` is not in {DEMO_CONFIG}");
+        text = text.replace(from, to);
+    }
+    let p = std::env::temp_dir().join(format!("vcc-rt-{tag}-{}.toml", std::process::id()));
+    std::fs::write(&p, text).expect("write the derived config");
+    p
+}
+
 pub fn robot(d: &TestDomain) -> VccProcess {
     VccProcess::spawn(&["sim-robot", "--domain", &d.name, "--quiet"])
 }
