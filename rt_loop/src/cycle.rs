@@ -303,13 +303,15 @@ impl Cycle {
         now_ns: u64,
     ) -> Option<TargetEvent> {
         let r = r?;
-        let chain = *self.ctrl.chain();
-        let outcome = self.targets.accept(&r, now_ns, &chain).map(|reference| {
-            self.reference = reference;
-            if self.supervisor.state() == State::Servoing {
-                self.restart_controller(self.counters.cycles);
-            }
-        });
+        let outcome = self
+            .targets
+            .accept(&r, now_ns, self.ctrl.chain())
+            .map(|reference| {
+                self.reference = reference;
+                if self.supervisor.state() == State::Servoing {
+                    self.restart_controller(self.counters.cycles);
+                }
+            });
         Some(TargetEvent {
             seq: r.msg.seq,
             kind: r.msg.kind,
