@@ -67,7 +67,7 @@ pub struct PaperArgs {
     /// Cartesian errors in W: position in mm, orientation in deg. With several methods (or
     /// `all`), FILE.png is the comparison of all methods (position error in mm and orientation
     /// error in deg against time, log scale) and each run's figure is written next to it as
-    /// FILE-<method>.png (e.g. `--plot out/paper.png` gives out/paper-vcc_tri_log.png).
+    /// `FILE-<method>.png` (e.g. `--plot out/paper.png` gives out/paper-vcc_tri_log.png).
     #[arg(long, value_name = "FILE.png")]
     plot: Option<std::path::PathBuf>,
 }
