@@ -98,7 +98,7 @@ fn run(kind: &str, hold: &str) {
         kind: TargetKind::Pose as u32,
         frame: TargetFrame::Rig as u32,
         position: (goal_pose.t + Vec3::new(0.01, 0.0, 0.0)).into(),
-        rotation: std::array::from_fn(|i| std::array::from_fn(|j| goal_pose.r[(i, j)])),
+        rotation: vcc_ipc::msgs::rotation_rows(&goal_pose.r),
         ..Target::default()
     };
     let mut nan_target = pose_target;

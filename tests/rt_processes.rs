@@ -16,7 +16,10 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use ipc_support::{LONG, TestDomain, VCC};
-use rt_support::{DEMO_CONFIG, RtProcess, VCC_RT, camera, derived_config, robot, summary_counts};
+use rt_support::{
+    DEMO_CONFIG, RtProcess, VCC_RT, camera, demo_setting, derived_config, robot, stamped,
+    summary_counts,
+};
 use vcc_ipc::Topic;
 use vcc_ipc::msgs::{CommandMode, JointCommand, JointState, MarkerPose, StereoFeatures};
 
@@ -191,19 +194,8 @@ fn nan_features_are_rejected_and_counted() {
         .publisher()
         .unwrap();
     // The goal's view: the error is zero, so the arm stays where it is.
-    let rig = vcc_core::rigs::rig_o().unwrap();
-    let scene = vcc_sim::ur5_scenario::Ur5Scene::new("o", rig, rig).unwrap();
-    let cfg = vcc_rt::config::Config::load(std::path::Path::new(DEMO_CONFIG)).unwrap();
-    let (goal, _) = vcc_rt::cycle::goal(&cfg, &scene.visual_chain().unwrap()).unwrap();
-    let obs = vcc_core::marker::StereoObservation::project(
-        &rig.rig,
-        &vcc_core::marker::SquareMarker::default(),
-        &goal.t,
-        &goal.r,
-    )
-    .unwrap();
-    let mut frame = StereoFeatures::default();
-    frame.set_observation(&obs);
+    let demo = demo_setting();
+    let frame = demo.view(&demo.goal);
     let mut rtp = RtProcess::spawn(&[
         "--config",
         DEMO_CONFIG,
@@ -221,12 +213,7 @@ fn nan_features_are_rejected_and_counted() {
     let mut servoing = false;
     while t0.elapsed() < LONG {
         seq += 1;
-        let now = vcc_ipc::clock::monotonic_ns();
-        let mut f = frame;
-        f.seq = seq;
-        f.frame_id = seq;
-        f.t_capture_ns = now.saturating_sub(10_000_000);
-        f.t_publish_ns = now;
+        let mut f = stamped(&frame, seq);
         if servoing && seq.is_multiple_of(10) {
             f.left[2] = [f64::NAN, 100.0];
             nan_sent += 1;
@@ -247,13 +234,7 @@ fn nan_features_are_rejected_and_counted() {
     // A few more good frames for the recovery.
     for _ in 0..10 {
         seq += 1;
-        let now = vcc_ipc::clock::monotonic_ns();
-        let mut f = frame;
-        f.seq = seq;
-        f.frame_id = seq;
-        f.t_capture_ns = now.saturating_sub(10_000_000);
-        f.t_publish_ns = now;
-        f_pub.publish(&f).unwrap();
+        f_pub.publish(&stamped(&frame, seq)).unwrap();
         std::thread::sleep(Duration::from_millis(33));
     }
     rtp.signal(libc::SIGTERM);
@@ -392,10 +373,7 @@ fn targets_sent_at_run_time_are_servoed_to_and_a_bad_one_is_refused() {
         .unwrap_or_else(|| panic!("never servoing: {:#?}", rtp.lines()));
 
     // A goal 2 cm beside the configuration's, 5 deg more about the marker's z.
-    let rig = vcc_core::rigs::rig_o().unwrap();
-    let scene = vcc_sim::ur5_scenario::Ur5Scene::new("o", rig, rig).unwrap();
-    let cfg = vcc_rt::config::Config::load(std::path::Path::new(DEMO_CONFIG)).unwrap();
-    let (goal, _) = vcc_rt::cycle::goal(&cfg, &scene.visual_chain().unwrap()).unwrap();
+    let goal = demo_setting().goal;
     let r = goal.r * vcc_core::so3::exp(&vcc_core::Vec3::new(0.0, 0.0, 5f64.to_radians()));
     let p = goal.t + vcc_core::Vec3::new(0.02, 0.0, 0.0);
     let rv = vcc_core::so3::log(&r).unwrap().map(f64::to_degrees);
@@ -426,7 +404,7 @@ fn targets_sent_at_run_time_are_servoed_to_and_a_bad_one_is_refused() {
     while t0.elapsed() < LONG && !(dp < 2e-3 && dr < 0.5) {
         if let Ok(Some((m, _))) = poses.receive_latest() {
             let at = vcc_core::Vec3::from(m.msg.position);
-            let rm = vcc_core::Mat3::from_fn(|i, j| m.msg.rotation[i][j]);
+            let rm = vcc_ipc::msgs::rotation_matrix(&m.msg.rotation);
             dp = (at - p).norm();
             dr = vcc_core::so3::log(&(r.transpose() * rm))
                 .map_or(f64::INFINITY, |w| w.norm().to_degrees());
@@ -465,28 +443,21 @@ fn targets_sent_at_run_time_are_servoed_to_and_a_bad_one_is_refused() {
     let st = rtp.wait_exit(LONG).expect("exit");
     assert_eq!(st.code(), Some(0), "{:#?}", rtp.lines());
     let lines = rtp.lines();
+    let has = |p: &dyn Fn(&str) -> bool| lines.iter().any(|l| p(l));
     assert!(
-        lines
-            .iter()
-            .any(|l| l.contains("target seq 1 (pose) accepted")),
+        has(&|l| l.contains("target seq 1 (pose) accepted")),
         "{lines:#?}"
     );
     assert!(
-        lines
-            .iter()
-            .any(|l| l.contains("target seq 1 (pose) rejected") && l.contains("out_of_range")),
+        has(&|l| l.contains("target seq 1 (pose) rejected") && l.contains("out_of_range")),
         "{lines:#?}"
     );
     assert!(
-        lines
-            .iter()
-            .any(|l| l.contains("target seq 1 (features) accepted")),
+        has(&|l| l.contains("target seq 1 (features) accepted")),
         "{lines:#?}"
     );
     assert!(
-        lines
-            .iter()
-            .any(|l| l.starts_with("targets accepted 2 rejected 1; in force: target seq 1")),
+        has(&|l| l.starts_with("targets accepted 2 rejected 1; in force: target seq 1")),
         "{lines:#?}"
     );
 }
@@ -497,21 +468,9 @@ fn sigusr1_clears_a_latched_fault_and_the_loop_servos_again() {
     let domain = d.domain();
     // The test is robot and camera: the arm at rest at q_ref, seen by the camera; one joint
     // state reports an overspeed, which latches a fault.
-    let rig = vcc_core::rigs::rig_o().unwrap();
-    let scene = vcc_sim::ur5_scenario::Ur5Scene::new("o", rig, rig).unwrap();
-    let cfg = vcc_rt::config::Config::load(std::path::Path::new(DEMO_CONFIG)).unwrap();
-    let chain = scene.visual_chain().unwrap();
-    let q = cfg.robot.q_ref;
-    let pose = chain.marker_pose(&vcc_core::Vec6::from(q)).unwrap();
-    let obs = vcc_core::marker::StereoObservation::project(
-        &rig.rig,
-        &vcc_core::marker::SquareMarker::default(),
-        &pose.t,
-        &pose.r,
-    )
-    .unwrap();
-    let mut frame = StereoFeatures::default();
-    frame.set_observation(&obs);
+    let demo = demo_setting();
+    let q = demo.cfg.robot.q_ref;
+    let frame = demo.view(&demo.chain.marker_pose(&vcc_core::Vec6::from(q)).unwrap());
     let (node, _) = vcc_ipc::create_node(&domain, "t-reset-producers").unwrap();
     let f_pub = Topic::<StereoFeatures>::open(&node, &domain)
         .unwrap()
@@ -551,14 +510,8 @@ fn sigusr1_clears_a_latched_fault_and_the_loop_servos_again() {
             std::thread::sleep(Duration::from_millis(1));
         }
         fseq += 1;
-        let now = vcc_ipc::clock::monotonic_ns();
-        let mut f = frame;
-        f.seq = fseq;
-        f.frame_id = fseq;
-        f.t_capture_ns = now.saturating_sub(10_000_000);
-        f.t_publish_ns = now;
         f_pub.update_connections().unwrap();
-        f_pub.publish(&f).unwrap();
+        f_pub.publish(&stamped(&frame, fseq)).unwrap();
         let lines = rtp.lines();
         let seen = |from: usize, what: &str| {
             lines

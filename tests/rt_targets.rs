@@ -65,7 +65,7 @@ impl Setup {
             kind: TargetKind::Pose as u32,
             frame: frame as u32,
             position: pose.t.into(),
-            rotation: std::array::from_fn(|i| std::array::from_fn(|j| pose.r[(i, j)])),
+            rotation: vcc_ipc::msgs::rotation_rows(&pose.r),
             ..Target::default()
         }
     }

@@ -19,7 +19,6 @@ import argparse
 import ctypes
 import json
 import os
-import signal
 import sys
 import time
 
@@ -46,21 +45,11 @@ def main() -> int:
     ap.add_argument("--node-name", default="vcc-py-listener")
     args = ap.parse_args()
 
-    import iceoryx2 as iox2
-
-    iox2.set_log_level(iox2.LogLevel.Warn)
-
-    stop = {"now": False}
-
-    def on_signal(signum, frame):
-        stop["now"] = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-
+    iox2 = vcc_msgs.load_iceoryx2()
+    stop = vcc_msgs.stop_on_signals()
     node = vcc_msgs.create_node(iox2, args.domain, args.node_name)
     service = vcc_msgs.open_service(iox2, node, args.domain, args.service)
-    subscriber = service.subscriber_builder().create()
+    subscriber = vcc_msgs.create_subscriber(service)
     print(json.dumps({"ready": True}), flush=True)
 
     received = 0

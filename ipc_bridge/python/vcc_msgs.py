@@ -293,6 +293,29 @@ def describe() -> list:
 # ---- iceoryx2 helpers (import iceoryx2 on use) ----
 
 
+def load_iceoryx2():
+    """Imports the iceoryx2 package (the pinned 0.9.3 wheel) with its log level at Warn."""
+    import iceoryx2 as iox2
+
+    iox2.set_log_level(iox2.LogLevel.Warn)
+    return iox2
+
+
+def stop_on_signals() -> dict:
+    """A flag ``{"now": False}`` that SIGINT and SIGTERM set to True (the caller's loop checks
+    it and then releases its ports and node)."""
+    import signal
+
+    stop = {"now": False}
+
+    def on_signal(signum, frame):
+        stop["now"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    return stop
+
+
 def iceoryx2_config(iox2, domain: str):
     """The iceoryx2 config of a domain (the global one with the domain's file prefix)."""
     config = iox2.config.default()
@@ -332,6 +355,11 @@ def open_service(iox2, node, domain: str, key: str):
         .max_nodes(q["nodes"])
         .open_or_create()
     )
+
+
+def create_subscriber(service):
+    """A subscriber (the service's buffer size)."""
+    return service.subscriber_builder().create()
 
 
 def create_publisher(iox2, service, key: str):

@@ -495,13 +495,7 @@ impl Cycle {
             && now != State::Servoing
             && matches!(request, Some(Command::Torque(_)))
         {
-            // Leaving torque control: ramp down from the measured velocity.
-            if let Some(j) = self.last_joint.as_ref() {
-                self.shaper.set_velocity(&j.qdot);
-            }
-            if let Some(pi) = self.hold_pi.as_mut() {
-                pi.reset();
-            }
+            self.leave_torque_control();
         }
         if was != State::Servoing && now == State::Servoing {
             self.restart_controller(cycle);
@@ -555,14 +549,19 @@ impl Cycle {
     pub fn begin_ramp(&mut self) {
         let torque =
             matches!(&self.ctrl, Controller::Smc(s) if s.config().output == OutputMode::Torque);
-        if torque
-            && self.supervisor.state() == State::Servoing
-            && let Some(j) = self.last_joint.as_ref()
-        {
+        if torque && self.supervisor.state() == State::Servoing {
+            self.leave_torque_control();
+        }
+    }
+
+    /// Leaving torque control: the ramp starts from the measured velocity, the torque-mode
+    /// hold from a clear integral.
+    fn leave_torque_control(&mut self) {
+        if let Some(j) = self.last_joint.as_ref() {
             self.shaper.set_velocity(&j.qdot);
-            if let Some(pi) = self.hold_pi.as_mut() {
-                pi.reset();
-            }
+        }
+        if let Some(pi) = self.hold_pi.as_mut() {
+            pi.reset();
         }
     }
 

@@ -328,20 +328,28 @@ impl Supervisor {
 
     /// The first hold condition; `cond_limit` is `cond_enter` or `cond_exit` (hysteresis).
     fn hold_condition(&self, o: &Observation, cond_limit: f64) -> Option<Reason> {
-        if let Some(cause) = o.features_rejected {
-            Some(if cause == RejectCause::Stale {
-                Reason::FeaturesStale
+        // A sample read after its age limit is a stale input, any other rejection an invalid one.
+        let rejected = |cause: RejectCause, stale: Reason, invalid: Reason| {
+            if cause == RejectCause::Stale {
+                stale
             } else {
-                Reason::FeaturesInvalid
-            })
+                invalid
+            }
+        };
+        if let Some(cause) = o.features_rejected {
+            Some(rejected(
+                cause,
+                Reason::FeaturesStale,
+                Reason::FeaturesInvalid,
+            ))
         } else if o.cycles_since_features > self.limits.feature_stale_cycles {
             Some(Reason::FeaturesStale)
         } else if let Some(cause) = o.joint_rejected {
-            Some(if cause == RejectCause::Stale {
-                Reason::JointStateStale
-            } else {
-                Reason::JointStateInvalid
-            })
+            Some(rejected(
+                cause,
+                Reason::JointStateStale,
+                Reason::JointStateInvalid,
+            ))
         } else if o.cycles_since_joint > self.limits.joint_stale_cycles {
             Some(Reason::JointStateStale)
         } else if o.conditioning.is_some_and(|c| !(c <= cond_limit)) {

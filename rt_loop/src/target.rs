@@ -22,7 +22,7 @@ use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::pose::Pose;
 use vcc_core::{Mat3, Vec3, Vec6};
 use vcc_ipc::Received;
-use vcc_ipc::msgs::{Target, TargetFrame, TargetKind};
+use vcc_ipc::msgs::{Target, TargetFrame, TargetKind, rotation_matrix};
 use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::validate::{TargetRules, Validator};
 
@@ -130,13 +130,7 @@ impl TargetIntake {
                 VisualReference::from_features(chain, &f).map_err(unusable)
             }
             Some(TargetKind::Pose) => {
-                let r = Mat3::from_fn(|i, j| {
-                    t.rotation
-                        .get(i)
-                        .and_then(|row| row.get(j))
-                        .copied()
-                        .unwrap_or(f64::NAN)
-                });
+                let r = rotation_matrix(&t.rotation);
                 let p = Vec3::from(t.position);
                 let pose = match TargetFrame::from_u32(t.frame) {
                     Some(TargetFrame::Rig) => Pose { r, t: p },

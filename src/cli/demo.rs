@@ -136,12 +136,6 @@ fn sibling(name: &str) -> Result<PathBuf, Failure> {
     }
 }
 
-fn rows(r: &[[f64; 3]; 3]) -> Mat3 {
-    Mat3::new(
-        r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
-    )
-}
-
 /// Errors of a marker pose against the goal.
 #[derive(Debug, Clone, Copy, Default)]
 struct Errors {
@@ -316,7 +310,7 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
             continue;
         };
         let p = Vec3::from(mp.msg.position);
-        let r = rows(&mp.msg.rotation);
+        let r = vcc_ipc::msgs::rotation_matrix(&mp.msg.rotation);
         let Some(e) = errors(chain.model(), &goal, &reference.xs, &p, &r) else {
             continue;
         };

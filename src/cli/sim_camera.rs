@@ -133,12 +133,6 @@ impl ScriptedPath {
     }
 }
 
-fn mat_from_rows(r: &[[f64; 3]; 3]) -> Mat3 {
-    Mat3::new(
-        r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
-    )
-}
-
 /// Runs `vcc sim-camera`.
 pub fn run(args: &SimCameraArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let domain = args.domain.resolve()?;
@@ -261,7 +255,10 @@ pub fn run(args: &SimCameraArgs, out: &mut dyn Write) -> Result<(), Failure> {
                 }
                 (_, Some(p)) => {
                     source_now = "robot";
-                    Some((Vec3::from(p.position), mat_from_rows(&p.rotation)))
+                    Some((
+                        Vec3::from(p.position),
+                        vcc_ipc::msgs::rotation_matrix(&p.rotation),
+                    ))
                 }
                 (Source::Robot, None) => {
                     source_now = "none";

@@ -78,14 +78,6 @@ pub struct SimRobotArgs {
 /// The node name of `vcc sim-robot`.
 pub const NODE_NAME: &str = "vcc-sim-robot";
 
-fn rows(m: &vcc_core::Mat3) -> [[f64; 3]; 3] {
-    [
-        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
-    ]
-}
-
 fn core_err(what: &str, e: vcc_core::Error) -> Failure {
     Failure::other(anyhow::anyhow!("{what}: {e:?}"))
 }
@@ -217,7 +209,7 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             t_ns,
             seq,
             position: [p.x, p.y, p.z],
-            rotation: rows(&marker.r),
+            rotation: vcc_ipc::msgs::rotation_rows(&marker.r),
         };
         pose_pub.publish(&mp).map_err(ipc)?;
 

@@ -10,7 +10,7 @@ use vcc_core::Vec3;
 use vcc_core::so3::exp;
 use vcc_ipc::clock::monotonic_ns;
 use vcc_ipc::msgs::{
-    ControllerStatus, FaultReasons, StereoFeatures, Target, TargetFrame, TargetKind,
+    ControllerStatus, FaultReasons, StereoFeatures, Target, TargetFrame, TargetKind, rotation_rows,
 };
 
 use super::Failure;
@@ -106,7 +106,7 @@ pub fn run(args: &TargetArgs, out: &mut dyn Write) -> Result<(), Failure> {
                     FrameArg::Task => TargetFrame::Task,
                 } as u32,
                 position: p.into(),
-                rotation: std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])),
+                rotation: rotation_rows(&r),
                 ..Target::default()
             }
         }

@@ -154,3 +154,54 @@ pub fn summary_counts(
     }
     out
 }
+
+/// The demo as vcc-rt builds it: rig O, the simulator's UR5 scene and its visual chain, the demo
+/// configuration and its goal pose (frame 0).
+pub struct DemoSetting {
+    pub rig: vcc_core::rigs::RigSetup,
+    pub chain: vcc_core::control::VisualChain,
+    pub cfg: vcc_rt::config::Config,
+    pub goal: vcc_core::pose::Pose,
+}
+
+pub fn demo_setting() -> DemoSetting {
+    let rig = vcc_core::rigs::rig_o().expect("rig O");
+    let scene = vcc_sim::ur5_scenario::Ur5Scene::new("o", rig, rig).expect("scene");
+    let chain = scene.visual_chain().expect("chain");
+    let cfg = vcc_rt::config::Config::load(std::path::Path::new(DEMO_CONFIG)).expect("config");
+    let (goal, _) = vcc_rt::cycle::goal(&cfg, &chain).expect("goal");
+    DemoSetting {
+        rig,
+        chain,
+        cfg,
+        goal,
+    }
+}
+
+impl DemoSetting {
+    /// The four marker corners at `pose` seen through the rig, as a frame (times and `seq` 0).
+    pub fn view(&self, pose: &vcc_core::pose::Pose) -> vcc_ipc::msgs::StereoFeatures {
+        let obs = vcc_core::marker::StereoObservation::project(
+            &self.rig.rig,
+            &vcc_core::marker::SquareMarker::default(),
+            &pose.t,
+            &pose.r,
+        )
+        .expect("the marker in view");
+        let mut frame = vcc_ipc::msgs::StereoFeatures::default();
+        frame.set_observation(&obs);
+        frame
+    }
+}
+
+/// `frame` as published sample `seq` (also its frame id): captured 10 ms ago, published now.
+pub fn stamped(frame: &vcc_ipc::msgs::StereoFeatures, seq: u64) -> vcc_ipc::msgs::StereoFeatures {
+    let now = vcc_ipc::clock::monotonic_ns();
+    vcc_ipc::msgs::StereoFeatures {
+        seq,
+        frame_id: seq,
+        t_capture_ns: now.saturating_sub(10_000_000),
+        t_publish_ns: now,
+        ..*frame
+    }
+}

@@ -57,3 +57,36 @@ pub trait Message: ZeroCopySend + Copy + core::fmt::Debug + Default + 'static {
     /// [`StereoFeatures`], the sample time otherwise.
     fn t_ns(&self) -> u64;
 }
+
+/// A rotation matrix as the row-major `[[f64; 3]; 3]` that [`Target`] and [`MarkerPose`] carry.
+pub fn rotation_rows(r: &vcc_core::Mat3) -> [[f64; 3]; 3] {
+    [
+        [r.m11, r.m12, r.m13],
+        [r.m21, r.m22, r.m23],
+        [r.m31, r.m32, r.m33],
+    ]
+}
+
+/// The matrix of a message's row-major `[[f64; 3]; 3]` rotation (not checked: validate the
+/// message first, [`crate::validate::check_rotation`]).
+pub fn rotation_matrix(rows: &[[f64; 3]; 3]) -> vcc_core::Mat3 {
+    let [[a, b, c], [d, e, f], [g, h, i]] = *rows;
+    vcc_core::Mat3::new(a, b, c, d, e, f, g, h, i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotations_travel_row_major_and_round_trip() {
+        let r = vcc_core::so3::exp(&vcc_core::Vec3::new(0.3, -0.2, 1.1));
+        let rows = rotation_rows(&r);
+        for (i, row) in rows.iter().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                assert_eq!(*v, r[(i, j)]);
+            }
+        }
+        assert_eq!(rotation_matrix(&rows), r);
+    }
+}
