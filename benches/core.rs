@@ -16,7 +16,7 @@
 //!   and the kinematic joint-velocity law for comparison.
 //!
 //! Inputs (src/cli/bench/inputs.rs, shared with `vcc bench`) cycle through 64 random valid
-//! observations of rig O's Monte Carlo box (method.md §9), 64 random joint states, and 64 valid
+//! observations of rig O's Monte Carlo box (docs/method.md §9), 64 random joint states, and 64 valid
 //! joint states of a UR5 carrying the marker in rig O. Before timing, every routine is run 1,000 times under a counting
 //! global allocator and the bench stops if any of them allocates.
 //!

@@ -13,6 +13,10 @@ use clap::Parser as _;
 
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
+    if let cli::Command::Rt(rt) = args.command {
+        // The real-time loop keeps its own exit codes (64 configuration, 70, 71).
+        return vcc_rt::cli::run(rt);
+    }
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     match cli::run(args, &mut out) {

@@ -1,4 +1,4 @@
-//! `vcc jacobian` end to end: the built binary against the test vector of method.md §9, an
+//! `vcc jacobian` end to end: the built binary against the test vector of docs/method.md §9, an
 //! invalid point, and bad arguments.
 
 use std::process::{Command, Output};

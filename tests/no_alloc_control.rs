@@ -1,5 +1,5 @@
 //! Zero heap allocations over 10,000 `step` calls of the adaptive sliding-mode controller (torque
-//! and velocity output) and of the joint-space kinematic law (method.md §7), including error
+//! and velocity output) and of the joint-space kinematic law (docs/method.md §7), including error
 //! paths. Its own test binary so that `AllocDisabler` is the global allocator, as in
 //! `tests/no_alloc.rs`; the `warn_*` features make a violation count instead of abort.
 

@@ -1,12 +1,12 @@
 //! The rig files in `configs/` against the built-in rigs and the reference numbers of
-//! method.md §9, round trips through `rig_to_toml`, and the error messages of bad rig files.
+//! docs/method.md §9, round trips through `rig_to_toml`, and the error messages of bad rig files.
 
 use std::path::PathBuf;
 
 use vcc_core::rigs::{self, RigSetup};
 use vcc_core::vcc::VccModel;
 use vcc_core::{Mat3, Vec3};
-use vcc_sim::rig_file::{load_rig, load_rig_document, parse_rig, resolve_rig, rig_to_toml};
+use vcc_rig::file::{load_rig, load_rig_document, parse_rig, resolve_rig, rig_to_toml};
 
 fn config(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -116,12 +116,15 @@ fn homographies_match_method_section_9() {
         let model = VccModel::from_setup(&setup).unwrap();
         let d = (model.homography() - mat(h)).abs().max();
         // the reference is printed to 10 significant digits (7 decimals on the largest entries)
-        assert!(d < 1e-7, "H of {name} differs from method.md §9 by {d:e}");
+        assert!(
+            d < 1e-7,
+            "H of {name} differs from docs/method.md §9 by {d:e}"
+        );
     }
 }
 
 #[test]
-// The reference numbers are copied as printed in method.md §9 (0.7071067812 included).
+// The reference numbers are copied as printed in docs/method.md §9 (0.7071067812 included).
 #[allow(clippy::approx_constant)]
 fn reference_rotations_match_method_section_9() {
     let o = load_rig(config("o")).unwrap();
@@ -255,7 +258,7 @@ fn bad_files_name_the_field() {
     ));
     assert!(e.contains("missing field `image_size`"), "{e}");
 
-    // vertical baseline: singular everywhere under the default R_vl (method.md §2.4)
+    // vertical baseline: singular everywhere under the default R_vl (docs/method.md §2.4)
     let e = error_of(&replace_once(
         &replace_once(&o, "centre = [1.5, 0.0, 0.0]", "centre = [0.0, 0.8, -1.5]"),
         "look_at = [0.0, 0.0, 0.3]",

@@ -17,8 +17,7 @@ use std::time::{Duration, Instant};
 
 use ipc_support::{LONG, TestDomain, VCC};
 use rt_support::{
-    DEMO_CONFIG, RtProcess, VCC_RT, camera, demo_setting, derived_config, robot, stamped,
-    summary_counts,
+    DEMO_CONFIG, RtProcess, camera, demo_setting, derived_config, robot, stamped, summary_counts,
 };
 use vcc_ipc::Topic;
 use vcc_ipc::msgs::{CommandMode, JointCommand, JointState, MarkerPose, StereoFeatures};
@@ -61,53 +60,6 @@ fn demo_converges() {
         .expect("final error");
     assert!(final_px < 2.0, "{text}");
     assert!(plot.with_extension("csv").exists());
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-#[test]
-fn bad_config_exits_64_and_names_the_field() {
-    let dir = std::env::temp_dir().join(format!("vcc-rt-badcfg-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let cases = [
-        (
-            "[loop]\nrate_hz = 250\n",
-            "loop.rate_hz: must be one of 125, 500, 1000, got 250",
-        ),
-        (
-            "[safety]\nrecovery_frames = 0\n",
-            "safety.recovery_frames: must be in 1..=100",
-        ),
-        (
-            "[limits]\ntorque = [1.0, 1.0, 1.0, 1.0, 1.0]\n",
-            "limits.torque",
-        ),
-        ("[loop]\nrate = 1000\n", "unknown field `rate`"),
-        ("rig = \"no-such-rig\"\n", "rig"),
-    ];
-    for (i, (text, want)) in cases.iter().enumerate() {
-        let p = dir.join(format!("bad{i}.toml"));
-        std::fs::write(&p, text).unwrap();
-        let out = Command::new(VCC_RT)
-            .arg("--config")
-            .arg(&p)
-            .arg("--check")
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(64), "{text}: {err}");
-        assert!(err.contains(want), "{text}: {err}");
-    }
-    let out = Command::new(VCC_RT)
-        .args(["--config", "/nonexistent/x.toml"])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(64));
-    let out = Command::new(VCC_RT)
-        .args(["--config", DEMO_CONFIG, "--check"])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(0));
-    assert!(String::from_utf8_lossy(&out.stdout).contains("configuration OK"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -312,7 +264,12 @@ fn restarting_vcc_rt_while_the_producers_run() {
 /// privileges (skipped if `setpriv` is missing).
 fn without_sys_nice(args: &[&str]) -> Option<std::process::Output> {
     let out = Command::new("setpriv")
-        .args(["--inh-caps=-sys_nice", "--bounding-set=-sys_nice", VCC_RT])
+        .args([
+            "--inh-caps=-sys_nice",
+            "--bounding-set=-sys_nice",
+            VCC,
+            "rt",
+        ])
         .args(args)
         .output()
         .ok()?;

@@ -1,4 +1,4 @@
-//! Pinhole cameras with skew, Brown-Conrady distortion and stereo rigs (method.md §1, §2.5;
+//! Pinhole cameras with skew, Brown-Conrady distortion and stereo rigs (docs/method.md §1, §2.5;
 //! paper eqs 2-3).
 //!
 //! A [`Camera`] has centre `c_c` (m, frame 0) and rotation `R_c0` whose rows are the camera axes in
@@ -12,7 +12,7 @@ use crate::{Mat3, Vec2, Vec3};
 /// reported behind the camera. Validity margins for control are larger (see `vcc::Limits`).
 pub const PROJECTION_MIN_DEPTH: f64 = 1e-9;
 
-/// Pinhole intrinsics `K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]]` (px), method.md §1.
+/// Pinhole intrinsics `K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]]` (px), docs/method.md §1.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {
     /// Focal length along x, px.
@@ -86,7 +86,7 @@ impl Intrinsics {
 }
 
 /// Brown-Conrady lens distortion in OpenCV order `(k1, k2, p1, p2, k3)` on normalised coordinates
-/// (method.md §2.5).
+/// (docs/method.md §2.5).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Distortion {
     /// Radial coefficient of `r^2`.
@@ -101,7 +101,7 @@ pub struct Distortion {
     pub k3: f64,
 }
 
-/// Iteration budget of [`Distortion::undistort`] (method.md §2.5).
+/// Iteration budget of [`Distortion::undistort`] (docs/method.md §2.5).
 pub const UNDISTORT_MAX_ITER: usize = 20;
 /// Step size below which [`Distortion::undistort`] stops (normalised units).
 pub const UNDISTORT_TOL: f64 = 1e-12;
@@ -268,7 +268,7 @@ impl Camera {
         Ok(self.intrinsics.to_pixel(&n))
     }
 
-    /// Maps a measured (distorted) pixel to the ideal pixel with the same `K` (method.md §2.5).
+    /// Maps a measured (distorted) pixel to the ideal pixel with the same `K` (docs/method.md §2.5).
     pub fn undistort_pixel(&self, px: &Vec2) -> Result<Vec2> {
         finite(px)?;
         if self.distortion.is_none() {
@@ -281,7 +281,7 @@ impl Camera {
     }
 
     /// Back-projection: the frame-0 direction `m = R_c0^T K^-1 (u, v, 1)^T` of an ideal pixel,
-    /// scaled so that its depth component is 1 (`z_c . m = 1`, method.md §2.3). A point on the
+    /// scaled so that its depth component is 1 (`z_c . m = 1`, docs/method.md §2.3). A point on the
     /// ray is `c_c + Z m` for depth `Z`.
     pub fn ray(&self, px_ideal: &Vec2) -> Vec3 {
         let n = self.intrinsics.to_normalized(px_ideal);
@@ -297,7 +297,7 @@ impl Camera {
     }
 }
 
-/// `R_c0` of a camera at `c` looking at `t` (method.md §9): `z = n(t - c)`,
+/// `R_c0` of a camera at `c` looking at `t` (docs/method.md §9): `z = n(t - c)`,
 /// `y = n(d - (d.z) z)` with `d = (0, 1, 0)`, `x = y x z`, rows `[x; y; z]`.
 /// [`Error::InvalidParameter`] if `t = c` or the view direction is vertical.
 pub fn look_at(c: &Vec3, t: &Vec3) -> Result<Mat3> {
@@ -343,7 +343,7 @@ impl StereoRig {
     }
 
     /// A rig from OpenCV `stereoCalibrate` output `(R, T)` with `p_r = R p_l + T` (m), placed so
-    /// that the left camera has rotation `r_l0` and centre `c_l` in frame 0 (method.md §1):
+    /// that the left camera has rotation `r_l0` and centre `c_l` in frame 0 (docs/method.md §1):
     /// `R_r0 = R R_l0`, `c_r = c_l - R_l0^T R^T T`. Use `Mat3::identity()`, `Vec3::zeros()` for
     /// frame 0 = the left camera frame.
     #[allow(clippy::too_many_arguments)]
@@ -394,7 +394,7 @@ impl StereoRig {
         self.left.r_c0 * (self.right.centre - self.left.centre)
     }
 
-    /// Midpoint triangulation of two ideal pixels (method.md §5): the midpoint of the common
+    /// Midpoint triangulation of two ideal pixels (docs/method.md §5): the midpoint of the common
     /// perpendicular of the two rays. [`Error::ParallelRays`] if the rays are parallel.
     pub fn triangulate_midpoint(&self, left_px: &Vec2, right_px: &Vec2) -> Result<Vec3> {
         finite(left_px)?;

@@ -18,7 +18,7 @@ pub enum Error {
     /// An input (pixel, point, gain, parameter) was NaN or infinite.
     NonFinite,
     /// A point is behind a real camera or too close to its centre plane: its depth `Z` (m, along
-    /// that camera's optical axis) is below the configured minimum (method.md §2.4, default
+    /// that camera's optical axis) is below the configured minimum (docs/method.md §2.4, default
     /// 0.05 m). `camera` is 0 for the left camera, 1 for the right.
     BehindCamera {
         /// Which camera: 0 = left, 1 = right.
@@ -26,14 +26,14 @@ pub enum Error {
         /// The measured depth `Z` in m.
         depth: f64,
     },
-    /// A point is at or beyond the virtual camera's focal plane `D = 0` (method.md §2.4): its
+    /// A point is at or beyond the virtual camera's focal plane `D = 0` (docs/method.md §2.4): its
     /// virtual depth `D` (m) is below the configured margin (default 0.02 m). `u_rv` is a pole there.
     BeyondVirtualFocalPlane {
         /// The virtual depth `D = r3 . (p - c_r)` in m.
         depth: f64,
     },
     /// A matrix that must be inverted has a condition number above the configured limit
-    /// (method.md §2.4: 1e6 for `J_X`; §7: 1e4 for the robot Jacobian).
+    /// (docs/method.md §2.4: 1e6 for `J_X`; §7: 1e4 for the robot Jacobian).
     IllConditioned {
         /// The 2-norm condition number `s_max / s_min` (or an estimate of it).
         cond: f64,
@@ -41,24 +41,24 @@ pub enum Error {
     /// A matrix was exactly (numerically) singular: a zero pivot in an LU factorisation.
     Singular,
     /// The left ray is parallel to the constant-`u_rv` plane, so the closed-form inverse
-    /// (method.md §2.3) has no unique solution.
+    /// (docs/method.md §2.3) has no unique solution.
     ParallelRays,
     /// Three marker corners do not span a plane (two coincide or all three are collinear), so
-    /// no visual or metric frame can be built (method.md §4.2).
+    /// no visual or metric frame can be built (docs/method.md §4.2).
     DegenerateFrame,
-    /// The Brown-Conrady undistortion fixed point (method.md §2.5) did not converge within its
+    /// The Brown-Conrady undistortion fixed point (docs/method.md §2.5) did not converge within its
     /// iteration budget (20 iterations, step 1e-12).
     UndistortionDiverged,
     /// A configuration value is outside its allowed range (for example a non-positive focal
     /// length, a non-orthonormal rotation or a non-positive gain).
     InvalidParameter,
     /// The stereo rig is degenerate for the VCC model: its baseline is parallel to the virtual
-    /// camera's y axis `r2`, so `det J_X = 0` everywhere (method.md §2.4).
+    /// camera's y axis `r2`, so `det J_X = 0` everywhere (docs/method.md §2.4).
     DegenerateRig,
-    /// The option needs the paper's frame `0_w` (`b_y = 0`, `z_l > 0`, `z_rv > 0`, method.md §2.1,
+    /// The option needs the paper's frame `0_w` (`b_y = 0`, `z_l > 0`, `z_rv > 0`, docs/method.md §2.1,
     /// §4.1) and this rig has none.
     NoPaperFrame,
-    /// A link of a robot chain has a negative mass (kg) (method.md §7, §8). `link` is the DH link
+    /// A link of a robot chain has a negative mass (kg) (docs/method.md §7, §8). `link` is the DH link
     /// number, 1-based (link i moves with DH frame {i}).
     NegativeMass {
         /// DH link number, 1..=6.
@@ -66,7 +66,7 @@ pub enum Error {
         /// The offending mass in kg.
         mass: f64,
     },
-    /// A link's inertia is not that of a physical rigid body (method.md §7, §8): the tensor about
+    /// A link's inertia is not that of a physical rigid body (docs/method.md §7, §8): the tensor about
     /// the CoM (kg m^2, {i} axes) is not symmetric, a principal moment is negative or violates the
     /// triangle inequality `I_a + I_b >= I_c`, or a massless link has a non-zero first moment
     /// `m c`. `link` is the DH link number, 1-based.
@@ -75,10 +75,10 @@ pub enum Error {
         link: u8,
     },
     /// The joint-space mass matrix `M(q)` (kg m^2) is not numerically positive definite, so its
-    /// Cholesky factorisation and the forward dynamics fail (method.md §7, §8).
+    /// Cholesky factorisation and the forward dynamics fail (docs/method.md §7, §8).
     NotPositiveDefinite,
     /// The robot's geometric Jacobian `J(q)` has a 2-norm condition number above the configured
-    /// limit (method.md §7, default 1e4): the arm is at or near a kinematic singularity (UR5:
+    /// limit (docs/method.md §7, default 1e4): the arm is at or near a kinematic singularity (UR5:
     /// `q3 = 0`, `q5 = 0` or the shoulder), so the visual Jacobian `J_s = J_img Ad J(q)` is not
     /// inverted.
     RobotSingular {

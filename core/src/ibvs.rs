@@ -1,16 +1,16 @@
-//! The classical stereo IBVS baseline (paper Sec IV-A.1, eq 1; method.md §5).
+//! The classical stereo IBVS baseline (paper Sec IV-A.1, eq 1; docs/method.md §5).
 //!
 //! The four marker corners are point features in both real images. Each corner `p_i` (m, frame 0)
 //! seen by camera `c` contributes two pixel rows `(u, v)` (px) whose Jacobian with respect to the
 //! **object twist** `u = [v; w]` (frame 0, `v` the velocity of the reference point o in m/s, `w`
-//! the spatial angular velocity in rad/s, `dp_i/dt = v + w x (p_i - o)`, method.md §1) is
+//! the spatial angular velocity in rad/s, `dp_i/dt = v + w x (p_i - o)`, docs/method.md §1) is
 //! [`object_rows`]. Stacking `(u_l, v_l, u_r, v_r)` per corner gives the `4N x 6` matrix `L`
 //! ([`stack`]; 16x6 for the square marker) and the feature vector `s` ([`feature_vector`]) in the
 //! same order. The control law `u = -lambda pinv(L_hat) (s - s_d)` uses [`lhat`] and
 //! [`pinv_solve`] (SVD, `cond = s_max / s_min`); [`dls_solve`] is a damped alternative.
 //!
 //! The point-feature interaction matrix is [`interaction_matrix`], the corrected eq (1); the
-//! paper's printed eq (1) has three wrong entries (method.md §3 item 5) and is kept, for
+//! paper's printed eq (1) has three wrong entries (docs/method.md §3 item 5) and is kept, for
 //! investigation only, as [`interaction_matrix_paper_printed`].
 //!
 //! Nothing here allocates or panics: every fallible function returns [`Error`].
@@ -29,7 +29,7 @@ const SVD_EPS: f64 = f64::EPSILON;
 /// [`Error::Singular`].
 const SVD_MAX_ITER: usize = 1000;
 
-/// Point-feature interaction matrix (paper Sec IV-A.1, eq 1, **corrected**; method.md §5).
+/// Point-feature interaction matrix (paper Sec IV-A.1, eq 1, **corrected**; docs/method.md §5).
 ///
 /// `x = X/Z`, `y = Y/Z` are the normalised image coordinates (dimensionless) and `z = Z` the
 /// depth (m, > 0) of a point `P = (X, Y, Z)` in the camera frame. The camera is fixed and the point
@@ -42,7 +42,7 @@ const SVD_MAX_ITER: usize = 1000;
 /// This is minus ViSP's matrix, which is written for the camera's own twist. Rows are in
 /// normalised units per (m/s, rad/s); multiply by `K[:2,:2]` for px.
 ///
-/// The paper's printed eq (1) differs in three entries (method.md §3 item 5); see
+/// The paper's printed eq (1) differs in three entries (docs/method.md §3 item 5); see
 /// [`interaction_matrix_paper_printed`]. The caller must ensure `z > 0` (no check here: with
 /// `z = 0` the translational entries are infinite); [`object_rows`] performs the checks.
 pub fn interaction_matrix(x: f64, y: f64, z: f64) -> SMatrix<f64, 2, 6> {
@@ -64,13 +64,13 @@ pub fn interaction_matrix(x: f64, y: f64, z: f64) -> SMatrix<f64, 2, 6> {
 }
 
 /// **For investigation only, never the default:** the interaction matrix exactly as printed in
-/// the paper (Sec IV-A.1, eq 1), with its three wrong entries (method.md §3 item 5):
+/// the paper (Sec IV-A.1, eq 1), with its three wrong entries (docs/method.md §3 item 5):
 /// ```text
 /// L_printed = [[1/Z, 0, -x/Z, -x y, 1 + x^2, -x], [0, 1/Z, -y/Z, 1 + y^2, x y, y]]
 /// ```
 /// Entry (1,6) is printed `-x` (correct `-y`), (2,4) `+(1 + y^2)` (correct `-(1 + y^2)`) and
 /// (2,6) `y` (correct `x`). The printed row 2 uses `z_0`, read here as the same per-camera point
-/// depth `Z` (method.md §3 item 3). Units and frames as in [`interaction_matrix`]; it is not the
+/// depth `Z` (docs/method.md §3 item 3). Units and frames as in [`interaction_matrix`]; it is not the
 /// Jacobian of any projection, so it exists only to reproduce the paper's Fig. 3 behaviour.
 pub fn interaction_matrix_paper_printed(x: f64, y: f64, z: f64) -> SMatrix<f64, 2, 6> {
     let iz = 1.0 / z;
@@ -92,12 +92,12 @@ pub fn interaction_matrix_paper_printed(x: f64, y: f64, z: f64) -> SMatrix<f64, 
 
 /// The two pixel rows `(u, v)` (px) of corner `p_i` in camera `cam` with respect to the object
 /// twist `[v; w]` (frame 0; `v` in m/s is the velocity of the reference point `o`, `w` in rad/s
-/// is spatial), paper Sec IV-A.1, eq 1 (corrected), method.md §5:
+/// is spatial), paper Sec IV-A.1, eq 1 (corrected), docs/method.md §5:
 /// ```text
 /// L_i^c = K_c[:2,:2] (1/Z) [[1,0,-x],[0,1,-y]] R_c0 [I, -S(p_i - o)]
 ///       = K_c[:2,:2] L(x, y, Z) [[R_c0, S(o_c) R_c0], [0, R_c0]],   o_c = R_c0 (o - c_c)
 /// ```
-/// with `(x, y, Z)` from `R_c0 (p_i - c_c)` (the triangulated point, method.md §5 "Geometry").
+/// with `(x, y, Z)` from `R_c0 (p_i - c_c)` (the triangulated point, docs/method.md §5 "Geometry").
 /// `p_i` and `o` are in m, frame 0. Units: px/m in columns 1-3, px/rad in columns 4-6.
 ///
 /// Errors: [`Error::NonFinite`] for non-finite inputs or results, [`Error::BehindCamera`] (with
@@ -108,7 +108,7 @@ pub fn object_rows(cam: &Camera, p_i: &Vec3, o: &Vec3) -> Result<SMatrix<f64, 2,
 }
 
 /// [`object_rows`] with the camera id (0 left, 1 right) reported in [`Error::BehindCamera`]
-/// (paper Sec IV-A.1, eq 1; method.md §5). Units and frames as in [`object_rows`].
+/// (paper Sec IV-A.1, eq 1; docs/method.md §5). Units and frames as in [`object_rows`].
 pub fn object_rows_labelled(
     cam: &Camera,
     p_i: &Vec3,
@@ -159,7 +159,7 @@ fn put_rows<const R: usize>(dst: &mut SMatrix<f64, R, 6>, row0: usize, src: &SMa
 
 /// The stacked stereo interaction matrix `L` (px per (m/s, rad/s)) of `N` corners seen by both
 /// cameras, for the object twist `[v; w]` (frame 0, `v` at `o`), paper Sec IV-A.1, eq 1,
-/// method.md §5. Rows are ordered `(u_l, v_l, u_r, v_r)` per corner, corner by corner: rows
+/// docs/method.md §5. Rows are ordered `(u_l, v_l, u_r, v_r)` per corner, corner by corner: rows
 /// `4i, 4i+1` are [`object_rows`] of the left camera and `4i+2, 4i+3` of the right camera for
 /// corner `i` (16x6 for the square marker). `corners` and `o` are in m, frame 0 (normally from
 /// [`triangulate_corners`]).
@@ -186,7 +186,7 @@ pub fn stack<const N: usize, const R: usize>(
 }
 
 /// The stereo feature vector `s` (px) in the order of [`stack`]: `(u_l, v_l, u_r, v_r)` per
-/// corner (paper Sec IV-A.1; method.md §5). `left` and `right` are the ideal (undistorted) corner
+/// corner (paper Sec IV-A.1; docs/method.md §5). `left` and `right` are the ideal (undistorted) corner
 /// pixels of the left and right images. `R == 4 N` is enforced at compile time. Non-finite pixels
 /// are copied through (they are rejected by [`pinv_solve`] and [`dls_solve`]).
 pub fn feature_vector<const N: usize, const R: usize>(
@@ -206,7 +206,7 @@ pub fn feature_vector<const N: usize, const R: usize>(
 }
 
 /// Midpoint triangulation of each corner from its ideal (undistorted) pixels in the left and
-/// right images (px), and the reference point `o` as the corners' mean (m, frame 0; method.md §5
+/// right images (px), and the reference point `o` as the corners' mean (m, frame 0; docs/method.md §5
 /// "Geometry", Sec IV-A.1). Each corner is the midpoint of the common perpendicular of the rays
 /// `n(R_k0^T K_k^-1 x~_k)` from the camera centres `c_k` ([`StereoRig::triangulate_midpoint`]).
 /// For the square marker the mean of the corners is its centre.
@@ -255,7 +255,7 @@ fn check_solve_inputs<const R: usize>(
 }
 
 /// Least-squares solution `x = pinv(L) e` by SVD, and the 2-norm condition number
-/// `cond = s_max / s_min` of `L` (method.md §5 "Control", Sec IV-A.1; method.md §3 item 6).
+/// `cond = s_max / s_min` of `L` (docs/method.md §5 "Control", Sec IV-A.1; docs/method.md §3 item 6).
 ///
 /// `L` is `R x 6` (px per (m/s, rad/s) for [`stack`]), `e` is `R x 1` (px, e.g. `s - s_d`), and
 /// `x` is a twist `[v; w]` (m/s, rad/s per unit of `e`); the control law is
@@ -264,7 +264,7 @@ fn check_solve_inputs<const R: usize>(
 /// `rel_threshold * s_max` (and exact zeros, even with `rel_threshold = 0`) are treated as zero.
 /// `cond` uses all six singular values, whatever the threshold, and is `f64::INFINITY` if
 /// `s_min = 0` (including `L = 0`, for which `x = 0`). Needs `R >= 6` (the `where` bound). Refusing
-/// an ill-conditioned `L` is the caller's policy (method.md §9 flags `cond > 1e3`).
+/// an ill-conditioned `L` is the caller's policy (docs/method.md §9 flags `cond > 1e3`).
 ///
 /// Uses nalgebra's non-panicking `try_svd` (implicit-shift QR on the bidiagonal form).
 ///
@@ -312,7 +312,7 @@ where
     Ok((x, cond))
 }
 
-/// Damped least squares `x = (L^T L + mu^2 I)^-1 L^T e` with `mu = damping` (method.md §5
+/// Damped least squares `x = (L^T L + mu^2 I)^-1 L^T e` with `mu = damping` (docs/method.md §5
 /// alternative to the pseudo-inverse, Sec IV-A.1), solved by 6x6 LU ([`Lu`]). Units as in
 /// [`pinv_solve`]; `damping` has the units of `L`'s singular values (px per (m/s, rad/s) for
 /// [`stack`]). As `damping -> 0` it tends to `pinv(L) e` for a full-rank `L`; `damping = 0` is the
@@ -335,7 +335,7 @@ pub fn dls_solve<const R: usize>(
     Ok(x)
 }
 
-/// Which interaction matrix `L_hat` the IBVS law inverts (paper Sec IV-A.1; method.md §5,
+/// Which interaction matrix `L_hat` the IBVS law inverts (paper Sec IV-A.1; docs/method.md §5,
 /// §3 item 6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LhatVariant {
@@ -349,8 +349,8 @@ pub enum LhatVariant {
 }
 
 /// The matrix `L_hat` of the IBVS law `u = -lambda pinv(L_hat)(s - s_d)` (paper Sec IV-A.1;
-/// method.md §5): `(L(s) + L(s_d)) / 2` for [`LhatVariant::Mean`] (the mean of the matrices, to
-/// be pseudo-inverted afterwards, method.md §3 item 6), `L(s)` for [`LhatVariant::Current`],
+/// docs/method.md §5): `(L(s) + L(s_d)) / 2` for [`LhatVariant::Mean`] (the mean of the matrices, to
+/// be pseudo-inverted afterwards, docs/method.md §3 item 6), `L(s)` for [`LhatVariant::Current`],
 /// `L(s_d)` for [`LhatVariant::Desired`]. Units as in [`stack`]; both inputs must use the same
 /// row order and the same reference point convention.
 pub fn lhat<const R: usize>(
@@ -376,7 +376,7 @@ mod tests {
     use crate::so3::{exp, ry, rz};
     use proptest::prelude::*;
 
-    /// The object-twist rows in the second form of method.md §5,
+    /// The object-twist rows in the second form of docs/method.md §5,
     /// `K_c[:2,:2] L(x,y,Z) [[R_c0, S(o_c) R_c0], [0, R_c0]]`; used only to cross-check
     /// [`object_rows`] in tests.
     fn object_rows_via_camera_twist(cam: &Camera, p_i: &Vec3, o: &Vec3) -> SMatrix<f64, 2, 6> {
@@ -427,7 +427,7 @@ mod tests {
         }
     }
 
-    /// A rig-O Monte-Carlo-like pose (method.md §9): centre in `(0,0,0) +- (0.25,0.20,0.25)`,
+    /// A rig-O Monte-Carlo-like pose (docs/method.md §9): centre in `(0,0,0) +- (0.25,0.20,0.25)`,
     /// `R = Ry(-45 deg) Rz(psi) exp(S(tau (cos beta, sin beta, 0)))`, `tau <= 35 deg`.
     fn pose_o(a: [f64; 6]) -> (Vec3, Mat3) {
         let p = Vec3::new(
@@ -464,7 +464,7 @@ mod tests {
     }
 
     /// Moves `p` rigidly for time `t` with the object twist `[v; w]` about reference point `o`:
-    /// `p(t) = o + v t + exp(S(w) t)(p - o)`, so `dp/dt(0) = v + w x (p - o)` (method.md §1).
+    /// `p(t) = o + v t + exp(S(w) t)(p - o)`, so `dp/dt(0) = v + w x (p - o)` (docs/method.md §1).
     fn moved(p: &Vec3, o: &Vec3, twist: &Vec6, t: f64) -> Vec3 {
         let v = twist.fixed_rows::<3>(0).into_owned();
         let w = twist.fixed_rows::<3>(3).into_owned();

@@ -4,7 +4,7 @@
 //! image-based visual servoing, the classical stereo IBVS baseline it is compared with, and the
 //! kinematic servo laws built on both.
 //!
-//! Conventions (method.md §1): SI units (m, rad, s) and pixels (px); everything is expressed in
+//! Conventions (docs/method.md §1): SI units (m, rad, s) and pixels (px); everything is expressed in
 //! **frame 0** (the rig reference, the paper's `0_w`) unless stated. Camera `c` has centre `c_c` and
 //! rotation `R_c0` (rows = camera axes in frame 0, x right, y down, z forward), so
 //! `p_c = R_c0 (p - c_c)`. Equation tags such as "eq 9" are those of the source paper ("A new

@@ -1,5 +1,5 @@
 //! Fixed-size linear algebra that never allocates or panics: a 6x6 (and general `N x N`) LU with
-//! partial pivoting, the blockwise solve of `J_img = blockdiag(J_X, J_w)` (method.md §7), and
+//! partial pivoting, the blockwise solve of `J_img = blockdiag(J_X, J_w)` (docs/method.md §7), and
 //! 2-norm condition numbers by SVD.
 
 use crate::error::{Error, Result, finite};
@@ -186,7 +186,7 @@ fn lambda_max_sym3(g: &Mat3) -> f64 {
     q + 2.0 * p * libm::cos(libm::acos(r) / 3.0)
 }
 
-/// 2-norm condition number of a 6x6 matrix (the robot chain, method.md §7).
+/// 2-norm condition number of a 6x6 matrix (the robot chain, docs/method.md §7).
 pub fn cond6(a: &nalgebra::Matrix6<f64>) -> Result<f64> {
     finite(a)?;
     let svd = a.try_svd(false, false, 1e-15, 500).ok_or(Error::Singular)?;
@@ -204,7 +204,7 @@ pub fn solve3(a: &Mat3, b: &Vec3) -> Result<Vec3> {
     Ok(Lu::<3>::new(a)?.solve(b))
 }
 
-/// Solves `J_img x = b` for the block-diagonal `J_img = blockdiag(j_x, j_w)` (method.md §7, eq 13):
+/// Solves `J_img x = b` for the block-diagonal `J_img = blockdiag(j_x, j_w)` (docs/method.md §7, eq 13):
 /// the linear block and the angular block are solved independently, each by 3x3 LU.
 /// `b` and `x` are `[linear; angular]`.
 pub fn solve_block_diag(

@@ -1,6 +1,6 @@
-//! The square target marker (method.md §9, "Target") and its stereo observation: four corners
+//! The square target marker (docs/method.md §9, "Target") and its stereo observation: four corners
 //! `c1..c4` (c2 is the axis corner) and the centre o as the intersection of the image diagonals
-//! (method.md §3 item 10).
+//! (docs/method.md §3 item 10).
 
 use crate::camera::StereoRig;
 use crate::error::{Error, Result, finite};
@@ -36,7 +36,7 @@ impl SquareMarker {
         ]
     }
 
-    /// Corner positions in frame 0 for the object pose `(p, R_0o)`: `p + R_0o c_i` (method.md §1).
+    /// Corner positions in frame 0 for the object pose `(p, R_0o)`: `p + R_0o c_i` (docs/method.md §1).
     pub fn corners(&self, p: &Vec3, r_0o: &Mat3) -> [Vec3; CORNERS] {
         self.corners_object().map(|c| p + r_0o * c)
     }
@@ -78,7 +78,7 @@ impl StereoObservation {
 }
 
 /// Intersection of the diagonals `c1-c3` and `c2-c4` of a quadrilateral (px): the image of the
-/// square's centre, exact under any projective map (method.md §3 item 10).
+/// square's centre, exact under any projective map (docs/method.md §3 item 10).
 /// [`Error::DegenerateFrame`] if the diagonals are parallel.
 pub fn diagonal_intersection(c: &[Vec2; CORNERS]) -> Result<Vec2> {
     let h = |p: &Vec2| Vec3::new(p.x, p.y, 1.0);

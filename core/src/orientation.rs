@@ -1,4 +1,4 @@
-//! Visual orientation (paper eqs 14-16; method.md §4.2, §4.3): frames built from three marker
+//! Visual orientation (paper eqs 14-16; docs/method.md §4.2, §4.3): frames built from three marker
 //! corners in composite-feature space (or, for the metric variants, in frame 0), ZYZ or log-map
 //! orientation errors, and the stability diagnostic of the visual-space frames.
 
@@ -8,7 +8,7 @@ use crate::so3::{exp, log, paper_printed_b, wrap_angle, zyz_from_rotation, zyz_r
 use crate::vcc::{MarkerFeatures, VccModel};
 use crate::{Mat3, Vec3};
 
-/// How the visual orientation `R_s` is built from the corners (method.md §4.2 table).
+/// How the visual orientation `R_s` is built from the corners (docs/method.md §4.2 table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FrameKind {
     /// Eq (15) as printed: `[a, b, a x b]`, not a rotation (for Euler variants only).
@@ -24,7 +24,7 @@ pub enum FrameKind {
     Tri,
 }
 
-/// How the orientation error `e_w` (rad) is formed (method.md §4.3).
+/// How the orientation error `e_w` (rad) is formed (docs/method.md §4.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ErrorKind {
     /// `e_w = T(a_s) wrap(a_s - a_sd)` with the correct ZYZ rate matrix `T`.
@@ -44,7 +44,7 @@ fn unit(a: &Vec3) -> Result<Vec3> {
     Ok(a / n)
 }
 
-/// Gram-Schmidt frame: `c1 = n(a)`, `c2 = n(b - (b.c1) c1)`, `c3 = c1 x c2` (method.md §4.2 `gs`).
+/// Gram-Schmidt frame: `c1 = n(a)`, `c2 = n(b - (b.c1) c1)`, `c3 = c1 x c2` (docs/method.md §4.2 `gs`).
 /// [`Error::DegenerateFrame`] if `a` and `b` are (nearly) parallel or zero.
 pub fn gram_schmidt(a: &Vec3, b: &Vec3) -> Result<Mat3> {
     finite(a)?;
@@ -61,7 +61,7 @@ pub fn gram_schmidt(a: &Vec3, b: &Vec3) -> Result<Mat3> {
 }
 
 /// The raw eq (15) matrix `[n(a), n(b), n(a) x n(b)]`: its columns are not orthogonal and column 3
-/// has norm `sin(angle(a, b))` (method.md §3 item 8).
+/// has norm `sin(angle(a, b))` (docs/method.md §3 item 8).
 pub fn raw_frame(a: &Vec3, b: &Vec3) -> Result<Mat3> {
     finite(a)?;
     finite(b)?;
@@ -94,7 +94,7 @@ fn differences(f: &MarkerFeatures) -> (Vec3, Vec3) {
     (x1 - x2, x3 - x2)
 }
 
-/// The visual orientation `R_s` of a marker (method.md §4.2). `a = n(dX_1)` and
+/// The visual orientation `R_s` of a marker (docs/method.md §4.2). `a = n(dX_1)` and
 /// `b = ysign n(dX_3)`; `ysign = -1` reproduces eq (15)'s `-y`. For [`FrameKind::Undist`] and
 /// [`FrameKind::Tri`] the differences are first mapped to metric space (m) by the model.
 pub fn visual_frame(
@@ -132,7 +132,7 @@ pub fn visual_frame(
 }
 
 /// The triangulated (`tri`) frame from metric corner positions `p_1, p_2, p_3` (m, frame 0):
-/// Gram-Schmidt on `p_1 - p_2` and `ysign (p_3 - p_2)` (method.md §4.2).
+/// Gram-Schmidt on `p_1 - p_2` and `ysign (p_3 - p_2)` (docs/method.md §4.2).
 pub fn metric_frame(p: &[Vec3; 3], ysign: f64) -> Result<Mat3> {
     let [p1, p2, p3] = p;
     gram_schmidt(&(p1 - p2), &((p3 - p2) * ysign))
@@ -157,7 +157,7 @@ pub fn checked_frame(
 }
 
 /// The orientation error `e_w` (rad, frame-0 axes for the log map) between the current visual
-/// frame `r_s` and the desired `r_sd` (method.md §4.3).
+/// frame `r_s` and the desired `r_sd` (docs/method.md §4.3).
 pub fn orientation_error(kind: ErrorKind, r_s: &Mat3, r_sd: &Mat3) -> Result<Vec3> {
     finite(r_s)?;
     finite(r_sd)?;
@@ -179,21 +179,21 @@ pub fn orientation_error(kind: ErrorKind, r_s: &Mat3, r_sd: &Mat3) -> Result<Vec
 }
 
 /// `sin theta_s` of the ZYZ angles of a visual frame: near 0 the Euler errors are ill-defined
-/// (method.md §4.3; the paper's start pose is on this singularity).
+/// (docs/method.md §4.3; the paper's start pose is on this singularity).
 pub fn zyz_sin_theta(r_s: &Mat3) -> f64 {
     // sin(atan2(st, r33)) with st = sqrt(r13^2 + r23^2) >= 0 and st^2 + r33^2 = 1 (a unit column)
     libm::sqrt(r_s.m13 * r_s.m13 + r_s.m23 * r_s.m23).min(1.0)
 }
 
 /// Angle (rad) between the visual x and y axes `dX_1` and `dX_3` in composite-feature space: 90 deg
-/// for a conformal rig, far from it on ordinary rigs (method.md §4.2 diagnostic).
+/// for a conformal rig, far from it on ordinary rigs (docs/method.md §4.2 diagnostic).
 pub fn visual_axis_angle(f: &MarkerFeatures) -> f64 {
     let (d1, d3) = differences(f);
     let c = d1.dot(&d3) / (d1.norm() * d3.norm());
     libm::acos(c.clamp(-1.0, 1.0))
 }
 
-/// The orientation stability matrix `G = de/dw_0` of method.md §4.2 at the pose `(p, R_0o)` with
+/// The orientation stability matrix `G = de/dw_0` of docs/method.md §4.2 at the pose `(p, R_0o)` with
 /// desired frame `r_sd`: central differences (step 1e-6 rad) of `e = log(R_s R_sd^T)` under a
 /// spatial rotation `R_0o <- exp(S(h e_k)) R_0o`, the marker seen through the model's own rig.
 /// The goal attracts the loop `w = -lambda J_w^-1 e` only if every eigenvalue of `G J_w^-1` has a

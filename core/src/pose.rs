@@ -1,4 +1,4 @@
-//! Rigid transforms between frames (method.md §1).
+//! Rigid transforms between frames (docs/method.md §1).
 
 use crate::error::{Result, finite};
 use crate::so3::check_rotation;
@@ -6,7 +6,7 @@ use crate::{Mat3, Vec3};
 
 /// A rigid transform `T_ab`: maps coordinates in frame b to frame a, `p_a = r p_b + t`.
 ///
-/// The task-frame transform of method.md §1 is `T_0W` (`p_0 = R_0W p_W + t_0W`).
+/// The task-frame transform of docs/method.md §1 is `T_0W` (`p_0 = R_0W p_W + t_0W`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose {
     /// Rotation `R_ab` (columns = axes of b in a).

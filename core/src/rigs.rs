@@ -1,4 +1,4 @@
-//! The three built-in reference rigs of method.md §9 (`o`, `a`, `tripod`) and the common set-up
+//! The three built-in reference rigs of docs/method.md §9 (`o`, `a`, `tripod`) and the common set-up
 //! type that carries a rig, its virtual-camera rotation and its task frame W.
 
 use crate::camera::{Camera, Distortion, Intrinsics, StereoRig, look_at};
@@ -12,14 +12,14 @@ use crate::{Mat3, Vec3};
 pub struct RigSetup {
     /// The calibrated stereo pair in frame 0.
     pub rig: StereoRig,
-    /// `R_vl`: the virtual camera's rotation relative to the left camera (method.md §2.1, eqs 4-7);
+    /// `R_vl`: the virtual camera's rotation relative to the left camera (docs/method.md §2.1, eqs 4-7);
     /// default [`default_virtual_rotation`] = `Ry(pi/2)`.
     pub r_vl: Mat3,
-    /// `T_0W`: the task frame W in frame 0 (`p_0 = R_0W p_W + t_0W`, method.md §1).
+    /// `T_0W`: the task frame W in frame 0 (`p_0 = R_0W p_W + t_0W`, docs/method.md §1).
     pub world: Pose,
 }
 
-/// The default virtual rotation `R_vl = Ry(pi/2) = [[0,0,1],[0,1,0],[-1,0,0]]` (method.md §2.1).
+/// The default virtual rotation `R_vl = Ry(pi/2) = [[0,0,1],[0,1,0],[-1,0,0]]` (docs/method.md §2.1).
 pub fn default_virtual_rotation() -> Mat3 {
     Mat3::new(0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0)
 }
@@ -29,7 +29,7 @@ pub const WIDTH: u32 = 640;
 /// Image height of the reference cameras, px.
 pub const HEIGHT: u32 = 480;
 
-/// Left intrinsics of the reference rigs: `fx, fy, cx, cy = 602, 598, 322, 241` px (method.md §9).
+/// Left intrinsics of the reference rigs: `fx, fy, cx, cy = 602, 598, 322, 241` px (docs/method.md §9).
 pub fn left_intrinsics() -> Intrinsics {
     Intrinsics {
         fx: 602.0,
@@ -40,7 +40,7 @@ pub fn left_intrinsics() -> Intrinsics {
     }
 }
 
-/// Right (and virtual) intrinsics of the reference rigs: `597, 600, 318, 236` px (method.md §9).
+/// Right (and virtual) intrinsics of the reference rigs: `597, 600, 318, 236` px (docs/method.md §9).
 pub fn right_intrinsics() -> Intrinsics {
     Intrinsics {
         fx: 597.0,
@@ -117,7 +117,7 @@ pub fn rig_tripod() -> Result<RigSetup> {
     })
 }
 
-/// Names of the built-in rigs, in the order of method.md §9.
+/// Names of the built-in rigs, in the order of docs/method.md §9.
 pub const BUILTIN_NAMES: [&str; 3] = ["o", "a", "tripod"];
 
 /// A built-in rig by name (`"o"`, `"a"` or `"tripod"`), or `None`.

@@ -1,9 +1,9 @@
-//! Kinematic P control laws (method.md §5, §6; paper eq 13 and Sec IV-A). Each law turns a
+//! Kinematic P control laws (docs/method.md §5, §6; paper eq 13 and Sec IV-A). Each law turns a
 //! stereo marker observation into the **object twist** `[v; w]` in frame 0 (`v` = velocity of the
 //! marker centre o in m/s, `w` spatial angular velocity in rad/s).
 //!
 //! Every law is a fixed-size value with `step(&obs) -> Result<Twist>`; nothing allocates. On an
-//! error the caller must command [`Twist::ZERO`] and report the error (method.md §2.4).
+//! error the caller must command [`Twist::ZERO`] and report the error (docs/method.md §2.4).
 
 use crate::camera::StereoRig;
 use crate::error::{Error, Result, finite};
@@ -43,7 +43,7 @@ impl Twist {
     }
 }
 
-/// Configuration of a VCC law (method.md §6): frame construction, orientation error, `J_w` and
+/// Configuration of a VCC law (docs/method.md §6): frame construction, orientation error, `J_w` and
 /// gains.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VccConfig {
@@ -60,11 +60,11 @@ pub struct VccConfig {
     pub ysign: f64,
     /// Position gain `lambda`, 1/s.
     pub lambda: f64,
-    /// Orientation gain `lambda_w`, 1/s (method.md: `lambda_w = lambda`).
+    /// Orientation gain `lambda_w`, 1/s (docs/method.md: `lambda_w = lambda`).
     pub lambda_w: f64,
 }
 
-/// The named presets of method.md §6 (all with `ysign = -1`).
+/// The named presets of docs/method.md §6 (all with `ysign = -1`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum VccPreset {
     /// Raw eq (15) frame, printed `B`, printed eq (12) `J_w`: the paper as printed.
@@ -83,7 +83,7 @@ pub enum VccPreset {
 }
 
 impl VccPreset {
-    /// All presets, in the order of method.md §6.
+    /// All presets, in the order of docs/method.md §6.
     pub const ALL: [VccPreset; 6] = [
         VccPreset::PaperPrinted,
         VccPreset::PaperT,
@@ -141,7 +141,7 @@ impl VccPreset {
 pub struct VccDiagnostics {
     /// `cond(J_X(p_o))`.
     pub cond: f64,
-    /// `cond > warn_cond` (method.md §2.4).
+    /// `cond > warn_cond` (docs/method.md §2.4).
     pub near_singular: bool,
     /// Smallest left depth `Z` over o and the corners, m.
     pub min_depth: f64,
@@ -149,7 +149,7 @@ pub struct VccDiagnostics {
     pub min_virtual_depth: f64,
     /// Visual error `[X_s(o) - X_sd(o); e_w]` (px, px, px, rad, rad, rad).
     pub error: Vec6,
-    /// `sin theta_s` of the current visual frame's ZYZ angles (method.md §4.3).
+    /// `sin theta_s` of the current visual frame's ZYZ angles (docs/method.md §4.3).
     pub sin_theta: f64,
     /// Triangulated centre `p_o`, m, frame 0.
     pub p_o: Vec3,
@@ -251,7 +251,7 @@ impl VccLaw {
     }
 
     /// One control step from measured pixels. Checks `Z` and `D` of o and every corner and the
-    /// conditioning of `J_X` (method.md §2.4) before inverting; returns the twist, never a
+    /// conditioning of `J_X` (docs/method.md §2.4) before inverting; returns the twist, never a
     /// non-finite one.
     pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
         let f = self.model.marker_features(obs)?;
@@ -294,7 +294,7 @@ pub struct ClassicalDiagnostics {
     pub o: Vec3,
 }
 
-/// The classical stereo IBVS law (method.md §5, Sec IV-A.1): `u = -lambda pinv(L_hat)(s - s_d)`
+/// The classical stereo IBVS law (docs/method.md §5, Sec IV-A.1): `u = -lambda pinv(L_hat)(s - s_d)`
 /// over `N` points seen by both cameras (`R = 4 N` feature rows, `(u_l, v_l, u_r, v_r)` per point).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClassicalLaw<const N: usize, const R: usize> {
@@ -443,7 +443,7 @@ impl Law {
 }
 
 /// Every kinematic law by name: the classical baseline in its three `L_hat` variants and the VCC
-/// presets (method.md §5, §6).
+/// presets (docs/method.md §5, §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Method {
     /// Classical stereo IBVS with the given `L_hat`.
@@ -454,7 +454,7 @@ pub enum Method {
 
 impl Method {
     /// All methods: `classical` (mean), `classical_current`, `classical_desired`, then the VCC
-    /// presets in the order of method.md §6.
+    /// presets in the order of docs/method.md §6.
     pub const ALL: [Method; 9] = [
         Method::Classical(LhatVariant::Mean),
         Method::Classical(LhatVariant::Current),

@@ -1,12 +1,12 @@
-//! Rotations: elementary rotations, the skew map, SO(3) exp/log (method.md §1) and ZYZ Euler
-//! angles with their rate matrices (method.md §1, §4.3; paper eq 14).
+//! Rotations: elementary rotations, the skew map, SO(3) exp/log (docs/method.md §1) and ZYZ Euler
+//! angles with their rate matrices (docs/method.md §1, §4.3; paper eq 14).
 //!
 //! All rotations are plain [`Mat3`]s acting on column vectors; angles are in rad.
 
 use crate::error::{Error, Result, finite};
 use crate::{Mat3, Vec3};
 
-/// Skew-symmetric matrix `S(w)` with `S(w) r = w x r` (method.md §1).
+/// Skew-symmetric matrix `S(w)` with `S(w) r = w x r` (docs/method.md §1).
 pub fn skew(w: &Vec3) -> Mat3 {
     Mat3::new(0.0, -w.z, w.y, w.z, 0.0, -w.x, -w.y, w.x, 0.0)
 }
@@ -22,7 +22,7 @@ pub fn rx(a: f64) -> Mat3 {
     Mat3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
 }
 
-/// Rotation about y by `a` rad: `[[c,0,s],[0,1,0],[-s,0,c]]` (method.md §1).
+/// Rotation about y by `a` rad: `[[c,0,s],[0,1,0],[-s,0,c]]` (docs/method.md §1).
 pub fn ry(a: f64) -> Mat3 {
     let (s, c) = libm::sincos(a);
     Mat3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
@@ -35,7 +35,7 @@ pub fn rz(a: f64) -> Mat3 {
 }
 
 /// SO(3) exponential `exp(S(w))` by Rodrigues' formula; below 1e-8 rad the second-order series is
-/// used (method.md §1). `w` is a rotation vector in rad.
+/// used (docs/method.md §1). `w` is a rotation vector in rad.
 pub fn exp(w: &Vec3) -> Mat3 {
     let th2 = w.norm_squared();
     let th = libm::sqrt(th2);
@@ -49,14 +49,14 @@ pub fn exp(w: &Vec3) -> Mat3 {
 }
 
 /// SO(3) logarithm `log(R)^vee`, a rotation vector in rad with norm in `[0, pi]`, including the
-/// branch near pi (method.md §1). Returns [`Error::NonFinite`] for a non-finite input.
+/// branch near pi (docs/method.md §1). Returns [`Error::NonFinite`] for a non-finite input.
 ///
 /// `r` is assumed to be a rotation; it is not re-orthonormalised.
 pub fn log(r: &Mat3) -> Result<Vec3> {
     finite(r)?;
     let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
     let v = Vec3::new(r.m32 - r.m23, r.m13 - r.m31, r.m21 - r.m12);
-    // th = acos(c) as in method.md §1, evaluated as atan2(sin, cos) with sin th = |v|/2: the same
+    // th = acos(c) as in docs/method.md §1, evaluated as atan2(sin, cos) with sin th = |v|/2: the same
     // value for a rotation, but accurate to 1e-16 near pi where acos loses half the digits.
     let th = libm::atan2(0.5 * v.norm(), c);
     if c < -0.999 {
@@ -86,7 +86,7 @@ pub fn log(r: &Mat3) -> Result<Vec3> {
     })
 }
 
-/// Rotation angle of `r` in rad, in `[0, pi]` (the orientation-error metric of method.md §9).
+/// Rotation angle of `r` in rad, in `[0, pi]` (the orientation-error metric of docs/method.md §9).
 pub fn angle(r: &Mat3) -> f64 {
     let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
     libm::atan2(vee(r).norm(), c)
@@ -113,7 +113,7 @@ pub fn check_rotation(r: &Mat3, tol: f64) -> Result<()> {
 }
 
 /// ZYZ Euler angles `a = (phi, theta, psi)` with `R = Rz(phi) Ry(theta) Rz(psi)`, `theta` in
-/// `[0, pi]` (method.md §1). At the singularity `sqrt(R13^2 + R23^2) < 1e-12`,
+/// `[0, pi]` (docs/method.md §1). At the singularity `sqrt(R13^2 + R23^2) < 1e-12`,
 /// `phi = atan2(R21, R11)` and `psi = 0`.
 pub fn zyz_from_rotation(r: &Mat3) -> Vec3 {
     let st = libm::sqrt(r.m13 * r.m13 + r.m23 * r.m23);
@@ -130,7 +130,7 @@ pub fn rotation_from_zyz(a: &Vec3) -> Mat3 {
     rz(a.x) * ry(a.y) * rz(a.z)
 }
 
-/// The ZYZ rate matrix `T(a)` with `w = T(a) da/dt` (fixed-frame angular velocity, method.md §4.3):
+/// The ZYZ rate matrix `T(a)` with `w = T(a) da/dt` (fixed-frame angular velocity, docs/method.md §4.3):
 /// `[[0, -sin phi, cos phi sin theta], [0, cos phi, sin phi sin theta], [1, 0, cos theta]]`,
 /// `det T = -sin theta`.
 pub fn zyz_rate_matrix(a: &Vec3) -> Mat3 {
@@ -141,7 +141,7 @@ pub fn zyz_rate_matrix(a: &Vec3) -> Mat3 {
 
 /// The paper's printed `B(s)` (eq 14): [`zyz_rate_matrix`] with columns 1 and 3 swapped,
 /// `[[cos phi sin theta, -sin phi, 0], [sin phi sin theta, cos phi, 0], [cos theta, 0, 1]]`
-/// (method.md §3 item 7). It is only correct for the angle order `(psi, theta, phi)`; kept for
+/// (docs/method.md §3 item 7). It is only correct for the angle order `(psi, theta, phi)`; kept for
 /// reproducing the paper (`paper_printed_B`).
 pub fn paper_printed_b(a: &Vec3) -> Mat3 {
     let (sp, cp) = libm::sincos(a.x);

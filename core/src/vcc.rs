@@ -1,4 +1,4 @@
-//! The Virtual Composite Camera (paper eqs 4-12; method.md §2, §4.1).
+//! The Virtual Composite Camera (paper eqs 4-12; docs/method.md §2, §4.1).
 //!
 //! The right camera's image is re-projected by the homography `H = K_v R_vr K_r^-1` into a virtual
 //! camera at the right centre whose rotation is `R_v0 = R_vl R_l0` (default `R_vl = Ry(pi/2)`), so
@@ -13,7 +13,7 @@ use crate::rigs::RigSetup;
 use crate::so3::check_rotation;
 use crate::{Mat3, Vec2, Vec3};
 
-/// Validity margins of method.md §2.4.
+/// Validity margins of docs/method.md §2.4.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
     /// Minimum depth `Z` in either real camera, m (default 0.05).
@@ -37,7 +37,7 @@ impl Default for Limits {
     }
 }
 
-/// The paper frame's distances (method.md §2.1): `z_l = b_z`, `z_rv = b_x` with
+/// The paper frame's distances (docs/method.md §2.1): `z_l = b_z`, `z_rv = b_x` with
 /// `b = R_l0 (c_r - c_l)`; it exists only when `b_y = 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PaperFrame {
@@ -47,7 +47,7 @@ pub struct PaperFrame {
     pub z_rv: f64,
 }
 
-/// The angular Jacobian `J_w` options (method.md §4.1, paper eqs 10-12). `J_w` is a constant
+/// The angular Jacobian `J_w` options (docs/method.md §4.1, paper eqs 10-12). `J_w` is a constant
 /// positive diagonal gain on the orientation channel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum JwOption {
@@ -59,11 +59,11 @@ pub enum JwOption {
     /// `diag(k)`, `k_k = (a_i/a_j + a_j/a_i)/2` for cyclic `(i, j, k)`.
     LsqSkew,
     /// As printed: `F_s^-1 F_0` with `F_0 = diag(f_xr/z_rv, f_xr/z_rv, f_yl/z_l)` and
-    /// `F_s = diag(f_yl/(z_l+1), f_xl/(z_l+1), f_xl/z_l)` (unit-dependent, method.md §3 item 9).
+    /// `F_s = diag(f_yl/(z_l+1), f_xl/(z_l+1), f_xl/z_l)` (unit-dependent, docs/method.md §3 item 9).
     PaperPrintedJw,
 }
 
-/// Result of the validity check of one point (method.md §2.4).
+/// Result of the validity check of one point (docs/method.md §2.4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointCheck {
     /// Left depth `Z`, m.
@@ -93,7 +93,7 @@ impl VccModel {
     ///
     /// Errors: [`Error::InvalidParameter`] if `r_vl` is not a rotation or a limit is not positive;
     /// [`Error::DegenerateRig`] if the baseline is parallel to the virtual y axis (`J_X` singular
-    /// everywhere, method.md §2.4).
+    /// everywhere, docs/method.md §2.4).
     pub fn new(rig: StereoRig, r_vl: Mat3, limits: Limits) -> Result<Self> {
         check_rotation(&r_vl, 1e-6)?;
         let l = [
@@ -156,7 +156,7 @@ impl VccModel {
     }
 
     /// The homography `H = K_v R_v0 R_r0^T K_r^-1` from ideal right pixels to virtual pixels
-    /// (method.md §2.1, §3 item 2).
+    /// (docs/method.md §2.1, §3 item 2).
     pub fn homography(&self) -> &Mat3 {
         &self.h
     }
@@ -174,7 +174,7 @@ impl VccModel {
             .dot(&(p - self.rig.right.centre))
     }
 
-    /// The paper frame `0_w` of this rig (method.md §2.1), if `b_y = 0` (to 1e-9 of `|b|`).
+    /// The paper frame `0_w` of this rig (docs/method.md §2.1), if `b_y = 0` (to 1e-9 of `|b|`).
     pub fn paper_frame(&self) -> Option<PaperFrame> {
         let b = self.rig.baseline_left();
         if b.y.abs() <= 1e-9 * b.norm() {
@@ -187,7 +187,7 @@ impl VccModel {
         }
     }
 
-    /// Checks the margins of method.md §2.4 at a point: finite, left and right depth
+    /// Checks the margins of docs/method.md §2.4 at a point: finite, left and right depth
     /// `>= min_depth` ([`Error::BehindCamera`]), `D >= min_virtual_depth`
     /// ([`Error::BeyondVirtualFocalPlane`]).
     pub fn check_depths(&self, p: &Vec3) -> Result<()> {
@@ -213,7 +213,7 @@ impl VccModel {
         Ok(())
     }
 
-    /// Composite feature of a frame-0 point by the direct (model) route (method.md §2.1, eqs 4-7):
+    /// Composite feature of a frame-0 point by the direct (model) route (docs/method.md §2.1, eqs 4-7):
     /// `(u_l, v_l)` from the left camera and `u_rv = (f_xv p_v1 + s_v p_v2)/p_v3 + c_xv` with
     /// `p_v = R_v0 (p - c_r)`. Needs only `Z > 0` and `D > 0` (the poles); margins are
     /// checked by [`VccModel::check_depths`].
@@ -228,7 +228,7 @@ impl VccModel {
         Ok(Vec3::new(lp.x, lp.y, u_rv))
     }
 
-    /// `u_rv` of an ideal (undistorted) right pixel through `H` (method.md §2.1, measured route).
+    /// `u_rv` of an ideal (undistorted) right pixel through `H` (docs/method.md §2.1, measured route).
     /// [`Error::BeyondVirtualFocalPlane`] (with `depth` = the homogeneous scale `x~_v3`, whose sign
     /// is that of `D`) if the pixel maps to or behind the virtual focal plane.
     pub fn virtual_u(&self, right_ideal: &Vec2) -> Result<f64> {
@@ -246,7 +246,7 @@ impl VccModel {
         Ok(Vec3::new(left.x, left.y, self.virtual_u(right)?))
     }
 
-    /// Composite feature from *measured* pixels (method.md §2.1 measured route): undistort both
+    /// Composite feature from *measured* pixels (docs/method.md §2.1 measured route): undistort both
     /// (§2.5), then `u_rv = x~_v1 / x~_v3` with `x~_v = H x~_r`.
     pub fn features_from_pixels(&self, left: &Vec2, right: &Vec2) -> Result<Vec3> {
         let l = self.rig.left.undistort_pixel(left)?;
@@ -255,7 +255,7 @@ impl VccModel {
     }
 
     /// The analytic linear Jacobian `J_X = dX_s/dp` (px/m, frame-0 columns) for a general rig
-    /// (method.md §2.2, eqs 8-9):
+    /// (docs/method.md §2.2, eqs 8-9):
     /// rows `(f_xl (l2 x q_l) - s_l (l1 x q_l))/Z^2`, `-f_yl (l1 x q_l)/Z^2`,
     /// `(f_xv (r2 x q) - s_v (r1 x q))/D^2`. Needs `Z > 0` and `D > 0` (strict); margins and
     /// conditioning are checked by [`VccModel::jacobian_checked`]. For W columns use `J_X R_0W`.
@@ -297,7 +297,7 @@ impl VccModel {
         ]))
     }
 
-    /// [`VccModel::jacobian`] after the checks of method.md §2.4: depth margins
+    /// [`VccModel::jacobian`] after the checks of docs/method.md §2.4: depth margins
     /// ([`VccModel::check_depths`]) and `cond(J_X) <= max_cond` ([`Error::IllConditioned`]).
     /// Returns the Jacobian and the check summary (with the near-singular flag).
     pub fn jacobian_checked(&self, p: &Vec3) -> Result<(Mat3, PointCheck)> {
@@ -333,7 +333,7 @@ impl VccModel {
         ))
     }
 
-    /// Closed-form determinant (method.md §2.4, Remark 1 corrected), valid for zero virtual skew:
+    /// Closed-form determinant (docs/method.md §2.4, Remark 1 corrected), valid for zero virtual skew:
     /// `det J_X = -f_xl f_yl f_xv r2.((p - c_l) x (p - c_r)) / (Z^3 D^2)`. Poles at `Z = 0`, `D = 0`
     /// (returns a non-finite value there); zero on the plane through both centres containing `r2`.
     pub fn determinant(&self, p: &Vec3) -> f64 {
@@ -346,7 +346,7 @@ impl VccModel {
             / (z * z * z * d * d)
     }
 
-    /// Exact triangulation of a frame-0 point from its composite feature (method.md §2.3):
+    /// Exact triangulation of a frame-0 point from its composite feature (docs/method.md §2.3):
     /// `m = R_l0^T K_l^-1 (u_l, v_l, 1)`, `nrm = f_xv r1 + s_v r2 - (u_rv - c_xv) r3`,
     /// `lambda = nrm.(c_r - c_l)/nrm.m`, `p = c_l + lambda m` (and `Z = lambda`).
     /// [`Error::ParallelRays`] if `|nrm.m| < 1e-9 |nrm||m|`.
@@ -364,7 +364,7 @@ impl VccModel {
         Ok(self.rig.left.centre + m * lambda)
     }
 
-    /// The angular Jacobian `J_w` (method.md §4.1, eqs 10-12). Every option but
+    /// The angular Jacobian `J_w` (docs/method.md §4.1, eqs 10-12). Every option but
     /// [`JwOption::Identity`] needs the paper frame with `z_l, z_rv > 0`, else
     /// [`Error::NoPaperFrame`].
     pub fn j_w(&self, option: JwOption) -> Result<Mat3> {
@@ -402,7 +402,7 @@ impl VccModel {
 
     /// Composite features of a whole marker observation (measured route): every corner's `X_s`
     /// and the centre's, from the intersection of the undistorted diagonals in each image
-    /// (method.md §3 item 10).
+    /// (docs/method.md §3 item 10).
     pub fn marker_features(&self, obs: &StereoObservation) -> Result<MarkerFeatures> {
         let mut li = [Vec2::zeros(); CORNERS];
         let mut ri = [Vec2::zeros(); CORNERS];
@@ -425,7 +425,7 @@ impl VccModel {
     }
 }
 
-/// A marker observation after the validity checks of method.md §2.4: the triangulated centre and
+/// A marker observation after the validity checks of docs/method.md §2.4: the triangulated centre and
 /// corners (m, frame 0), `J_X(p_o)` and its inverse, and the smallest depths. Built by
 /// [`VccModel::check_marker`]; shared by the kinematic VCC laws and the robot visual chain.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -447,7 +447,7 @@ pub struct CheckedMarker {
 }
 
 impl VccModel {
-    /// Triangulates the centre and every corner of a marker and checks them (method.md §2.4: `Z`
+    /// Triangulates the centre and every corner of a marker and checks them (docs/method.md §2.4: `Z`
     /// and `D` of o and of every corner, `cond(J_X(p_o))`), returning everything a control law
     /// needs from them.
     pub fn check_marker(&self, f: &MarkerFeatures) -> Result<CheckedMarker> {

@@ -1,4 +1,4 @@
-//! Closed-loop behaviour of every kinematic law on the paper scenario (method.md §9, Sec IV-A)
+//! Closed-loop behaviour of every kinematic law on the paper scenario (docs/method.md §9, Sec IV-A)
 //! on rig O, with the kinematic plant `p += v dt`, `R = exp(S(w) dt) R` (explicit Euler, dt = 1 ms,
 //! T = 4 s, lambda = 5 1/s). The assertions are the outcomes measured with this code; see the
 //! closing notes of the core issue for the numbers.
@@ -103,7 +103,7 @@ fn vcc_presets_converge_on_the_paper_scenario() {
 
 #[test]
 fn printed_paper_law_reaches_the_position_but_not_the_orientation() {
-    // method.md §3 items 7-9 predict that the printed B (applied to (phi, theta, psi)) and the raw
+    // docs/method.md §3 items 7-9 predict that the printed B (applied to (phi, theta, psi)) and the raw
     // eq (15) frame need not converge. Measured: the position converges exactly (it is decoupled,
     // eq 13) but the orientation settles 179 deg from the goal.
     let o = run("vcc_paper_printed", 1e-3, 4.0);
@@ -116,7 +116,7 @@ fn printed_paper_law_reaches_the_position_but_not_the_orientation() {
 #[test]
 fn classical_ibvs_with_the_corrected_interaction_matrix_converges() {
     // The paper (Fig. 3) reports classical stereo IBVS stuck in a local minimum on this scenario.
-    // With the corrected eq (1) (method.md §3 item 5) and the exact stereo geometry it is not:
+    // With the corrected eq (1) (docs/method.md §3 item 5) and the exact stereo geometry it is not:
     // measured convergence at 1.30 s (mean), 1.69 s (current), 1.44 s (desired).
     for (name, lo, hi) in [
         ("classical", 1.2, 1.4),

@@ -1,4 +1,4 @@
-//! The visual chain and the adaptive sliding-mode controller (method.md §7) on the UR5 seen by
+//! The visual chain and the adaptive sliding-mode controller (docs/method.md §7) on the UR5 seen by
 //! rig O, with the base placed so that the flange marker starts at the rig's workspace centre
 //! facing the cameras (as the simulator places it):
 //! `J_s` against finite differences of the measured features (and the paper's `J_img R J`

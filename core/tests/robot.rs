@@ -1,4 +1,4 @@
-//! Properties of the robot model (method.md §7, §8) on the UR5 and on a second, non-UR5 chain
+//! Properties of the robot model (docs/method.md §7, §8) on the UR5 and on a second, non-UR5 chain
 //! (a PUMA-like DH table with joint offsets, general inertia tensors, tilted gravity and
 //! friction): kinematics against finite differences, the UR5 closed-form `det J`, `M` SPD,
 //! `Mdot - 2C` skew, `C` = Christoffel symbols of a finite-difference `M`, `C(q,x)y = C(q,y)x`,

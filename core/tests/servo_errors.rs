@@ -1,4 +1,4 @@
-//! Bad inputs to the servo laws return the right error variant and never panic (method.md §2.4).
+//! Bad inputs to the servo laws return the right error variant and never panic (docs/method.md §2.4).
 
 use vcc_core::ibvs::LhatVariant;
 use vcc_core::marker::{SquareMarker, StereoObservation};

@@ -1,4 +1,4 @@
-//! Properties of the VCC model (method.md §2) on the three reference rigs: analytic Jacobian
+//! Properties of the VCC model (docs/method.md §2) on the three reference rigs: analytic Jacobian
 //! against central finite differences, eq (9), measured route = model route, the closed-form
 //! inverse, the determinant formula and the §9 test vector.
 
@@ -11,7 +11,7 @@ use vcc_core::so3::rotation_from_zyz;
 use vcc_core::vcc::{JwOption, VccModel, finite_difference_jacobian};
 use vcc_core::{Error, Vec2, Vec3};
 
-/// Monte Carlo boxes of method.md §9 (centre, half-widths), m, frame 0.
+/// Monte Carlo boxes of docs/method.md §9 (centre, half-widths), m, frame 0.
 fn setup(i: usize) -> (RigSetup, Vec3, Vec3) {
     match i {
         0 => (rig_o().unwrap(), Vec3::zeros(), Vec3::new(0.25, 0.20, 0.25)),
@@ -166,7 +166,7 @@ fn left_coordinate_determinant_formula_on_the_tripod() {
 
 #[test]
 fn rank_loss_plane_and_poles() {
-    // On the plane through both centres containing r2, det J_X = 0 (method.md §2.4).
+    // On the plane through both centres containing r2, det J_X = 0 (docs/method.md §2.4).
     let s = rig_o().unwrap();
     let m = VccModel::from_setup(&s).unwrap();
     let c_l = s.rig.left.centre;

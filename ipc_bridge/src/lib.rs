@@ -14,7 +14,7 @@
 //!   never a panic; [`reject`] groups the errors into causes and counts them per input.
 //! * [`clock`]: `CLOCK_MONOTONIC` nanoseconds, the time base of every message.
 //!
-//! Units and frames follow method.md §1 (m, rad, s, px; frame 0 unless stated).
+//! Units and frames follow docs/method.md §1 (m, rad, s, px; frame 0 unless stated).
 //!
 //! [iceoryx2]: https://docs.rs/iceoryx2/0.9.3
 #![cfg_attr(

@@ -73,7 +73,7 @@ pub struct ImageBounds {
 }
 
 impl ImageBounds {
-    /// The 640 x 480 reference cameras (method.md §9).
+    /// The 640 x 480 reference cameras (docs/method.md §9).
     pub const REFERENCE: ImageBounds = ImageBounds {
         width: 640.0,
         height: 480.0,
@@ -139,11 +139,11 @@ pub struct JointStateRules {
     pub freshness: Freshness,
 }
 
-/// UR5 torque limits (method.md §8), N m.
+/// UR5 torque limits (docs/method.md §8), N m.
 const UR5_TORQUE: [f64; JOINTS] = [150.0, 150.0, 150.0, 28.0, 28.0, 28.0];
 
 impl JointStateRules {
-    /// UR5 (method.md §8): `|q| <= 2 pi + 0.1`, `|qdot| <= 1.5 pi`, `|tau| <=` twice the rated
+    /// UR5 (docs/method.md §8): `|q| <= 2 pi + 0.1`, `|qdot| <= 1.5 pi`, `|tau| <=` twice the rated
     /// torques; age up to 20 ms (twenty 1 kHz samples).
     pub const UR5: JointStateRules = JointStateRules {
         q_max: [2.0 * PI + 0.1; JOINTS],
@@ -172,7 +172,7 @@ pub struct JointCommandRules {
 }
 
 impl JointCommandRules {
-    /// UR5 rated limits (method.md §8: torques `(150,150,150,28,28,28)` N m, speeds pi rad/s);
+    /// UR5 rated limits (docs/method.md §8: torques `(150,150,150,28,28,28)` N m, speeds pi rad/s);
     /// age up to 50 ms.
     pub const UR5: JointCommandRules = JointCommandRules {
         torque_max: UR5_TORQUE,

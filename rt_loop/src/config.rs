@@ -239,8 +239,9 @@ pub struct RobotConfig {
     pub q_ref: [f64; JOINTS],
 }
 
-/// The simulator's start configuration (vcc_sim::ur5::Q_START), rad.
-pub const Q_REF_DEFAULT: [f64; JOINTS] = [0.0, -1.5, 1.55, -0.05, std::f64::consts::FRAC_PI_2, 0.0];
+/// The start configuration the automatic base placement assumes
+/// ([`vcc_core::robot::placement::Q_START`]), rad.
+pub const Q_REF_DEFAULT: [f64; JOINTS] = vcc_core::robot::placement::Q_START;
 
 impl Default for RobotConfig {
     fn default() -> Self {
@@ -393,7 +394,7 @@ pub struct Config {
     /// The rig: a built-in name (`o`, `a`, `tripod`) or a rig file (resolved by the binary,
     /// relative paths against the configuration file's directory): a TOML rig file, an OpenCV
     /// stereo-calibration YAML (a path ending in `.yaml` or `.yml`, `T` in metres) or two ROS
-    /// `camera_info` files as `ros:LEFT.yaml,RIGHT.yaml` (see `vcc_sim::rig_import`).
+    /// `camera_info` files as `ros:LEFT.yaml,RIGHT.yaml` (see `vcc_rig::import`).
     pub rig: RigName,
     /// `[loop]`.
     #[serde(rename = "loop")]

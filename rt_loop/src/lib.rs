@@ -1,8 +1,10 @@
 //! # vcc-rt
 //!
-//! The real-time visual-servo loop of vcc-servo (notes-iceoryx2-and-rt.md §9; the `vcc-rt`
-//! binary in the root package builds the rig and the robot model and calls [`app::run`]):
+//! The real-time visual-servo loop of vcc-servo (notes-iceoryx2-and-rt.md §9). The `vcc-rt`
+//! binary of this package ([`cli`]) reads the rig ([`vcc_rig`]), builds the robot model and the
+//! controller and calls [`app::run`]; it links no simulator and no plotting.
 //!
+//! * [`cli`]: the process entry (arguments, `--check`, exit codes), also run by `vcc rt`;
 //! * [`config`]: the TOML configuration, validated at load with errors naming the field;
 //! * [`cycle`]: one cycle over pre-allocated state (intake, control law, safety, shaping, the
 //!   command) and its iceoryx2 ports; [`target`]: targets set at run time;
@@ -18,6 +20,7 @@
 
 pub mod app;
 pub mod bench;
+pub mod cli;
 pub mod config;
 pub mod cycle;
 pub mod os;

@@ -2,7 +2,7 @@
 //! `vcc.Target.v1`), and the visual reference of a goal pose.
 //!
 //! A target replaces the visual reference the loop servos to; until the first one arrives the
-//! reference is the configuration's `[goal]`. Two kinds (method.md §2, §4.2):
+//! reference is the configuration's `[goal]`. Two kinds (docs/method.md §2, §4.2):
 //!
 //! * **features**: the desired pixels of the four marker corners in both images (slots 0..3), as
 //!   a "teach by showing" snapshot gives them; the desired `X_s(o)` and visual frame follow from
@@ -33,7 +33,7 @@ pub fn frame_of(r: &Mat3, ysign: f64) -> Mat3 {
 }
 
 /// The static visual reference of a goal marker pose in frame 0 (m, rotation `R_0o`) with the
-/// controller's model: `X_sd = X_s(p_o)` (model route, method.md §2.2) and `R_sd = frame_of(R_0o)`.
+/// controller's model: `X_sd = X_s(p_o)` (model route, docs/method.md §2.2) and `R_sd = frame_of(R_0o)`.
 pub fn reference_of_pose(
     chain: &VisualChain,
     pose: &Pose,

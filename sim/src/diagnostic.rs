@@ -1,4 +1,4 @@
-//! The orientation-stability diagnostic of method.md §4.2 at a goal pose: for each way of building
+//! The orientation-stability diagnostic of docs/method.md §4.2 at a goal pose: for each way of building
 //! the visual frame, the visual axis angle, `cond(J_X)` and the eigenvalues of `G J_w^-1`, where
 //! `G = de/dw_0` is the linearised map from the object's angular velocity to the log-map error.
 //! The goal attracts `w = -lambda J_w^-1 e` only if every eigenvalue has a positive real part.

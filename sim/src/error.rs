@@ -10,54 +10,21 @@ use std::path::PathBuf;
 /// Result alias used throughout `vcc-sim`.
 pub type Result<T> = std::result::Result<T, Error>;
 
-/// Everything that can go wrong in `vcc-sim`: reading and validating rig files, resolving rig
-/// names.
+/// Everything that can go wrong in `vcc-sim`: invalid arguments, rigs,
+/// CSV output, core refusals and plots.
 #[non_exhaustive]
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// A file could not be read (missing, unreadable, not UTF-8).
-    #[error("cannot read `{}`: {cause}", path.display())]
-    Io {
-        /// The file that was being read.
-        path: PathBuf,
-        /// The operating system's error.
-        cause: std::io::Error,
-    },
-    /// The text is not valid TOML or does not match the rig-file schema (unknown, missing or
-    /// mistyped field). toml's message gives the line, the column and the key.
+    /// A rig could not be read or was refused ([`vcc_rig`]).
     #[error(transparent)]
-    Toml(#[from] toml::de::Error),
-    /// The text is not valid YAML (rig import, [`crate::rig_import`]); the message gives the
-    /// line and the column.
-    #[error("invalid YAML: {0}")]
-    Yaml(String),
-    /// A field has a value outside its allowed range, or the fields contradict each other.
+    Rig(#[from] vcc_rig::Error),
+    /// A field or argument has a value outside its allowed range.
     #[error("{field}: {message}")]
     InvalidField {
-        /// Dotted key path of the field, e.g. `right.intrinsics.fx`.
+        /// The field or argument, e.g. `n`.
         field: String,
         /// What is wrong with it, including the value that was given.
         message: String,
-    },
-    /// `vcc-core` refused the rig built from the file (for example a degenerate rig for the VCC
-    /// model, method.md §2.4).
-    #[error("{field}: {message}: {cause}")]
-    Rejected {
-        /// Dotted key path of the field (or section) responsible.
-        field: String,
-        /// What the rejection means for this rig.
-        message: String,
-        /// The error reported by `vcc-core`.
-        cause: vcc_core::Error,
-    },
-    /// A rig name is neither a built-in rig nor an existing file.
-    #[error(
-        "unknown rig `{name}`: not a built-in rig ({}) and no such file",
-        vcc_core::rigs::BUILTIN_NAMES.join(", ")
-    )]
-    UnknownRig {
-        /// The name or path that was given.
-        name: String,
     },
     /// Writing CSV output failed (I/O error or a malformed record).
     #[error("CSV output: {0}")]
@@ -73,14 +40,6 @@ pub enum Error {
         path: PathBuf,
         /// What went wrong.
         message: String,
-    },
-    /// An error found in a particular file; the message starts with the file's path.
-    #[error("{}: {inner}", path.display())]
-    InFile {
-        /// The file in which the error was found.
-        path: PathBuf,
-        /// The error itself.
-        inner: Box<Error>,
     },
 }
 
@@ -104,14 +63,6 @@ impl Error {
         Error::InvalidField {
             field: field.into(),
             message: message.into(),
-        }
-    }
-
-    /// The innermost error, looking through [`Error::InFile`].
-    pub fn innermost(&self) -> &Error {
-        match self {
-            Error::InFile { inner, .. } => inner.innermost(),
-            e => e,
         }
     }
 }

@@ -1,10 +1,9 @@
 //! # vcc-sim
 //!
-//! The `std` side of vcc-servo: rig files ([`rig_file`]), rig import from OpenCV and ROS
-//! calibration YAML ([`rig_import`]) and, later, the object, stereo-camera
-//! and robot simulators and the scenarios of method.md §9.
+//! The `std` side of vcc-servo: the object, stereo-camera
+//! and robot simulators and the scenarios of docs/method.md §9.
 //!
-//! Units and frames follow method.md §1 (m, rad, s, px; everything in frame 0 unless stated).
+//! Units and frames follow docs/method.md §1 (m, rad, s, px; everything in frame 0 unless stated).
 
 pub mod csv_out;
 pub mod diagnostic;
@@ -14,8 +13,6 @@ pub mod montecarlo;
 pub mod outcome;
 pub mod plot;
 pub(crate) mod plot_common;
-pub mod rig_file;
-pub mod rig_import;
 pub mod scenario;
 pub mod stereo_sim;
 pub mod ur5;

@@ -1,5 +1,5 @@
 //! The validity and conditioning map of the visual Jacobian `J_X` over a plane slice of frame 0
-//! (the paper's fig. 2b region, for any rig; method.md §2.4, §10).
+//! (the paper's fig. 2b region, for any rig; docs/method.md §2.4, §10).
 //!
 //! Every cell of a regular grid on the slice is classified exactly as the controller would treat
 //! a point there ([`VccModel::jacobian_checked`] with the default [`Limits`]): behind or too close
@@ -7,7 +7,7 @@
 //! (`D <= 0`) or inside its margin (`0 < D < 0.02` m), refused as singular (`cond(J_X) > 1e6`),
 //! near-singular (`1e3 < cond <= 1e6`) or valid. Each cell also records whether the point is
 //! inside the left and right images, so that [`MapStats`] can report the share of the left
-//! camera's view (of this slice) that lies at or beyond the virtual focal plane (method.md §10).
+//! camera's view (of this slice) that lies at or beyond the virtual focal plane (docs/method.md §10).
 //!
 //! Units: m for positions and depths; `cond` is dimensionless (2-norm, `J_X` in px/m).
 
@@ -130,7 +130,7 @@ impl FromStr for Slice {
     }
 }
 
-/// What a point of the map is for the controller (method.md §2.4). The checks run in this order,
+/// What a point of the map is for the controller (docs/method.md §2.4). The checks run in this order,
 /// the first that fails decides: left depth, right depth, virtual depth, conditioning.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum CellClass {
@@ -207,7 +207,7 @@ fn in_image(cam: &Camera, p: &Vec3) -> bool {
     cam.project(p).is_ok_and(|px| cam.in_image(&px, 0.0))
 }
 
-/// Classifies one frame-0 point with [`VccModel::jacobian_checked`] (method.md §2.4).
+/// Classifies one frame-0 point with [`VccModel::jacobian_checked`] (docs/method.md §2.4).
 pub fn classify_point(model: &VccModel, p: &Vec3) -> Cell {
     let rig = model.rig();
     let d = model.virtual_depth(p);
@@ -518,7 +518,7 @@ impl MapStats {
 // ---------------------------------------------------------------------------------------------
 // Plot
 
-/// Upper end of the colour scale of `cond(J_X)`: the near-singular threshold (method.md §2.4).
+/// Upper end of the colour scale of `cond(J_X)`: the near-singular threshold (docs/method.md §2.4).
 const COND_TOP: f64 = 1e3;
 
 /// Viridis, sampled at nine points.

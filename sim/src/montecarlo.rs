@@ -1,4 +1,4 @@
-//! The Monte Carlo study of method.md §9: random start/goal pairs per rig, four conditions
+//! The Monte Carlo study of docs/method.md §9: random start/goal pairs per rig, four conditions
 //! (nominal, calibration error, pixel noise, both), every method, outcome rates and statistics.
 //!
 //! Reproducibility: every random quantity is drawn from a ChaCha8 stream seeded by
@@ -18,7 +18,7 @@ use vcc_core::so3::{exp, ry, rz};
 use vcc_core::vcc::VccModel;
 use vcc_core::{Mat3, Vec3};
 
-/// Condition of a Monte Carlo run (method.md §9).
+/// Condition of a Monte Carlo run (docs/method.md §9).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Condition {
@@ -74,7 +74,7 @@ impl Condition {
     }
 }
 
-/// The sampling region of poses (method.md §9): positions uniform in a frame-0 box, orientations
+/// The sampling region of poses (docs/method.md §9): positions uniform in a frame-0 box, orientations
 /// `R = F Rz(psi) exp(S(tau (cos beta, sin beta, 0)))` with `psi ~ U(-pi, pi)`,
 /// `beta ~ U(0, 2 pi)`, `tau = 35 deg sqrt(U(0, 1))`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -123,22 +123,22 @@ pub struct StudyConfig {
     pub n: usize,
     /// Master seed.
     pub seed: u64,
-    /// Control period, s (method.md: 10 ms).
+    /// Control period, s (docs/method.md: 10 ms).
     pub dt: f64,
-    /// Duration, s (method.md: 6 s).
+    /// Duration, s (docs/method.md: 6 s).
     pub duration: f64,
-    /// Gain, 1/s (method.md: 5).
+    /// Gain, 1/s (docs/method.md: 5).
     pub lambda: f64,
-    /// Pixel-noise standard deviation of the noise conditions, px (method.md: 0.5).
+    /// Pixel-noise standard deviation of the noise conditions, px (docs/method.md: 0.5).
     pub noise_px: f64,
-    /// Number of perturbed rigs of the calibration conditions (method.md: 20).
+    /// Number of perturbed rigs of the calibration conditions (docs/method.md: 20).
     pub calib_rigs: usize,
     /// The pose region.
     pub pose_box: PoseBox,
 }
 
 impl StudyConfig {
-    /// The protocol of method.md §9 for `n` pairs.
+    /// The protocol of docs/method.md §9 for `n` pairs.
     pub fn protocol(n: usize, seed: u64, pose_box: PoseBox) -> Self {
         Self {
             n,
@@ -170,7 +170,7 @@ const STREAM_NOISE: u64 = 3;
 /// Most draws per pose before the box is declared unusable.
 pub const MAX_DRAWS: usize = 100_000;
 
-/// The acceptance test of method.md §9: every corner inside both images with a 10 px margin and
+/// The acceptance test of docs/method.md §9: every corner inside both images with a 10 px margin and
 /// depth > 0.05 m, every corner with `D > 0.10` m, and the marker facing both cameras
 /// (`z_o . n(p - c_c) > cos 75 deg`).
 pub fn acceptable(setup: &RigSetup, model: &VccModel, pose: &ObjectPose) -> bool {
@@ -228,7 +228,7 @@ pub fn pose_pair(
     Ok((start, goal))
 }
 
-/// Perturbed rig `j` (method.md §9 calibration error): `fx`, `fy` of both cameras times
+/// Perturbed rig `j` (docs/method.md §9 calibration error): `fx`, `fy` of both cameras times
 /// `1 + U(-0.05, 0.05)` and `R_r0 exp(S(1 deg n))` with `n` a random unit vector.
 pub fn perturbed_rig(truth: &RigSetup, seed: u64, j: usize) -> RigSetup {
     let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, STREAM_RIGS, j as u64));
@@ -267,7 +267,7 @@ pub struct RunSummary {
     pub law_errors: usize,
 }
 
-/// Per-method, per-condition statistics (method.md §9 "Report").
+/// Per-method, per-condition statistics (docs/method.md §9 "Report").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Stats {
     /// Method name.

@@ -1,10 +1,10 @@
-//! Outcome classes of a servo run (method.md §9, "Outcome flags"); several may apply at once.
+//! Outcome classes of a servo run (docs/method.md §9, "Outcome flags"); several may apply at once.
 
 use serde::{Deserialize, Serialize};
 
-/// Convergence tolerance on the centre's position error, m (method.md §9).
+/// Convergence tolerance on the centre's position error, m (docs/method.md §9).
 pub const CONVERGED_POS: f64 = 1e-3;
-/// Convergence tolerance on the orientation error, deg (method.md §9).
+/// Convergence tolerance on the orientation error, deg (docs/method.md §9).
 pub const CONVERGED_ANG_DEG: f64 = 0.5;
 /// Window at the end of a run over which "stuck" is judged, s.
 pub const STUCK_WINDOW: f64 = 0.5;

@@ -1,4 +1,4 @@
-//! The kinematic object simulator and the paper scenario (method.md §9, Sec IV-A).
+//! The kinematic object simulator and the paper scenario (docs/method.md §9, Sec IV-A).
 //!
 //! The plant is the object itself: `p <- p + v dt`, `R_0o <- exp(S(w) dt) R_0o` (explicit Euler),
 //! with the twist `u_k` computed from the measurements at `t_k`. The cameras are the **true** rig;
@@ -24,7 +24,7 @@ pub struct ObjectPose {
 
 impl ObjectPose {
     /// A pose given in the task frame W (position in m, ZYZ angles in deg), mapped to frame 0
-    /// through the set-up's `T_0W` (method.md §1).
+    /// through the set-up's `T_0W` (docs/method.md §1).
     pub fn from_world(setup: &RigSetup, p_w: Vec3, zyz_deg: Vec3) -> Self {
         let r_w = rotation_from_zyz(&zyz_deg.map(f64::to_radians));
         ObjectPose {

@@ -1,8 +1,8 @@
-//! The simulated UR5 (method.md §7, §8): the *true* arm, its rigid-body plant integrated with RK4,
+//! The simulated UR5 (docs/method.md §7, §8): the *true* arm, its rigid-body plant integrated with RK4,
 //! an inner joint-velocity loop for velocity-controlled operation, and the placement of its base
 //! in the rig's frame 0.
 //!
-//! **True arm.** The controller's nominal model is [`Chain::ur5`] (method.md §8: no payload, no
+//! **True arm.** The controller's nominal model is [`Chain::ur5`] (docs/method.md §8: no payload, no
 //! friction). The plant differs ([`PlantParams::default`]): every link 20 % heavier (all ten
 //! inertial parameters of each link times 1.2: the same bodies, 20 % denser), a 1 kg payload at
 //! the flange (the marker and its bracket: a solid cylinder of radius 0.04 m and length 0.06 m
@@ -35,20 +35,15 @@
 //! ([`placement`]); with a start pose whose `y_o` is "down" (the left camera's y axis) the base
 //! `z_b` is exactly vertical and gravity acts along the cameras' y.
 
-use std::f64::consts::FRAC_PI_2;
+pub use vcc_core::robot::placement::{
+    Q_START, facing_pose, placement, start_flange, workspace_centre,
+};
+pub use vcc_core::robot::ur5::ARMATURE;
 
 use nalgebra::Cholesky;
-use vcc_core::control::{JointVelocityPi, MarkerMount};
-use vcc_core::pose::Pose;
-use vcc_core::rigs::RigSetup;
+use vcc_core::control::JointVelocityPi;
 use vcc_core::robot::{Chain, CylinderAxis, Friction, InertialParams, LinkInertia, Theta};
-use vcc_core::{Error as CoreError, Mat3, Mat6, Vec3, Vec6};
-
-/// The start configuration, rad (see the module docs).
-pub const Q_START: [f64; 6] = [0.0, -1.5, 1.55, -0.05, FRAC_PI_2, 0.0];
-
-/// The assumed armature (reflected rotor inertia), kg m^2, per joint (see the module docs).
-pub const ARMATURE: [f64; 6] = [0.30, 0.30, 0.15, 0.05, 0.05, 0.05];
+use vcc_core::{Error as CoreError, Mat6, Vec3, Vec6};
 
 /// How the true arm differs from the nominal model.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -266,86 +261,9 @@ impl VelocityServo {
     }
 }
 
-/// The flange pose `T_b6` at [`Q_START`] for the nominal UR5.
-pub fn start_flange() -> Result<Pose, CoreError> {
-    Chain::ur5().flange(&Vec6::from(Q_START))
-}
-
-/// The base pose `T_0b` that puts the marker (mounted by `mount`) at `marker_start` (frame 0)
-/// when the arm is at [`Q_START`]: `T_0b = T_0o T_fo^-1 T_b6(q_start)^-1`.
-pub fn placement(marker_start: &Pose, mount: &MarkerMount) -> Result<Pose, CoreError> {
-    let t_fo = Pose::new(mount.rot_fo, mount.r_fo)?;
-    let t_b6 = start_flange()?;
-    Ok(marker_start
-        .compose(&t_fo.inverse())
-        .compose(&t_b6.inverse()))
-}
-
-/// A marker pose at `centre` (frame 0) that faces both cameras of the rig: `z_o` (pointing away
-/// from the cameras) along the bisector `n(n(c - c_l) + n(c - c_r))`, `y_o` along the left camera's
-/// y axis ("down") made orthogonal to it, `x_o = y_o x z_o`. On rig O at the origin this is
-/// `R_0W = Ry(-45 deg)`, the paper's start orientation.
-pub fn facing_pose(setup: &RigSetup, centre: &Vec3) -> Result<Pose, CoreError> {
-    let l = &setup.rig.left;
-    let r = &setup.rig.right;
-    let a = (centre - l.centre).normalize() + (centre - r.centre).normalize();
-    let z = a.try_normalize(1e-9).ok_or(CoreError::InvalidParameter)?;
-    let d = l.r_c0.row(1).transpose();
-    let y = (d - z * d.dot(&z))
-        .try_normalize(1e-9)
-        .ok_or(CoreError::InvalidParameter)?;
-    let x = y.cross(&z);
-    Pose::new(Mat3::from_columns(&[x, y, z]), *centre)
-}
-
-/// The workspace centre of a rig (frame 0, m): for the built-in rigs the centre of the Monte
-/// Carlo box of method.md §9 (`o`: `(0, 0, 0)`, `a`: `(0.4, 0.6, 1.25)`, `tripod`:
-/// `(0.15, 0, 1.5)`); for other rigs the midpoint of the common perpendicular of the two optical
-/// axes (or 1.5 m in front of the left camera if they are parallel).
-pub fn workspace_centre(name: &str, setup: &RigSetup) -> Vec3 {
-    match name {
-        "o" => Vec3::zeros(),
-        "a" => Vec3::new(0.4, 0.6, 1.25),
-        "tripod" => Vec3::new(0.15, 0.0, 1.5),
-        _ => {
-            let (l, r) = (&setup.rig.left, &setup.rig.right);
-            let (p1, d1) = (l.centre, l.r_c0.row(2).transpose());
-            let (p2, d2) = (r.centre, r.r_c0.row(2).transpose());
-            let w = p1 - p2;
-            let b = d1.dot(&d2);
-            let den = 1.0 - b * b;
-            if den < 1e-9 {
-                return p1 + d1 * 1.5;
-            }
-            let s = (b * d2.dot(&w) - d1.dot(&w)) / den;
-            let t = (d2.dot(&w) - b * d1.dot(&w)) / den;
-            ((p1 + d1 * s) + (p2 + d2 * t)) * 0.5
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use vcc_core::rigs::rig_o;
-
-    #[test]
-    fn start_flange_is_horizontal_and_upright() {
-        let f = start_flange().unwrap();
-        assert!((f.r.column(2) - Vec3::new(-1.0, 0.0, 0.0)).norm() < 1e-12);
-        assert!((f.r.column(1) - Vec3::new(0.0, 0.0, 1.0)).norm() < 1e-12);
-        assert!(Chain::ur5().jacobian_cond(&Vec6::from(Q_START)).unwrap() < 10.0);
-    }
-
-    #[test]
-    fn facing_pose_on_rig_o_is_the_paper_start_orientation_and_the_base_is_vertical() {
-        let s = rig_o().unwrap();
-        let p = facing_pose(&s, &Vec3::zeros()).unwrap();
-        assert!((p.r - s.world.r).abs().max() < 1e-12);
-        let base = placement(&p, &MarkerMount::default()).unwrap();
-        // base z is up = -y of frame 0 (the left camera's "down")
-        assert!((base.r.column(2) - Vec3::new(0.0, -1.0, 0.0)).norm() < 1e-12);
-    }
 
     #[test]
     fn true_chain_has_the_payload_and_the_friction() {

@@ -29,7 +29,7 @@
 
 use vcc_core::control::{
     ChainOptions, Command, KinematicLaw, MarkerMount, OutputMode, SignMode, SmcConfig,
-    SmcController, SmcInputs, VisualChain, VisualReference, gamma_diag,
+    SmcController, SmcInputs, VisualChain, VisualReference,
 };
 use vcc_core::marker::SquareMarker;
 use vcc_core::pose::Pose;
@@ -51,7 +51,7 @@ pub const PAPER_OFFSET_PX: [f64; 3] = [118.0, 20.0, -100.0];
 /// Which controller runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ControllerKind {
-    /// The adaptive second-order SMC with torque output (method.md §7).
+    /// The adaptive second-order SMC with torque output (docs/method.md §7).
     #[default]
     Smc,
     /// The SMC with velocity output `qdot_r`, through the inner velocity loop.
@@ -229,30 +229,7 @@ pub struct Ur5Config {
     pub align_reference: bool,
 }
 
-/// The tuned SMC gains for the simulated UR5 at 1 kHz: method.md §7's starting gains
-/// (`K_p = 4`, `kappa = 20`, `K_1 = 10` 1/s, `K_2 = (5, 5, 5, 0.02, 0.02, 0.02)`,
-/// `K_d = diag(40, 40, 20, 5, 5, 5)` N m s/rad, which the armature makes stable) with a faster
-/// adaptation: `Gamma = gamma diag(Theta_nom^2 + floor)` with `gamma` = [`TUNED_GAMMA`] = 10 and
-/// `floor` = 1e-6 on the rigid-body and [`TUNED_FRICTION_FLOOR`] = 1 on the friction
-/// parameters (method.md's `gamma` = 1e-2 learns about 0.3 kg of the 1.7 kg link-2 mismatch in
-/// 10 s, and its floor freezes the friction, nominally 0). The UR5 limits and the armature
-/// [`ARMATURE`].
-pub fn tuned_smc(nominal: &Chain) -> SmcConfig {
-    let mut c = SmcConfig::starting(&nominal.theta_friction(), nominal.limits());
-    c.gamma = gamma_diag(
-        TUNED_GAMMA,
-        &nominal.theta_friction(),
-        1e-6,
-        TUNED_FRICTION_FLOOR,
-    );
-    c.armature = Vec6::from(ARMATURE);
-    c
-}
-
-/// `gamma` of the tuned adaptation gain.
-pub const TUNED_GAMMA: f64 = 10.0;
-/// The floor of `Gamma` on the friction parameters (tuned).
-pub const TUNED_FRICTION_FLOOR: f64 = 1.0;
+pub use vcc_core::robot::ur5::{TUNED_FRICTION_FLOOR, TUNED_GAMMA, tuned_smc};
 
 impl Ur5Config {
     /// Defaults: SMC, 1 ms, the tuned gains, adaptation on, tanh, default cameras and plant.

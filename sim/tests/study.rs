@@ -1,4 +1,4 @@
-//! A small seeded Monte Carlo study per rig (method.md §9 protocol, n = 50) asserting the outcomes
+//! A small seeded Monte Carlo study per rig (docs/method.md §9 protocol, n = 50) asserting the outcomes
 //! measured with this code, thread-count independence, and the JSON/CSV schemas parsed back.
 
 use vcc_core::rigs::builtin;

@@ -29,10 +29,10 @@ Controllers: the kinematic laws (classical*, vcc_*: marker pixels -> object twis
 adaptive sliding-mode controller with torque output, regressor included (smc: composite \
 features and joint state -> torque; smc_pixels: the same from the marker pixels, i.e. with the \
 feature extraction). Inputs are generated before timing and cycled through: for the kinematic \
-laws, marker observations of random poses in rig O's Monte Carlo box (method.md §9: both images, \
+laws, marker observations of random poses in rig O's Monte Carlo box (docs/method.md §9: both images, \
 10 px margin, D > 0.10 m, facing both cameras), every law stepping towards the paper goal with \
 lambda = 5 1/s; for the sliding-mode controller, a UR5 carrying the marker in rig O at random \
-valid joint states near its home configuration, method.md §7 starting gains, dt = 1 ms. --cold \
+valid joint states near its home configuration, docs/method.md §7 starting gains, dt = 1 ms. --cold \
 evicts the caches before every step (outside the timed region) by reading a buffer \
 (--evict-mib).
 
@@ -529,7 +529,7 @@ fn worst_case(args: &WorstCaseArgs, out: &mut dyn Write) -> Result<(), Failure> 
         "* {} timed steps per controller in {} round-robin blocks (warm-up {} per block), {} \
          random valid inputs (seed {}); kinematic laws: rig O observations, lambda = {} 1/s; \
          sliding-mode: a UR5 carrying the marker in rig O, joint states within {} rad of the \
-         home configuration, |qdot| < {} rad/s, dt = {} s, method.md §7 starting gains, torque \
+         home configuration, |qdot| < {} rad/s, dt = {} s, docs/method.md §7 starting gains, torque \
          output, regressor with friction",
         args.steps,
         rounds,

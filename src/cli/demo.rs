@@ -16,8 +16,8 @@ use vcc_core::so3::{angle, log};
 use vcc_core::vcc::VccModel;
 use vcc_core::{Mat3, Vec6};
 use vcc_ipc::msgs::{ControllerState, ControllerStatus, JointState, MarkerPose};
+use vcc_rig::resolve_rig_document;
 use vcc_rt::config::Config;
-use vcc_sim::rig_file::resolve_rig_document;
 use vcc_sim::ur5_scenario::{
     ControllerKind, GoalOffset, Task, Ur5Config, Ur5Metrics, Ur5Record, Ur5Run, Ur5Scene,
 };
@@ -27,12 +27,12 @@ use super::ipc_common::{self, ipc};
 
 /// Long help of `vcc demo`.
 pub const LONG_ABOUT: &str = "\
-The main demonstration: the UR5 regulation scenario (method.md §9, `vcc scenario ur5-regulate`) \
+The main demonstration: the UR5 regulation scenario (docs/method.md §9, `vcc scenario ur5-regulate`) \
 as three processes talking over iceoryx2 shared memory.
 
 Starts `vcc sim-robot` (the simulated UR5 at 1 kHz), `vcc sim-camera` (30 Hz stereo features \
-with noise, latency and drops) and `vcc-rt` (the real-time control loop, found next to this \
-executable) with the configuration --config (default: configs/rt-demo.toml, built in), in a \
+with noise, latency and drops) and the real-time control loop (`vcc rt`, the code of the `vcc-rt` \
+binary, run by this executable; --rt-exe runs a separate vcc-rt binary instead) with the configuration --config (default: configs/rt-demo.toml, built in), in a \
 domain of their own. The demo subscribes to the true marker pose and computes the visual error \
 (px, rad) and the Cartesian error (mm, deg) against the goal; once |e_lin| < 2 px and the \
 orientation error < 1 deg have held for 1 s (converged), or after --timeout, it stops vcc-rt \
@@ -64,6 +64,10 @@ pub struct DemoArgs {
     /// Camera frame-drop probability passed to vcc sim-camera.
     #[arg(long, default_value_t = 0.05, value_name = "P")]
     drop: f64,
+    /// Run the loop with this `vcc-rt` binary (e.g. target/release/vcc-rt, built by
+    /// `cargo build --release -p vcc-rt`) instead of `vcc rt` in this executable (the same code).
+    #[arg(long, value_name = "FILE")]
+    rt_exe: Option<PathBuf>,
 }
 
 /// The built-in demo configuration.
@@ -120,19 +124,6 @@ impl Drop for Proc {
         if self.alive() {
             self.stop(Duration::from_secs(5));
         }
-    }
-}
-
-fn sibling(name: &str) -> Result<PathBuf, Failure> {
-    let me = std::env::current_exe()?;
-    let p = me.with_file_name(name);
-    if p.exists() {
-        Ok(p)
-    } else {
-        Err(Failure::other(anyhow::anyhow!(
-            "{name} not found next to {} (build it: cargo build --bins)",
-            me.display()
-        )))
     }
 }
 
@@ -202,7 +193,12 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
         .map_err(|e| Failure::other(anyhow::anyhow!("goal: {e:?}")))?;
 
     let vcc = std::env::current_exe()?;
-    let vcc_rt = sibling("vcc-rt")?;
+    // The loop runs as `vcc rt` (this executable) unless --rt-exe names a vcc-rt binary, so that
+    // `cargo run -- demo` on a fresh clone needs nothing else built.
+    let (rt_exe, rt_prefix): (PathBuf, &[&str]) = match &args.rt_exe {
+        Some(p) => (p.clone(), &[]),
+        None => (vcc.clone(), &["rt"]),
+    };
     let summary_path = tmp.join("summary.json");
     let _ = std::fs::remove_file(&summary_path);
     let rig = cfg.rig.0.clone();
@@ -247,19 +243,19 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
     )?;
     let config_str = config_path.display().to_string();
     let summary_str = summary_path.display().to_string();
-    let mut rt = Proc::spawn(
-        "vcc-rt",
-        &vcc_rt,
-        &[
+    let rt_args: Vec<&str> = rt_prefix
+        .iter()
+        .copied()
+        .chain([
             "--config",
             &config_str,
             "--domain",
             &domain_name,
             "--summary",
             &summary_str,
-        ],
-        &tmp.join("vcc-rt.log"),
-    )?;
+        ])
+        .collect();
+    let mut rt = Proc::spawn("vcc-rt", &rt_exe, &rt_args, &tmp.join("vcc-rt.log"))?;
 
     let node = ipc_common::start_node(&domain, "vcc-demo")?;
     let pose_sub = ipc_common::open::<MarkerPose>(&node, &domain)?

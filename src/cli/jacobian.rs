@@ -1,5 +1,5 @@
 //! `vcc jacobian`: the composite feature `X_s`, the linear Jacobian `J_X` and its diagnostics at
-//! one point (method.md §2.1, §2.2, §2.4).
+//! one point (docs/method.md §2.1, §2.2, §2.4).
 
 use std::io::Write;
 
@@ -15,14 +15,14 @@ use super::{Failure, RigArg};
 /// Long help of `vcc jacobian`.
 pub const LONG_ABOUT: &str = "\
 X_s, the linear Jacobian J_X and its determinant, conditioning and validity at one point \
-(method.md §2.1, §2.2, §2.4).
+(docs/method.md §2.1, §2.2, §2.4).
 
 Prints, for the point p:
   * X_s = (u_l, v_l, u_rv) in px: the left pixel and the virtual-camera column (eq 6);
   * J_X = dX_s/dp in px/m (eqs 8-9). With --frame 0 (default) p and the Jacobian's columns are \
 in frame 0; with --frame world p is given in the rig's task frame W (p_0 = R_0W p_W + t_0W) and \
 the columns are W coordinates, J_X R_0W;
-  * det J_X in px^3/m^3, from the closed form of method.md §2.4 (exact for zero virtual skew) \
+  * det J_X in px^3/m^3, from the closed form of docs/method.md §2.4 (exact for zero virtual skew) \
 and numerically; it is the same in both frames;
   * cond(J_X), the 2-norm condition number (flagged near-singular above 1e3, refused above 1e6);
   * the left depth Z and the virtual depth D in m (and the right depth);

@@ -1,5 +1,5 @@
 //! `vcc map`: the validity and conditioning map of the visual Jacobian `J_X` over a plane slice
-//! of frame 0 (method.md §2.4, §10; the paper's fig. 2b region).
+//! of frame 0 (docs/method.md §2.4, §10; the paper's fig. 2b region).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -13,7 +13,7 @@ use super::{Failure, RigArg};
 /// Long help of `vcc map`.
 pub const LONG_ABOUT: &str = "\
 The validity and conditioning map of the visual Jacobian J_X over a plane slice of frame 0 \
-(method.md §2.4, §10; the paper's fig. 2b region, for any rig).
+(docs/method.md §2.4, §10; the paper's fig. 2b region, for any rig).
 
 Frame and units: everything is in frame 0 (the rig reference), in m. The slice is a plane on \
 which one frame-0 coordinate is constant (--slice y=0, the default, contains both camera centres \
@@ -30,7 +30,7 @@ its 0.02 m margin; refused as singular (cond(J_X) > 1e6); near-singular (cond > 
 cond(J_X) is the 2-norm condition number of the px/m Jacobian.
 
 The summary reports the cells per class, the share of the left camera's view of the slice (cells \
-in front of it that project inside its image) with D <= 0 (method.md §10: it depends on the \
+in front of it that project inside its image) with D <= 0 (docs/method.md §10: it depends on the \
 slice and its ranges), and cond(J_X) over the usable cells seen by both cameras.
 
 --plot draws cond(J_X) as a colour map (log scale, 1 to 1e3, with a colour bar), the invalid \

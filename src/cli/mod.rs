@@ -21,7 +21,7 @@ use std::io::Write;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
-use vcc_sim::rig_file::{RigDocument, resolve_rig_document};
+use vcc_rig::{RigDocument, resolve_rig_document};
 
 const ABOUT: &str = "Stereo visual servoing with the Virtual Composite Camera (VCC) model";
 
@@ -35,7 +35,7 @@ Frames: frame 0 is the rig reference (the paper's 0_w); everything is in frame 0
 subcommand says otherwise. W is the task frame of the rig: p_0 = R_0W p_W + t_0W. Cameras have \
 x right, y down, z forward, and p_c = R_c0 (p - c_c).
 
-Rigs: the built-in rigs of method.md §9 are `o` (the default, the paper's), `a` and `tripod`; \
+Rigs: the built-in rigs of docs/method.md §9 are `o` (the default, the paper's), `a` and `tripod`; \
 any other value of --rig is read as a rig file (TOML, see configs/*.toml).
 
 Exit codes: 0 success (an invalid point is a result, not a failure), 2 bad arguments or rig \
@@ -62,7 +62,7 @@ pub enum Command {
     /// Validity and conditioning map of J_X over a plane slice of frame 0 (PNG, CSV, summary).
     #[command(long_about = map::LONG_ABOUT)]
     Map(map::MapArgs),
-    /// The Monte Carlo study of method.md §9: outcome rates per method and condition.
+    /// The Monte Carlo study of docs/method.md §9: outcome rates per method and condition.
     #[command(long_about = montecarlo::LONG_ABOUT)]
     Montecarlo(montecarlo::MonteCarloArgs),
     /// Closed-loop runs of the servo laws on the built-in simulator (the paper scenario).
@@ -83,15 +83,26 @@ pub enum Command {
     /// The main demo: sim-robot, sim-camera and vcc-rt as three processes, UR5 regulation.
     #[command(long_about = demo::LONG_ABOUT)]
     Demo(demo::DemoArgs),
+    /// The real-time control loop (the `vcc-rt` process, run by this executable).
+    #[command(long_about = RT_ABOUT)]
+    Rt(vcc_rt::cli::Args),
     /// Sets a running controller's servo target: a goal pose, or a snapshot of the camera view.
     #[command(long_about = target::LONG_ABOUT)]
     Target(target::TargetArgs),
 }
 
+/// Long help of `vcc rt`.
+const RT_ABOUT: &str = "\
+The real-time visual-servo loop: the same process as the `vcc-rt` binary (rt_loop/, which links \
+no simulator and is what a deployment runs), here run by the `vcc` executable so that `cargo run \
+-- rt` and `vcc demo` need nothing else built. Options and exit codes as `vcc-rt --help`: 0 clean \
+stop or a valid --check, 2 bad arguments, 64 configuration error, 70 real-time set-up required \
+but refused, 71 a fault was latched, 1 IPC set-up failed.";
+
 /// The `--rig` option shared by the subcommands that work on a rig.
 #[derive(Debug, Clone, Args)]
 pub struct RigArg {
-    /// Rig: a built-in (`o` = the paper's rig O, `a`, `tripod`; method.md §9) or a rig file
+    /// Rig: a built-in (`o` = the paper's rig O, `a`, `tripod`; docs/method.md §9) or a rig file
     /// (TOML; see configs/o.toml). A built-in name wins over a file of the same name: write
     /// `./o` for the file.
     #[arg(long, value_name = "o|a|tripod|FILE", default_value = "o")]
@@ -188,5 +199,8 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
         Command::Listen(args) => listen::run(&args, out),
         Command::Demo(args) => demo::run(&args, out),
         Command::Target(args) => target::run(&args, out),
+        Command::Rt(_) => Err(Failure::other(anyhow::anyhow!(
+            "`vcc rt` is run by main() with its own exit codes"
+        ))),
     }
 }

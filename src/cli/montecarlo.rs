@@ -1,4 +1,4 @@
-//! `vcc montecarlo`: the Monte Carlo study of method.md §9 across methods and conditions.
+//! `vcc montecarlo`: the Monte Carlo study of docs/method.md §9 across methods and conditions.
 
 use std::io::Write;
 use std::time::Instant;
@@ -13,7 +13,7 @@ use super::{Failure, RigArg};
 
 /// Long help of `vcc montecarlo`.
 pub const LONG_ABOUT: &str = "\
-The Monte Carlo study of method.md §9: n random start/goal pairs per rig, each run by every \
+The Monte Carlo study of docs/method.md §9: n random start/goal pairs per rig, each run by every \
 method under every condition, on the kinematic simulator (dt = 10 ms, T = 6 s, lambda = 5 1/s).
 
 Poses: positions uniform in a frame-0 box (built in for rigs o, a and tripod; give --box for a \

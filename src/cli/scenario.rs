@@ -1,5 +1,5 @@
 //! `vcc scenario`: closed-loop runs of the kinematic laws on the built-in simulator
-//! (method.md §9, Sec IV-A).
+//! (docs/method.md §9, Sec IV-A).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -13,7 +13,7 @@ use super::{Failure, RigArg};
 
 /// Long help of `vcc scenario`.
 pub const LONG_ABOUT: &str = "\
-Closed-loop runs of the kinematic servo laws on the built-in kinematic simulator (method.md §9).
+Closed-loop runs of the kinematic servo laws on the built-in kinematic simulator (docs/method.md §9).
 
 The marker (a 0.15 m square) is the plant: p <- p + v dt, R <- exp(S(w) dt) R, with the object \
 twist [v; w] (m/s, rad/s, frame 0) that the law computes from the stereo pixels at each step. \
@@ -21,7 +21,7 @@ The goal is taught as the noise-free projection of the goal pose. A law error (f
 point beyond the virtual focal plane) commands a zero twist for that step and is counted.
 
 Converged means: the centre stays within 1 mm and the orientation within 0.5 deg of the goal \
-from some time until the end. The other outcome flags are those of method.md §9.";
+from some time until the end. The other outcome flags are those of docs/method.md §9.";
 
 /// `vcc scenario` subcommands.
 #[derive(Debug, Clone, Subcommand)]
@@ -112,7 +112,7 @@ fn positive(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Prints the orientation-stability diagnostic of method.md §4.2 at the goal: per frame
+/// Prints the orientation-stability diagnostic of docs/method.md §4.2 at the goal: per frame
 /// construction, the eigenvalues of `G J_w^-1` (the goal attracts only if all real parts are > 0).
 fn write_goal_diagnostic(
     out: &mut dyn Write,
@@ -124,7 +124,7 @@ fn write_goal_diagnostic(
             if let Some(first) = d.first() {
                 writeln!(
                     out,
-                    "goal diagnostic (method.md §4.2): visual x-y axis angle {:.1} deg, cond(J_X) {:.1}",
+                    "goal diagnostic (docs/method.md §4.2): visual x-y axis angle {:.1} deg, cond(J_X) {:.1}",
                     first.axis_angle_deg, first.cond_jx
                 )?;
             }

@@ -28,7 +28,7 @@ pub const LONG_ABOUT: &str = "\
 The simulated stereo camera pair and marker detector as a process (iceoryx2).
 
 At --rate (default 30 Hz) it captures a frame: the four corners c1..c4 of the square marker \
-(side 0.15 m, method.md §9) are projected through the TRUE rig (--rig, with its distortion), \
+(side 0.15 m, docs/method.md §9) are projected through the TRUE rig (--rig, with its distortion), \
 i.i.d. Gaussian noise of --noise px is added to every coordinate, and a corner that is behind a \
 camera, outside an image or the --occlude corner is marked invalid (its validity bit cleared). \
 A frame is dropped with probability --drop (its frame_id is skipped; seq counts publications). \

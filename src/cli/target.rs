@@ -39,7 +39,7 @@ arguments.";
 /// Frames of a pose target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum FrameArg {
-    /// Frame 0 of the rig (method.md §1).
+    /// Frame 0 of the rig (docs/method.md §1).
     Rig,
     /// The task frame W of the rig.
     Task,

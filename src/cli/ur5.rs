@@ -1,5 +1,5 @@
 //! `vcc scenario ur5-regulate` and `vcc scenario ur5-track`: the simulated UR5 under the adaptive
-//! sliding-mode controller or the kinematic law (method.md §7, §8; issue 4).
+//! sliding-mode controller or the kinematic law (docs/method.md §7, §8; issue 4).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -20,7 +20,7 @@ use super::{Failure, RigArg};
 /// The controller selected by `--controller`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ControllerArg {
-    /// Adaptive second-order sliding mode, torque output (method.md §7).
+    /// Adaptive second-order sliding mode, torque output (docs/method.md §7).
     Smc,
     /// The same controller with velocity output qdot_r, through the inner velocity loop.
     SmcVelocity,

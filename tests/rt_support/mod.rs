@@ -8,9 +8,15 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use crate::ipc_support::{TestDomain, VccProcess, wait_for};
+use crate::ipc_support::{TestDomain, VCC, VccProcess, wait_for};
 
-pub const VCC_RT: &str = env!("CARGO_BIN_EXE_vcc-rt");
+/// `vcc rt`: the real-time loop process run by the `vcc` executable (the same code as the
+/// `vcc-rt` binary of `rt_loop/`, whose own tests are in `rt_loop/tests/binary.rs`).
+pub fn vcc_rt() -> Command {
+    let mut c = Command::new(VCC);
+    c.arg("rt");
+    c
+}
 pub const DEMO_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/rt-demo.toml");
 
 /// A running `vcc-rt`; standard output and error are collected into one list of lines.
@@ -21,7 +27,7 @@ pub struct RtProcess {
 
 impl RtProcess {
     pub fn spawn(args: &[&str]) -> Self {
-        let mut child = Command::new(VCC_RT)
+        let mut child = vcc_rt()
             .args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())

@@ -7,7 +7,7 @@
 //!
 //! `tau_i = g_i(q) + m_i (w e_i + (w^2 / 4) E_i)`, clamped to `|tau_i| <= tau_max_i`,
 //!
-//! with `g(q)` the gravity torques of the nominal model (N m, method.md §7), `m_i` the diagonal of
+//! with `g(q)` the gravity torques of the nominal model (N m, docs/method.md §7), `m_i` the diagonal of
 //! the nominal mass matrix plus the reflected rotor inertia (`armature`, kg m^2) and `w` the loop
 //! bandwidth (rad/s; the gains give a critically damped double pole at `w/2` per joint for a
 //! decoupled, exactly modelled joint). Model errors (a heavier payload) leave no steady-state

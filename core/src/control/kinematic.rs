@@ -1,4 +1,4 @@
-//! The kinematic visual law in joint space for a velocity-controlled arm (method.md §6, §7
+//! The kinematic visual law in joint space for a velocity-controlled arm (docs/method.md §6, §7
 //! "velocity output"): `qdot_cmd = J_s^-1 (dW_sd - K_p e)`, uniformly scaled so that every
 //! `|qdot_i|` is within its limit. It is the [`SmcController`](super::SmcController) in velocity
 //! mode with `K_1 = K_2 = 0` once `S_sd` has decayed (a test checks it).

@@ -1,4 +1,4 @@
-//! Robot visual servoing (method.md §7; paper Sec V, eqs 17-20): the visual chain
+//! Robot visual servoing (docs/method.md §7; paper Sec V, eqs 17-20): the visual chain
 //! `J_s = J_img Ad J(q)` with the marker lever arm and its guarded inverse ([`visual_chain`]),
 //! the adaptive second-order sliding-mode controller with torque or velocity output ([`smc`]),
 //! the kinematic joint-velocity law ([`kinematic`]), and a joint-velocity PI with gravity

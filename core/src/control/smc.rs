@@ -1,7 +1,7 @@
-//! The adaptive second-order sliding-mode controller of method.md §7 (paper eqs 17-20), with
+//! The adaptive second-order sliding-mode controller of docs/method.md §7 (paper eqs 17-20), with
 //! torque output (eq 17) or joint-velocity output (`qdot_r`, for velocity-controlled arms).
 //!
-//! **Per tick** (period `dt`, time `t`; method.md §7 steps 1-7):
+//! **Per tick** (period `dt`, time `t`; docs/method.md §7 steps 1-7):
 //! 1. `e = [X_s(o) - X_sd(o); e_w]` ([`VisualChain::measure`]).
 //! 2. `dW_s = J_s qdot`, `DdW_s = dW_s - dW_sd`.
 //! 3. `S_s = DdW_s + K_p e`, `S_sd = S_s(t0) exp(-kappa (t - t0))`, `S_sdelta = S_s - S_sd`.
@@ -16,14 +16,14 @@
 //!    torque limits (flagged). Velocity mode: `qdot_cmd = qdot_r`.
 //!
 //! **Speed limit.** If some `|qdot_r,i|` exceeds its limit, `qdot_r` and `qddot_r` are scaled by
-//! the same factor so that all are within the limits (method.md §7 "velocity output"; flagged in
+//! the same factor so that all are within the limits (docs/method.md §7 "velocity output"; flagged in
 //! [`Command::speed_scale`]). In velocity mode that is the output; in torque mode it bounds the
 //! reference the joints are servoed to.
 //!
-//! **Choices beyond method.md.** `Gamma` is diagonal (`gamma_i`, `Theta` of 72 = rigid body +
-//! friction, method.md §7 order); `I_a` is a *known* diagonal armature (reflected rotor
+//! **Choices beyond docs/method.md.** `Gamma` is diagonal (`gamma_i`, `Theta` of 72 = rigid body +
+//! friction, docs/method.md §7 order); `I_a` is a *known* diagonal armature (reflected rotor
 //! inertia, kg m^2), added to `M` in the plant and as the feed-forward `I_a qddot_r` here, not
-//! adapted (default 0, i.e. method.md's model). Nothing of the state changes on an error; the
+//! adapted (default 0, i.e. docs/method.md's model). Nothing of the state changes on an error; the
 //! caller applies [`SmcController::fallback`].
 
 use super::visual_chain::{JsFactor, VisualChain, VisualMeasurement, VisualReference};
@@ -32,10 +32,10 @@ use crate::robot::{N_RIGID, ThetaFriction};
 use crate::vcc::MarkerFeatures;
 use crate::{Vec3, Vec6};
 
-/// How `sgn_eps` is evaluated (method.md §7 step 4).
+/// How `sgn_eps` is evaluated (docs/method.md §7 step 4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SignMode {
-    /// `tanh(x/eps)` (default; "chattering-free" only for `qdot_r`, method.md §7).
+    /// `tanh(x/eps)` (default; "chattering-free" only for `qdot_r`, docs/method.md §7).
     #[default]
     Tanh,
     /// The exact sign (0 at 0).
@@ -52,7 +52,7 @@ pub enum OutputMode {
     Velocity,
 }
 
-/// Gains, limits and options of the controller (method.md §7). All vectors are per visual
+/// Gains, limits and options of the controller (docs/method.md §7). All vectors are per visual
 /// channel `(u_l, v_l, u_rv, w_x, w_y, w_z)` or per joint as stated.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmcConfig {
@@ -66,7 +66,7 @@ pub struct SmcConfig {
     pub kappa: f64,
     /// `K_d` (diagonal, N m s/rad), per joint.
     pub k_d: Vec6,
-    /// The diagonal of `Gamma` (SPD), per parameter (method.md §7 order, 72 with friction).
+    /// The diagonal of `Gamma` (SPD), per parameter (docs/method.md §7 order, 72 with friction).
     pub gamma: ThetaFriction,
     /// `eps` of `sgn_eps` on the linear channels, px/s (default 1).
     pub eps_lin: f64,
@@ -86,11 +86,11 @@ pub struct SmcConfig {
     pub armature: Vec6,
 }
 
-/// Default `gamma` of `Gamma = gamma diag(Theta_nom^2 + 1e-6)` (method.md §7 starting gains).
+/// Default `gamma` of `Gamma = gamma diag(Theta_nom^2 + 1e-6)` (docs/method.md §7 starting gains).
 pub const DEFAULT_GAMMA: f64 = 1e-2;
 
 impl SmcConfig {
-    /// method.md §7's starting gains for the UR5 at 1 kHz: `K_p = 4`, `kappa = 20`, `K_1 = 10`,
+    /// docs/method.md §7's starting gains for the UR5 at 1 kHz: `K_p = 4`, `kappa = 20`, `K_1 = 10`,
     /// `K_2 = (5, 5, 5, 0.02, 0.02, 0.02)`, `K_d = diag(40, 40, 20, 5, 5, 5)`,
     /// `Gamma = 1e-2 diag(Theta_nom^2 + 1e-6)`, `eps = 1 px/s / 0.01 rad/s`, tanh, torque output,
     /// the chain's limits, adaptation on, no armature.
@@ -151,8 +151,8 @@ impl SmcConfig {
 }
 
 /// `Gamma = gamma diag(Theta_nom^2 + floor)`, with `floor = rigid_floor` on the 60 rigid-body
-/// parameters (method.md §7: 1e-6) and `friction_floor` on the 12 friction parameters (whose
-/// nominal value is usually 0, so that method.md's floor would freeze them; their scale is
+/// parameters (docs/method.md §7: 1e-6) and `friction_floor` on the 12 friction parameters (whose
+/// nominal value is usually 0, so that docs/method.md's floor would freeze them; their scale is
 /// about 1 N m or N m s/rad).
 pub fn gamma_diag(
     gamma: f64,
@@ -204,7 +204,7 @@ pub struct Command {
     pub speed_scale: f64,
 }
 
-/// The controller's integral states (method.md §7).
+/// The controller's integral states (docs/method.md §7).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmcState {
     /// `sigma1 = int S_sdelta dt` (px, rad).
@@ -275,7 +275,7 @@ impl SmcDiagnostics {
     };
 }
 
-/// The adaptive second-order sliding-mode controller (method.md §7; see the module docs).
+/// The adaptive second-order sliding-mode controller (docs/method.md §7; see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmcController {
     chain: VisualChain,
@@ -308,7 +308,7 @@ pub(crate) fn speed_scale(x: &Vec6, lim: &Vec6) -> f64 {
 
 impl SmcController {
     /// A controller for the visual chain (whose robot model supplies the regressor), the
-    /// configuration and the initial estimate `Theta_hat(0) = theta0` (72 parameters, method.md
+    /// configuration and the initial estimate `Theta_hat(0) = theta0` (72 parameters, docs/method.md
     /// §7 order). [`Error::InvalidParameter`] / [`Error::NonFinite`] for bad gains or limits.
     pub fn new(chain: VisualChain, cfg: SmcConfig, theta0: ThetaFriction) -> Result<Self> {
         cfg.validate()?;
@@ -424,7 +424,7 @@ impl SmcController {
         Ok(())
     }
 
-    /// One control tick (method.md §7 steps 1-7; see the module docs). Resets implicitly on the
+    /// One control tick (docs/method.md §7 steps 1-7; see the module docs). Resets implicitly on the
     /// first call. On an error (a §2.4 check, the guard, a non-finite input) nothing of the state
     /// changes and the caller should apply [`SmcController::fallback`].
     pub fn step(&mut self, inp: &SmcInputs<'_>) -> Result<Command> {

@@ -1,4 +1,4 @@
-//! The robot visual Jacobian `J_s(q) = J_img Ad(q) J(q)` (method.md §7, paper Sec V), its
+//! The robot visual Jacobian `J_s(q) = J_img Ad(q) J(q)` (docs/method.md §7, paper Sec V), its
 //! guarded inverse, `Jdot_s qdot_r`, and the visual error `e = [X_s(o) - X_sd(o); e_w]`.
 //!
 //! **Frames.** Frame 0 is the rig frame; b is the robot base (DH {0}) with pose `T_0b =
@@ -7,10 +7,10 @@
 //! back into the flange, so its printed face looks along `z_f`).
 //!
 //! **Chain.** With `[v_f; w_f] = J(q) qdot` (flange twist in b, linear rows first) the marker
-//! centre moves with `v_o = v_f + w_f x r`, `r = R_bf r_fo`, so the object twist of method.md §1
+//! centre moves with `v_o = v_f + w_f x r`, `r = R_bf r_fo`, so the object twist of docs/method.md §1
 //! in frame 0 is `[v_o; w_0] = Ad J qdot` with
 //! `Ad = diag(R_0b, R_0b) [[I, -S(R_bf r_fo)], [0, I]]`, and `dW_s = J_img [v_o; w_0]` with
-//! `J_img = blockdiag(J_X(p_o), J_w)`. The paper's `J_img R J(q)` omits `-S(R_bf r_fo)` (method.md
+//! `J_img = blockdiag(J_X(p_o), J_w)`. The paper's `J_img R J(q)` omits `-S(R_bf r_fo)` (docs/method.md
 //! §3 item 12): [`VisualChain::paper_printed_jacobian`] keeps it for the test that shows it wrong.
 //!
 //! **Guard.** `J_img` and `Ad` are always invertible when §2.4 holds, so `J_s^-1 x =
@@ -28,10 +28,10 @@ use crate::robot::kinematics::jacobian_from_frames;
 use crate::vcc::{JwOption, MarkerFeatures, VccModel};
 use crate::{Mat3, Mat6, Vec3, Vec6};
 
-/// Step of the central difference for `Jdot_s qdot_r`, s (method.md §7 step 5).
+/// Step of the central difference for `Jdot_s qdot_r`, s (docs/method.md §7 step 5).
 pub const JDOT_STEP: f64 = 1e-4;
 
-/// Where the marker sits on the flange (method.md §7): `o` at `r_fo` (m, flange coordinates) and
+/// Where the marker sits on the flange (docs/method.md §7): `o` at `r_fo` (m, flange coordinates) and
 /// axes `R_fo`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MarkerMount {
@@ -50,11 +50,11 @@ impl Default for MarkerMount {
     }
 }
 
-/// The conditioning guard of `J(q)` (method.md §7).
+/// The conditioning guard of `J(q)` (docs/method.md §7).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Guard {
     /// `cond(J)` above which the inversion is refused with [`Error::RobotSingular`]
-    /// (default 1e4, method.md §7).
+    /// (default 1e4, docs/method.md §7).
     pub max_cond: f64,
     /// `cond(J)` above which damped least squares replaces the exact solve (default 1e3).
     pub dls_cond: f64,
@@ -96,7 +96,7 @@ impl Guard {
     }
 }
 
-/// Options of the visual chain: `J_w` (method.md §4.1), the visual frame and orientation error
+/// Options of the visual chain: `J_w` (docs/method.md §4.1), the visual frame and orientation error
 /// (§4.2, §4.3), the sign of the visual y axis and the guard.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChainOptions {
@@ -125,7 +125,7 @@ impl Default for ChainOptions {
 }
 
 /// The desired visual trajectory at one instant: `X_sd(o)` (px), `R_sd`, `dW_sd` and `ddW_sd`
-/// (px/s, rad/s; px/s^2, rad/s^2; method.md §7 steps 2 and 5). Zero velocities for a static
+/// (px/s, rad/s; px/s^2, rad/s^2; docs/method.md §7 steps 2 and 5). Zero velocities for a static
 /// target.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VisualReference {
@@ -161,7 +161,7 @@ pub struct VisualMeasurement {
     pub xs: Vec3,
     /// The visual frame `R_s`.
     pub r_s: Mat3,
-    /// Triangulated centre `p_o`, m, frame 0 (method.md §2.3).
+    /// Triangulated centre `p_o`, m, frame 0 (docs/method.md §2.3).
     pub p_o: Vec3,
     /// `J_X(p_o)`, px/m.
     pub j_x: Mat3,
@@ -173,7 +173,7 @@ pub struct VisualMeasurement {
     pub min_virtual_depth: f64,
 }
 
-/// `J_s = J_img Ad J(q)` factorised for solving, after the guard (method.md §7).
+/// `J_s = J_img Ad J(q)` factorised for solving, after the guard (docs/method.md §7).
 #[derive(Debug, Clone, Copy)]
 pub struct JsFactor {
     j_x: Mat3,
@@ -261,7 +261,7 @@ fn img_apply(j_x: &Mat3, j_w: &Mat3, u: &Vec6) -> Vec6 {
 }
 
 /// The visual chain of one robot seen by one stereo rig: VCC model, robot kinematics, base pose,
-/// marker mount and options (method.md §7).
+/// marker mount and options (docs/method.md §7).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VisualChain {
     model: VccModel,
@@ -356,7 +356,7 @@ impl VisualChain {
         Ok(m)
     }
 
-    /// `J_s(q, p_o) = J_img(p_o) Ad(q) J(q)` (method.md §7) with `J_X` evaluated at `p_o` (m,
+    /// `J_s(q, p_o) = J_img(p_o) Ad(q) J(q)` (docs/method.md §7) with `J_X` evaluated at `p_o` (m,
     /// frame 0; the triangulated centre in the controller). Only the poles of `J_X` are checked
     /// here (`Z > 0`, `D > 0`); [`VisualChain::factor`] applies the full guard.
     pub fn jacobian(&self, q: &Vec6, p_o: &Vec3) -> Result<Mat6> {
@@ -375,7 +375,7 @@ impl VisualChain {
         self.jacobian(q, &p)
     }
 
-    /// **Paper-printed, wrong** (method.md §3 item 12): the paper's `J_img R J(q)` with
+    /// **Paper-printed, wrong** (docs/method.md §3 item 12): the paper's `J_img R J(q)` with
     /// `R = diag(R_0b, R_0b)` and no lever arm, i.e. the flange origin's velocity taken for the
     /// marker centre's. Kept only to show the error (a test checks it against finite differences).
     pub fn paper_printed_jacobian(&self, q: &Vec6, p_o: &Vec3) -> Result<Mat6> {
@@ -401,7 +401,7 @@ impl VisualChain {
     }
 
     /// `Jdot_s qdot_r = d/dh [J_s(q + h qdot, p_o + h pdot_o) qdot_r]` at `h = 0` by the central
-    /// difference of method.md §7 step 5 (`h` = [`JDOT_STEP`] = 1e-4 s), with `pdot_o` the linear
+    /// difference of docs/method.md §7 step 5 (`h` = [`JDOT_STEP`] = 1e-4 s), with `pdot_o` the linear
     /// part of `Ad J qdot` (m/s). Units px/s^2 and rad/s^2 per the units of `qdot_r`.
     pub fn jdot_qdot_r(&self, q: &Vec6, qdot: &Vec6, p_o: &Vec3, qdot_r: &Vec6) -> Result<Vec6> {
         finite(qdot)?;
@@ -425,12 +425,12 @@ impl VisualChain {
         Ok((plus - minus) / (2.0 * h))
     }
 
-    /// The visual frame `R_s` of a set of features (method.md §4.2, the chain's frame kind).
+    /// The visual frame `R_s` of a set of features (docs/method.md §4.2, the chain's frame kind).
     pub fn visual_frame(&self, f: &MarkerFeatures) -> Result<Mat3> {
         visual_frame(&self.model, f, self.opts.frame, self.opts.ysign)
     }
 
-    /// Measures the visual error `e = [X_s(o) - X_sd(o); e_w]` (method.md §7 step 1) after the
+    /// Measures the visual error `e = [X_s(o) - X_sd(o); e_w]` (docs/method.md §7 step 1) after the
     /// §2.4 checks of o and of every corner (depth margins, `cond(J_X(p_o)) <= max_cond`).
     pub fn measure(
         &self,

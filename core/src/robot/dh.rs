@@ -1,11 +1,11 @@
-//! Standard Denavit-Hartenberg joints (method.md §8): the transform from DH frame {i} to {i-1} is
+//! Standard Denavit-Hartenberg joints (docs/method.md §8): the transform from DH frame {i} to {i-1} is
 //! `A_i(q_i) = Rz(q_i + offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)` (revolute joint i turns about
 //! `z_{i-1}`).
 
 use crate::pose::Pose;
 use crate::{Mat3, Vec3};
 
-/// Standard DH parameters of one revolute joint (method.md §8).
+/// Standard DH parameters of one revolute joint (docs/method.md §8).
 ///
 /// `A_i = Rz(q_i + offset) Tz(d) Tx(a) Rx(alpha)` maps coordinates in DH frame {i} to {i-1}.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,4 +1,4 @@
-//! Rigid-body dynamics of the chain (method.md §7): recursive Newton-Euler inverse dynamics, the
+//! Rigid-body dynamics of the chain (docs/method.md §7): recursive Newton-Euler inverse dynamics, the
 //! mass matrix, the Christoffel Coriolis matrix, gravity and friction torques, energies and
 //! forward dynamics.
 //!
@@ -12,7 +12,7 @@ use crate::error::{Error, Result, finite};
 use crate::{Mat3, Mat6, Vec3, Vec6};
 use nalgebra::Cholesky;
 
-/// Whether the RNEA includes gravity (base acceleration `-g_vec`, method.md §7) or not.
+/// Whether the RNEA includes gravity (base acceleration `-g_vec`, docs/method.md §7) or not.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Gravity {
     /// Base acceleration `-g_vec`: the result includes `g(q)`.
@@ -112,7 +112,7 @@ impl Chain {
         Vec6::from(tau)
     }
 
-    /// Recursive Newton-Euler inverse dynamics (method.md §7): the rigid-body joint torques (N m)
+    /// Recursive Newton-Euler inverse dynamics (docs/method.md §7): the rigid-body joint torques (N m)
     /// for `q` (rad), `qdot` (rad/s) and `qddot` (rad/s^2), without friction.
     ///
     /// Forward sweep in the DH frames with base acceleration `-g_vec` ([`Gravity::On`]) or 0;
@@ -126,7 +126,7 @@ impl Chain {
         Ok(self.rnea_locals(&self.locals(q), qdot, qddot, &self.base_acc(gravity)))
     }
 
-    /// The plant's inverse dynamics (method.md §7): `M qddot + C qdot + g + Fv qdot +
+    /// The plant's inverse dynamics (docs/method.md §7): `M qddot + C qdot + g + Fv qdot +
     /// Fc tanh(qdot/0.01)`, N m.
     pub fn inverse_dynamics(&self, q: &Vec6, qdot: &Vec6, qddot: &Vec6) -> Result<Vec6> {
         Ok(self.rnea(q, qdot, qddot, Gravity::On)? + self.friction(qdot)?)
@@ -153,7 +153,7 @@ impl Chain {
     }
 
     /// The Christoffel Coriolis matrix `C(q, qdot)` (N m s/rad), `C_ij = sum_k c_ijk qdot_k` with
-    /// `c_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i)` (method.md §7): `Mdot - 2C` is skew and
+    /// `c_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i)` (docs/method.md §7): `Mdot - 2C` is skew and
     /// `C(q, x) y = C(q, y) x`.
     ///
     /// **Method (exact, no finite differences).** `c(v) = RNEA(q, v, 0)` (gravity off) is the
@@ -188,7 +188,7 @@ impl Chain {
         self.rnea(q, &Vec6::zeros(), &Vec6::zeros(), Gravity::On)
     }
 
-    /// Friction torques (method.md §7) `Fv qdot + Fc tanh(qdot/0.01)`, N m, for `qdot` in rad/s.
+    /// Friction torques (docs/method.md §7) `Fv qdot + Fc tanh(qdot/0.01)`, N m, for `qdot` in rad/s.
     pub fn friction(&self, qdot: &Vec6) -> Result<Vec6> {
         finite(qdot)?;
         Ok(self.friction.viscous.component_mul(qdot)
@@ -215,7 +215,7 @@ impl Chain {
         Ok(-self.gravity.dot(&mc))
     }
 
-    /// Forward dynamics (method.md §7): `qddot = M^-1 (tau - C qdot - g - friction)` (rad/s^2)
+    /// Forward dynamics (docs/method.md §7): `qddot = M^-1 (tau - C qdot - g - friction)` (rad/s^2)
     /// for `tau` in N m, by a Cholesky solve. [`Error::NotPositiveDefinite`] if `M(q)` is not
     /// numerically SPD (a Cholesky pivot `L_jj^2 < 1e-13 max_k M_kk`).
     pub fn forward_dynamics(&self, q: &Vec6, qdot: &Vec6, tau: &Vec6) -> Result<Vec6> {
@@ -234,7 +234,7 @@ impl Chain {
     }
 }
 
-/// Link i's inertial wrench `(F, N)` about the {i} origin in {i} axes (method.md §7):
+/// Link i's inertial wrench `(F, N)` about the {i} origin in {i} axes (docs/method.md §7):
 /// `F = m acc + dw x h + w x (w x h)`, `N = I_o dw + w x I_o w + h x acc`.
 #[inline]
 fn inertial_wrench(b: &InertialParams, k: &LinkKin) -> (Vec3, Vec3) {

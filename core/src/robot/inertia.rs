@@ -1,4 +1,4 @@
-//! Link inertial parameters (method.md §7, §8): the user-facing CoM form and the 10-parameter form
+//! Link inertial parameters (docs/method.md §7, §8): the user-facing CoM form and the 10-parameter form
 //! `[m, m cx, m cy, m cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]` about the origin of DH frame {i}, in {i}
 //! axes, in which the dynamics is linear.
 
@@ -10,7 +10,7 @@ use nalgebra::SVector;
 /// Number of inertial parameters per link.
 pub const PARAMS_PER_LINK: usize = 10;
 
-/// Axis of a solid cylinder along one of the link frame's axes (method.md §8).
+/// Axis of a solid cylinder along one of the link frame's axes (docs/method.md §8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CylinderAxis {
     /// Along `x_i`.
@@ -21,7 +21,7 @@ pub enum CylinderAxis {
     Z,
 }
 
-/// A link's mass properties in the form a datasheet gives them (method.md §8).
+/// A link's mass properties in the form a datasheet gives them (docs/method.md §8).
 ///
 /// All in DH frame {i} of the link: `mass` in kg, `com` in m (coordinates in {i}), `inertia_com`
 /// in kg m^2 (about the CoM, {i} axes). Validated when a [`Chain`](super::Chain) is built.
@@ -37,7 +37,7 @@ pub struct LinkInertia {
 
 impl LinkInertia {
     /// A point mass `mass` (kg) at `com` (m, in {i}); note that point masses can make `M(q)`
-    /// singular (method.md §8).
+    /// singular (docs/method.md §8).
     pub fn point_mass(mass: f64, com: Vec3) -> Self {
         Self {
             mass,
@@ -47,7 +47,7 @@ impl LinkInertia {
     }
 
     /// A solid cylinder of `mass` (kg), `radius` and `length` (m) centred at `com` (m, in {i})
-    /// with its axis along `axis` (method.md §8): axial moment `m r^2/2`, transverse moments
+    /// with its axis along `axis` (docs/method.md §8): axial moment `m r^2/2`, transverse moments
     /// `m (3 r^2 + L^2)/12`, no products of inertia.
     pub fn solid_cylinder(
         mass: f64,
@@ -71,7 +71,7 @@ impl LinkInertia {
     }
 }
 
-/// A link's 10 inertial parameters about the origin of DH frame {i}, in {i} axes (method.md §7):
+/// A link's 10 inertial parameters about the origin of DH frame {i}, in {i} axes (docs/method.md §7):
 /// mass `m` (kg), first moment `h = m c` (kg m) and inertia `I_o = I_com + m(|c|^2 I3 - c c^T)`
 /// (kg m^2). Only built through validating constructors, so it is always physically consistent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -89,7 +89,7 @@ impl InertialParams {
         io: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     };
 
-    /// Converts and validates the CoM form (method.md §7: `I = I_com + m(|c|^2 I3 - c c^T)`).
+    /// Converts and validates the CoM form (docs/method.md §7: `I = I_com + m(|c|^2 I3 - c c^T)`).
     /// `link` (1-based DH link number) labels the error: [`Error::NonFinite`],
     /// [`Error::NegativeMass`] or [`Error::InvalidInertia`] (asymmetric tensor, or principal moments
     /// about the CoM negative or violating the triangle inequality).
@@ -113,7 +113,7 @@ impl InertialParams {
     }
 
     /// Reads and validates a 10-vector `[m, m cx, m cy, m cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]`
-    /// (kg, kg m, kg m^2; about the {i} origin, {i} axes; method.md §7). It is accepted if it is
+    /// (kg, kg m, kg m^2; about the {i} origin, {i} axes; docs/method.md §7). It is accepted if it is
     /// the parameter vector of a physical body: `m >= 0`, `h = 0` when `m = 0`, and the inertia
     /// about the CoM `I_o - (|h|^2 I3 - h h^T)/m` passes the checks of [`from_link`](Self::from_link).
     pub fn from_vector(v: &SVector<f64, PARAMS_PER_LINK>, link: u8) -> Result<Self> {
@@ -143,7 +143,7 @@ impl InertialParams {
         Ok(Self { m, h, io })
     }
 
-    /// The 10-vector `[m, m cx, m cy, m cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]` (method.md §7 order).
+    /// The 10-vector `[m, m cx, m cy, m cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]` (docs/method.md §7 order).
     pub fn to_vector(&self) -> SVector<f64, PARAMS_PER_LINK> {
         let (h, i) = (&self.h, &self.io);
         SVector::<f64, PARAMS_PER_LINK>::from([

@@ -1,4 +1,4 @@
-//! Forward kinematics, the flange's geometric Jacobian and `Jdot qdot` (method.md §7, §8).
+//! Forward kinematics, the flange's geometric Jacobian and `Jdot qdot` (docs/method.md §7, §8).
 //!
 //! All results are in the base frame b = DH {0}; the flange is DH {6}; twists are
 //! `[v; w]` (linear rows first, `v` the velocity of the {6} origin in m/s, `w` in rad/s).
@@ -39,7 +39,7 @@ impl Chain {
         out
     }
 
-    /// Forward kinematics (method.md §8): all seven frames `T_0i = A_1(q_1) ... A_i(q_i)`,
+    /// Forward kinematics (docs/method.md §8): all seven frames `T_0i = A_1(q_1) ... A_i(q_i)`,
     /// i = 0..6, as `(R_0i, p_i)` with `p_i` in m in the base frame b. `q` in rad.
     /// [`Error::NonFinite`](crate::Error::NonFinite) for a non-finite `q`.
     pub fn forward_kinematics(&self, q: &Vec6) -> Result<Frames> {
@@ -48,21 +48,21 @@ impl Chain {
     }
 
     /// The flange pose `T_06` (`R_06`, `p_6` in m, base frame b). For the UR5 at `q = 0` the
-    /// position is `(-0.81725, -0.19145, -0.00549)` m (method.md §8).
+    /// position is `(-0.81725, -0.19145, -0.00549)` m (docs/method.md §8).
     pub fn flange(&self, q: &Vec6) -> Result<Pose> {
         let f = self.forward_kinematics(q)?;
         Ok(f.last().copied().unwrap_or(Pose::IDENTITY))
     }
 
     /// The flange's geometric Jacobian `J(q)` in the base frame b, linear rows first
-    /// (method.md §7, §8): column j = `[z_{j-1} x (p_6 - p_{j-1}); z_{j-1}]`, so that
+    /// (docs/method.md §7, §8): column j = `[z_{j-1} x (p_6 - p_{j-1}); z_{j-1}]`, so that
     /// `[v_6; w_6] = J qdot` (m/s of the {6} origin; rad/s).
     pub fn jacobian(&self, q: &Vec6) -> Result<Mat6> {
         Ok(jacobian_from_frames(&self.forward_kinematics(q)?))
     }
 
     /// 2-norm condition number of [`Chain::jacobian`] (dimensionless, but mixing m and rad:
-    /// method.md §7 refuses `cond > 1e4`). Uses [`crate::linalg::cond6`].
+    /// docs/method.md §7 refuses `cond > 1e4`). Uses [`crate::linalg::cond6`].
     pub fn jacobian_cond(&self, q: &Vec6) -> Result<f64> {
         cond6(&self.jacobian(q)?)
     }
@@ -88,7 +88,7 @@ impl Chain {
     }
 
     /// The time derivative `Jdot(q, qdot)` of [`Chain::jacobian`] (base frame b, linear rows
-    /// first; per unit of `qdot`), so that `Jdot x` for any `x` (e.g. `Jdot qdot_r`, method.md
+    /// first; per unit of `qdot`), so that `Jdot x` for any `x` (e.g. `Jdot qdot_r`, docs/method.md
     /// §7 step 5) is a matrix-vector product; `Jdot qdot` equals [`Chain::jdot_qdot`].
     ///
     /// **Analytic** (exact up to rounding): column j is
@@ -128,7 +128,7 @@ impl Chain {
     }
 }
 
-/// The flange Jacobian (method.md §8) from frames already computed by
+/// The flange Jacobian (docs/method.md §8) from frames already computed by
 /// [`Chain::forward_kinematics`]: column j = `[z_{j-1} x (p_6 - p_{j-1}); z_{j-1}]`, base frame b.
 pub fn jacobian_from_frames(frames: &Frames) -> Mat6 {
     point_jacobian(frames, JOINTS)

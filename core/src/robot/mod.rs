@@ -1,4 +1,4 @@
-//! The robot model (method.md §7, §8; paper eqs 17-20): a 6-joint revolute serial chain with
+//! The robot model (docs/method.md §7, §8; paper eqs 17-20): a 6-joint revolute serial chain with
 //! standard DH parameters, 10 inertial parameters and viscous/Coulomb friction per joint.
 //!
 //! **Frames.** The base frame b is DH frame {0}; link i moves with DH frame {i}; the flange is DH
@@ -12,11 +12,11 @@
 //! **What is here.**
 //! * [`kinematics`]: all link frames, the flange's geometric Jacobian (linear rows first), its
 //!   derivative `Jdot` and `Jdot qdot`.
-//! * [`dynamics`]: the recursive Newton-Euler inverse dynamics of method.md §7, `M(q)`, the
+//! * [`dynamics`]: the recursive Newton-Euler inverse dynamics of docs/method.md §7, `M(q)`, the
 //!   Christoffel `C(q, qdot)`, `g(q)`, friction, energies and forward dynamics (Cholesky).
 //! * [`regressor`]: the Slotine-Li regressor `Y_r(q, qdot, qdot_r, qddot_r)` (6 x 60, or 6 x 72
-//!   with friction) and the parameter vector `Theta` in the order of method.md §7.
-//! * [`ur5`]: the UR5 constants of method.md §8.
+//!   with friction) and the parameter vector `Theta` in the order of docs/method.md §7.
+//! * [`ur5`]: the UR5 constants of docs/method.md §8.
 //!
 //! The chain accepts any arm's parameters. Nothing allocates; bad numbers give [`Error`].
 
@@ -24,6 +24,7 @@ pub mod dh;
 pub mod dynamics;
 pub mod inertia;
 pub mod kinematics;
+pub mod placement;
 pub mod regressor;
 pub mod ur5;
 
@@ -41,13 +42,13 @@ use dh::JointConst;
 /// Number of joints of a [`Chain`].
 pub const JOINTS: usize = 6;
 
-/// The Coulomb smoothing speed `eps` of `Fc tanh(qdot/eps)`, rad/s (method.md §7).
+/// The Coulomb smoothing speed `eps` of `Fc tanh(qdot/eps)`, rad/s (docs/method.md §7).
 pub const COULOMB_EPS: f64 = 0.01;
 
-/// Standard gravity in the base frame b, m/s^2 (method.md §8): `(0, 0, -9.81)`.
+/// Standard gravity in the base frame b, m/s^2 (docs/method.md §8): `(0, 0, -9.81)`.
 pub const STANDARD_GRAVITY: Vec3 = Vec3::new(0.0, 0.0, -9.81);
 
-/// Joint friction (method.md §7): torque `Fv qdot + Fc tanh(qdot/0.01)` per joint.
+/// Joint friction (docs/method.md §7): torque `Fv qdot + Fc tanh(qdot/0.01)` per joint.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Friction {
     /// Viscous coefficients `Fv`, N m s/rad (`>= 0`).
@@ -64,7 +65,7 @@ impl Friction {
     };
 }
 
-/// Joint limits (method.md §8). Informational for the model; controllers clamp to them.
+/// Joint limits (docs/method.md §8). Informational for the model; controllers clamp to them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointLimits {
     /// Torque limits `|tau_i| <= torque_i`, N m (`> 0`).
@@ -73,7 +74,7 @@ pub struct JointLimits {
     pub speed: Vec6,
 }
 
-/// Everything that defines a [`Chain`], in the form a datasheet gives it (method.md §7, §8).
+/// Everything that defines a [`Chain`], in the form a datasheet gives it (docs/method.md §7, §8).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChainParams {
     /// Standard DH parameters of joints 1..6.
@@ -88,7 +89,7 @@ pub struct ChainParams {
     pub limits: JointLimits,
 }
 
-/// A validated 6-joint revolute serial chain (method.md §7, §8).
+/// A validated 6-joint revolute serial chain (docs/method.md §7, §8).
 ///
 /// Built by [`Chain::new`] from a [`ChainParams`], by [`Chain::from_inertial`] from 10-parameter
 /// links, or by [`Chain::ur5`]. Immutable; [`Chain::with_theta`] makes a copy with other
@@ -175,7 +176,7 @@ impl Chain {
         }
     }
 
-    /// A copy with the 60 rigid-body parameters `theta` (method.md §7 order, see
+    /// A copy with the 60 rigid-body parameters `theta` (docs/method.md §7 order, see
     /// [`Chain::theta`]); each link is validated by [`InertialParams::from_vector`].
     pub fn with_theta(&self, theta: &Theta) -> Result<Self> {
         let mut body = [InertialParams::ZERO; JOINTS];
@@ -188,7 +189,7 @@ impl Chain {
         Ok(Self { body, ..*self })
     }
 
-    /// A copy with the 72 parameters `[rigid body (60); Fv_1..6; Fc_1..6]` (method.md §7).
+    /// A copy with the 72 parameters `[rigid body (60); Fv_1..6; Fc_1..6]` (docs/method.md §7).
     /// Errors as [`Chain::with_theta`]; negative friction is [`Error::InvalidParameter`].
     pub fn with_theta_friction(&self, theta: &ThetaFriction) -> Result<Self> {
         let rigid = theta.fixed_rows::<N_RIGID>(0).into_owned();

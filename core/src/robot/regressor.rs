@@ -1,6 +1,6 @@
-//! The Slotine-Li regressor (method.md §7, paper eq 17):
+//! The Slotine-Li regressor (docs/method.md §7, paper eq 17):
 //! `Y_r(q, qdot, qdot_r, qddot_r) Theta = M(q) qddot_r + C(q, qdot) qdot_r + g(q) [+ friction]`,
-//! with `C` the Christoffel matrix, and the parameter vector `Theta` in the order of method.md §7.
+//! with `C` the Christoffel matrix, and the parameter vector `Theta` in the order of docs/method.md §7.
 //!
 //! **Parameter order.** Link i (1..6) owns columns `10(i-1) .. 10(i-1)+9`:
 //! `[m, m cx, m cy, m cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]` (kg, kg m, kg m^2; about the {i} origin,
@@ -8,7 +8,7 @@
 //! are `Fc_1..6` (regressor `diag(tanh(qdot/0.01))`).
 //!
 //! **Evaluation (exact).** Column k is the RNEA of [`Chain::rnea`] with `Theta = e_k`, combining
-//! three sweeps as method.md §7 writes: `M qddot_r + g = RNEA(q, 0, qddot_r)` (gravity on) and
+//! three sweeps as docs/method.md §7 writes: `M qddot_r + g = RNEA(q, 0, qddot_r)` (gravity on) and
 //! `C qdot_r = (RNEA(q, qdot + qdot_r, 0) - RNEA(q, qdot - qdot_r, 0))/4` (gravity off). The
 //! link wrench is linear in the link's 10 parameters with coefficients that depend only on the
 //! link's `(w, dw, acc)`, so each sweep's kinematics is computed once, the three are combined per
@@ -34,7 +34,7 @@ pub const N_WITH_FRICTION: usize = N_RIGID + N_FRICTION;
 pub type Regressor = SMatrix<f64, JOINTS, N_RIGID>;
 /// The 6 x 72 regressor with the friction columns.
 pub type RegressorFriction = SMatrix<f64, JOINTS, N_WITH_FRICTION>;
-/// The 60 rigid-body parameters (method.md §7 order).
+/// The 60 rigid-body parameters (docs/method.md §7 order).
 pub type Theta = SVector<f64, N_RIGID>;
 /// The 72 parameters: rigid body, then `Fv_1..6` (N m s/rad), then `Fc_1..6` (N m).
 pub type ThetaFriction = SVector<f64, N_WITH_FRICTION>;
@@ -72,7 +72,7 @@ fn lmat(v: &Vec3) -> SMatrix<f64, 3, 6> {
 }
 
 impl Chain {
-    /// The rigid-body regressor `Y_r(q, qdot, qdot_r, qddot_r)`, 6 x 60 (method.md §7), with
+    /// The rigid-body regressor `Y_r(q, qdot, qdot_r, qddot_r)`, 6 x 60 (docs/method.md §7), with
     /// `Y_r Theta = M(q) qddot_r + C(q, qdot) qdot_r + g(q)` (N m) for the chain's own
     /// [`theta`](Chain::theta) and the Christoffel `C`. Inputs in rad, rad/s, rad/s, rad/s^2.
     /// Depends on the DH table and gravity only, not on the inertial parameters.
@@ -133,7 +133,7 @@ impl Chain {
         Ok(y)
     }
 
-    /// The regressor with friction, 6 x 72 (method.md §7): [`regressor`](Chain::regressor) then
+    /// The regressor with friction, 6 x 72 (docs/method.md §7): [`regressor`](Chain::regressor) then
     /// `diag(qdot_r)` (the `Fv` columns) and `diag(tanh(qdot/0.01))` (the `Fc` columns), so that
     /// `Y_r Theta = M qddot_r + C qdot_r + g + Fv qdot_r + Fc tanh(qdot/0.01)`.
     pub fn regressor_friction(
@@ -153,7 +153,7 @@ impl Chain {
         Ok(y)
     }
 
-    /// The chain's 60 rigid-body parameters in the order of method.md §7 (see the module docs).
+    /// The chain's 60 rigid-body parameters in the order of docs/method.md §7 (see the module docs).
     pub fn theta(&self) -> Theta {
         let mut t = Theta::zeros();
         for (i, b) in self.body.iter().enumerate() {

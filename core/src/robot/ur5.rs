@@ -1,4 +1,4 @@
-//! The UR5 model of method.md §8: standard DH (zero offsets, UR's `Rz(pi)` base not applied),
+//! The UR5 model of docs/method.md §8: standard DH (zero offsets, UR's `Rz(pi)` base not applied),
 //! published masses and CoMs, default solid-cylinder inertias, gravity `(0, 0, -9.81)` m/s^2 in
 //! the base frame, torque limits `(150, 150, 150, 28, 28, 28)` N m and speed limits pi rad/s, no
 //! friction.
@@ -7,6 +7,7 @@ use super::{
     Chain, ChainParams, CylinderAxis, DhJoint, Friction, InertialParams, JOINTS, JointLimits,
     LinkInertia, STANDARD_GRAVITY,
 };
+use crate::control::{SmcConfig, gamma_diag};
 use crate::{Vec3, Vec6};
 use core::f64::consts::{FRAC_PI_2, PI};
 
@@ -27,7 +28,7 @@ pub const COM: [[f64; 3]; JOINTS] = [
     [0.0, -0.0018, 0.01634],
     [0.0, 0.0, -0.001159],
 ];
-/// Default inertia model (method.md §8): solid cylinders `(radius m, length m, axis in {i})`.
+/// Default inertia model (docs/method.md §8): solid cylinders `(radius m, length m, axis in {i})`.
 pub const CYLINDERS: [(f64, f64, CylinderAxis); JOINTS] = [
     (0.060, 0.150, CylinderAxis::Z),
     (0.054, 0.425, CylinderAxis::X),
@@ -40,7 +41,7 @@ pub const CYLINDERS: [(f64, f64, CylinderAxis); JOINTS] = [
 pub const TORQUE_LIMIT: [f64; JOINTS] = [150.0, 150.0, 150.0, 28.0, 28.0, 28.0];
 /// Joint speed limit, rad/s (all joints).
 pub const SPEED_LIMIT: f64 = PI;
-/// The flange position at `q = 0`, m, base frame (method.md §8 check value, 5 decimals).
+/// The flange position at `q = 0`, m, base frame (docs/method.md §8 check value, 5 decimals).
 pub const FLANGE_AT_ZERO: [f64; 3] = [-0.81725, -0.19145, -0.00549];
 
 /// The §8 parameters as a [`ChainParams`] (edit and pass to [`Chain::new`] for variants).
@@ -70,7 +71,7 @@ pub fn params() -> ChainParams {
 }
 
 impl Chain {
-    /// The UR5 of method.md §8 (see [`params`]). The constants are valid by construction (a unit
+    /// The UR5 of docs/method.md §8 (see [`params`]). The constants are valid by construction (a unit
     /// test checks that [`Chain::new`] accepts them), so this cannot fail.
     pub fn ur5() -> Chain {
         let p = params();
@@ -82,7 +83,7 @@ impl Chain {
     }
 }
 
-/// The UR5's closed-form Jacobian determinant (method.md §7), in m^3 (three linear rows):
+/// The UR5's closed-form Jacobian determinant (docs/method.md §7), in m^3 (three linear rows):
 /// `det J = a2 a3 sin q3 sin q5 (a2 cos q2 + a3 cos(q2+q3) + d5 sin(q2+q3+q4))`.
 ///
 /// It is independent of the reference point and of the frame the Jacobian is expressed in, and
@@ -96,6 +97,35 @@ pub fn det_jacobian(q: &Vec6) -> f64 {
         * libm::sin(q5)
         * (a2 * libm::cos(q2) + a3 * libm::cos(q2 + q3) + d5 * libm::sin(q2 + q3 + q4))
 }
+
+/// The assumed armature (reflected rotor inertia), kg m^2, per joint (an assumption: the order of magnitude of a 101:1 harmonic
+/// drive behind the motor sizes of a UR5; UR publishes none; see vcc-sim's `ur5` module).
+pub const ARMATURE: [f64; 6] = [0.30, 0.30, 0.15, 0.05, 0.05, 0.05];
+
+/// The tuned SMC gains for the simulated UR5 at 1 kHz: docs/method.md §7's starting gains
+/// (`K_p = 4`, `kappa = 20`, `K_1 = 10` 1/s, `K_2 = (5, 5, 5, 0.02, 0.02, 0.02)`,
+/// `K_d = diag(40, 40, 20, 5, 5, 5)` N m s/rad, which the armature makes stable) with a faster
+/// adaptation: `Gamma = gamma diag(Theta_nom^2 + floor)` with `gamma` = [`TUNED_GAMMA`] = 10 and
+/// `floor` = 1e-6 on the rigid-body and [`TUNED_FRICTION_FLOOR`] = 1 on the friction
+/// parameters (docs/method.md's `gamma` = 1e-2 learns about 0.3 kg of the 1.7 kg link-2 mismatch in
+/// 10 s, and its floor freezes the friction, nominally 0). The UR5 limits and the armature
+/// [`ARMATURE`].
+pub fn tuned_smc(nominal: &Chain) -> SmcConfig {
+    let mut c = SmcConfig::starting(&nominal.theta_friction(), nominal.limits());
+    c.gamma = gamma_diag(
+        TUNED_GAMMA,
+        &nominal.theta_friction(),
+        1e-6,
+        TUNED_FRICTION_FLOOR,
+    );
+    c.armature = Vec6::from(ARMATURE);
+    c
+}
+
+/// `gamma` of the tuned adaptation gain.
+pub const TUNED_GAMMA: f64 = 10.0;
+/// The floor of `Gamma` on the friction parameters (tuned).
+pub const TUNED_FRICTION_FLOOR: f64 = 1.0;
 
 #[cfg(test)]
 mod tests {

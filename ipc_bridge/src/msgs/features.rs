@@ -7,7 +7,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Stereo image features of one frame (`vcc.StereoFeatures.v1`, 296 bytes, align 8).
 ///
 /// Point `i` is the pair `(left[i], right[i])`: the same physical point in both images (for the
-/// square marker: corner `c{i+1}`, method.md §9). Only the first `n_points` slots are used and
+/// square marker: corner `c{i+1}`, docs/method.md §9). Only the first `n_points` slots are used and
 /// only those whose bit `i` is set in `valid_mask` are valid (an occluded or undetected point has
 /// its bit cleared; its coordinates are ignored and should be written as 0).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]

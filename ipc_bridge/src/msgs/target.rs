@@ -10,7 +10,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub enum TargetKind {
     /// A desired visual pose, given as the desired pixels of the marker points in both images
     /// (`n_points`, `valid_mask`, `left`, `right`; what the servo laws are built from: the
-    /// desired `X_s` and visual frame follow from them, method.md §2, §4.2).
+    /// desired `X_s` and visual frame follow from them, docs/method.md §2, §4.2).
     Features = 1,
     /// A 3-D goal pose of the marker (`position`, `rotation`, in the frame `frame` names).
     Pose = 2,
@@ -29,9 +29,9 @@ impl TargetKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u32)]
 pub enum TargetFrame {
-    /// Frame 0, the rig reference (method.md §1).
+    /// Frame 0, the rig reference (docs/method.md §1).
     Rig = 0,
-    /// The task frame W of the rig (method.md §1).
+    /// The task frame W of the rig (docs/method.md §1).
     Task = 1,
 }
 

@@ -40,7 +40,7 @@ pub fn uniform(seed: u64, what: u64, index: u64, lo: f64, hi: f64) -> f64 {
 }
 
 /// Rig O, the goal observation of the paper scenario (what every law servoes to) and `n` random
-/// valid observations of rig O's Monte Carlo box (method.md §9 acceptance test: both images with
+/// valid observations of rig O's Monte Carlo box (docs/method.md §9 acceptance test: both images with
 /// a 10 px margin, `D > 0.10` m, facing both cameras).
 pub struct KinematicInputs {
     /// Rig O (true = estimated).
@@ -97,13 +97,13 @@ pub struct SmcInputs {
     pub model: VccModel,
     /// The static reference: the marker's features at [`Q_HOME`].
     pub reference: VisualReference,
-    /// The controller with method.md §7's starting gains, torque output, adaptation on and
+    /// The controller with docs/method.md §7's starting gains, torque output, adaptation on and
     /// `Theta_hat(0)` = the nominal model, on the visual chain: rig O, the nominal UR5 with its
     /// base placed so that [`Q_HOME`] puts the marker at the workspace centre facing the cameras,
     /// the default mount and options.
     pub controller: SmcController,
     /// The inputs the steps cycle through: `q` uniform within [`Q_SPREAD`] of [`Q_HOME`] with
-    /// `cond(J) <= MAX_COND_J` and the marker passing the method.md §9 acceptance test, `qdot`
+    /// `cond(J) <= MAX_COND_J` and the marker passing the docs/method.md §9 acceptance test, `qdot`
     /// uniform within [`QDOT_SPREAD`].
     pub samples: Vec<SmcSample>,
 }

@@ -1,12 +1,13 @@
-//! `vcc-rt`: the real-time visual-servo loop process (issue 6).
+//! The process entry of the real-time loop: the `vcc-rt` binary and `vcc rt` run [`main`].
 //!
 //! ```text
 //! vcc-rt --config FILE [--check] [--domain NAME] [--duration S] [--summary FILE.json]
 //! ```
 //!
-//! Loads and validates the configuration ([`vcc_rt::config`]), resolves the rig (a built-in
-//! name or a rig file, relative to the configuration file) and the robot base (`auto`: the
-//! simulator's placement for the rig), builds the controller and runs [`vcc_rt::app::run`].
+//! Loads and validates the configuration ([`crate::config`]), resolves the rig (a built-in
+//! name, a rig file or a calibration, relative to the configuration file; [`vcc_rig`]) and the
+//! robot base (`auto`: [`vcc_core::robot::placement`], the same placement the simulators use),
+//! builds the controller and runs [`crate::app::run`].
 //! `--check` stops after validation and prints what would run.
 //!
 //! Exit codes: 0 clean stop (or a valid `--check`), 2 bad arguments, 64 configuration error
@@ -23,38 +24,40 @@ use vcc_core::control::{ChainOptions, MarkerMount, VisualChain};
 use vcc_core::marker::SquareMarker;
 use vcc_core::pose::Pose;
 use vcc_core::robot::Chain;
+use vcc_core::robot::placement::{facing_pose, placement, workspace_centre};
+use vcc_core::robot::ur5::tuned_smc;
 use vcc_core::so3::{exp, log};
 use vcc_core::vcc::VccModel;
 use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
-use vcc_rt::app::{self, exit};
-use vcc_rt::config::{BaseMode, Config};
-use vcc_rt::cycle::{Controller, Cycle, goal};
-use vcc_rt::target::TargetIntake;
-use vcc_sim::rig_file::resolve_rig_document;
-use vcc_sim::ur5_scenario::{Ur5Scene, tuned_smc};
+use vcc_rig::resolve_rig_document;
+
+use crate::app::{self, exit};
+use crate::config::{BaseMode, Config};
+use crate::cycle::{Controller, Cycle, goal};
+use crate::target::TargetIntake;
 
 /// The real-time visual-servo loop.
-#[derive(Debug, Parser)]
-#[command(name = "vcc-rt", version, about, long_about = None)]
-struct Args {
+#[derive(Debug, Clone, Parser)]
+#[command(name = "vcc-rt", version, about = "The real-time visual-servo loop", long_about = None)]
+pub struct Args {
     /// The configuration file (TOML; see configs/rt-demo.toml).
     #[arg(long, value_name = "FILE")]
-    config: PathBuf,
+    pub config: PathBuf,
     /// Validate the configuration and exit (0 if valid, 64 if not).
     #[arg(long)]
-    check: bool,
+    pub check: bool,
     /// Override `ipc.domain`.
     #[arg(long, value_name = "NAME")]
-    domain: Option<String>,
+    pub domain: Option<String>,
     /// Override `loop.duration_s` (0 = until SIGINT/SIGTERM).
     #[arg(long, value_name = "S")]
-    duration: Option<f64>,
+    pub duration: Option<f64>,
     /// Write the end-of-run summary as JSON.
     #[arg(long, value_name = "FILE")]
-    summary: Option<PathBuf>,
+    pub summary: Option<PathBuf>,
     /// Log debug messages too.
     #[arg(long)]
-    verbose: bool,
+    pub verbose: bool,
 }
 
 fn config_error(msg: impl std::fmt::Display) -> ExitCode {
@@ -97,14 +100,15 @@ fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
     let mount = MarkerMount::default();
     let base = match cfg.robot.base {
         BaseMode::Auto => {
-            Ur5Scene::new(&doc.name, setup, setup)
+            let centre = workspace_centre(&doc.name, &setup);
+            facing_pose(&setup, &centre)
+                .and_then(|start| placement(&start, &mount))
                 .map_err(|e| {
                     format!(
                         "robot.base: no automatic placement for rig `{}`: {e:?}",
                         doc.name
                     )
                 })?
-                .base
         }
         BaseMode::Explicit => {
             let rv = Vec3::from(cfg.robot.base_rotvec_deg).map(f64::to_radians);
@@ -139,8 +143,14 @@ fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
     })
 }
 
-fn main() -> ExitCode {
-    let args = Args::parse();
+/// Runs the process with the command line of this executable (the `vcc-rt` binary).
+pub fn main() -> ExitCode {
+    run(Args::parse())
+}
+
+/// Runs the process with parsed arguments (`vcc rt` calls this). Returns the documented exit
+/// code.
+pub fn run(args: Args) -> ExitCode {
     app::init_logging(if args.verbose {
         app::LevelFilter::Debug
     } else {

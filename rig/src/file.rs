@@ -1,7 +1,7 @@
 //! Rig files: a TOML description of a calibrated stereo rig, its virtual-camera rotation and its
-//! task frame W (method.md §1, §2.1, §9).
+//! task frame W (docs/method.md §1, §2.1, §9).
 //!
-//! Units are those of method.md §1: m for positions, px for intrinsics, degrees only where a key
+//! Units are those of docs/method.md §1: m for positions, px for intrinsics, degrees only where a key
 //! ends in `_deg`. Matrices are 3x3 arrays of rows (row-major), e.g.
 //! `R_c0 = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]`.
 //!
@@ -30,20 +30,20 @@
 //! **Camera poses** (`kind = "poses"`): both `[extrinsics.left]` and `[extrinsics.right]` give the
 //! camera centre `centre` (m, frame 0; `center` is accepted too) and exactly one rotation:
 //! * `R_c0`: the matrix whose rows are the camera axes in frame 0 (`p_c = R_c0 (p - c_c)`);
-//! * `look_at = [x, y, z]`: `R_c0 = Rz(roll_deg) look_at(centre, target)` (method.md §9) with
+//! * `look_at = [x, y, z]`: `R_c0 = Rz(roll_deg) look_at(centre, target)` (docs/method.md §9) with
 //!   optional `roll_deg` (default 0);
-//! * `zyz_deg = [phi, theta, psi]`: `R_c0 = Rz(phi) Ry(theta) Rz(psi)` (method.md §1).
+//! * `zyz_deg = [phi, theta, psi]`: `R_c0 = Rz(phi) Ry(theta) Rz(psi)` (docs/method.md §1).
 //!
 //! **OpenCV** (`kind = "opencv"`): `R` (3x3) and `T` (m) from `stereoCalibrate`, with
 //! `p_r = R p_l + T`. The left pose in frame 0 is `[extrinsics.left]` (same keys as above),
 //! default `R_l0 = I`, `c_l = 0` (frame 0 = the left camera frame); then `R_r0 = R R_l0` and
-//! `c_r = c_l - R_l0^T R^T T` (method.md §1).
+//! `c_r = c_l - R_l0^T R^T T` (docs/method.md §1).
 //!
 //! Parsing rejects unknown keys and reports every problem with the dotted key path of the field,
 //! for example `right.intrinsics.fx: must be > 0, got -3`. Rotations must be orthonormal to
 //! 1e-6 with determinant +1, every number finite, focal lengths and image sizes positive, and
 //! the rig must be usable by the VCC model ([`VccModel::from_setup`]; a baseline parallel to the
-//! virtual y axis is degenerate, method.md §2.4).
+//! virtual y axis is degenerate, docs/method.md §2.4).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -57,7 +57,7 @@ use vcc_core::vcc::VccModel;
 use vcc_core::{Mat3, Vec3};
 
 use crate::error::{Error, Result};
-use crate::rig_import;
+use crate::import;
 
 /// Tolerance of the orthonormality check of every rotation in a rig file: `max |R^T R - I|`.
 pub const ROTATION_TOLERANCE: f64 = 1e-6;
@@ -456,7 +456,7 @@ impl RigToml {
                     Some(p) => p.build("extrinsics.left")?,
                     None => (Mat3::identity(), Vec3::zeros()),
                 };
-                // method.md §1: R_r0 = R R_l0, c_r = c_l - R_l0^T R^T T.
+                // docs/method.md §1: R_r0 = R R_l0, c_r = c_l - R_l0^T R^T T.
                 let r_r0 = r * r_l0;
                 let c_r = c_l - r_l0.transpose() * r.transpose() * t;
                 let l = camera("left", &lo, r_l0, c_l)?;
@@ -527,7 +527,7 @@ fn stereo(left: Camera, right: Camera) -> Result<StereoRig> {
     })
 }
 
-/// Checks that the VCC model can be built for the set-up (method.md §2.4).
+/// Checks that the VCC model can be built for the set-up (docs/method.md §2.4).
 pub(crate) fn check_model(setup: &RigSetup) -> Result<()> {
     VccModel::from_setup(setup).map(|_| ()).map_err(|cause| {
         let b = setup.rig.baseline_left();
@@ -578,7 +578,7 @@ pub fn load_rig(path: impl AsRef<Path>) -> Result<RigSetup> {
     load_rig_document(path).map(|d| d.setup)
 }
 
-/// One-line description of a built-in rig (method.md §9).
+/// One-line description of a built-in rig (docs/method.md §9).
 fn builtin_description(name: &str) -> &'static str {
     match name {
         "o" => "rig O (default, the paper's): left at (0,0,-1.5) m, right at (1.5,0,0) m",
@@ -592,8 +592,8 @@ fn builtin_description(name: &str) -> &'static str {
 ///
 /// A built-in name wins over a file of the same name; write `./o` for such a file. A path ending
 /// in `.yaml` or `.yml` is read as an OpenCV stereo-calibration YAML
-/// ([`rig_import::load_opencv_yaml_document`], `T` in metres) and `ros:LEFT.yaml,RIGHT.yaml` as
-/// two ROS `camera_info` files ([`rig_import::load_ros_camera_info_document`]); any other path
+/// ([`import::load_opencv_yaml_document`], `T` in metres) and `ros:LEFT.yaml,RIGHT.yaml` as
+/// two ROS `camera_info` files ([`import::load_ros_camera_info_document`]); any other path
 /// as a TOML rig file.
 pub fn resolve_rig_document(name_or_path: &str) -> Result<RigDocument> {
     if let Some(setup) = rigs::builtin(name_or_path) {
@@ -604,12 +604,12 @@ pub fn resolve_rig_document(name_or_path: &str) -> Result<RigDocument> {
         });
     }
     if let Some(pair) = name_or_path.strip_prefix("ros:") {
-        let (left, right) = rig_import::split_ros_pair(pair)?;
-        return rig_import::load_ros_camera_info_document(left, right);
+        let (left, right) = import::split_ros_pair(pair)?;
+        return import::load_ros_camera_info_document(left, right);
     }
     let path = Path::new(name_or_path);
-    if rig_import::is_yaml_path(path) {
-        return rig_import::load_opencv_yaml_document(path);
+    if import::is_yaml_path(path) {
+        return import::load_opencv_yaml_document(path);
     }
     if !path.exists() && path.extension().is_none() && path.components().count() == 1 {
         return Err(Error::UnknownRig {
@@ -698,13 +698,13 @@ pub fn rig_to_toml(setup: &RigSetup, name: &str) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "# Stereo rig file (vcc-sim rig_file format), generated."
+        "# Stereo rig file (vcc-rig rig-file format), generated."
     );
     let _ = writeln!(out, "name = {}", toml_string(name));
     let _ = writeln!(
         out,
         "description = {}",
-        toml_string("written by vcc_sim::rig_file::rig_to_toml")
+        toml_string("written by vcc_rig::file::rig_to_toml")
     );
     out.push('\n');
     camera_toml(&mut out, "left", &setup.rig.left);

@@ -3,7 +3,7 @@
 //!
 //! Both give a [`RigSetup`] with frame 0 = the left camera frame (`R_l0 = I`, `c_l = 0`), the
 //! default virtual rotation ([`default_virtual_rotation`]) and the identity task frame, validated
-//! like a rig file (rotations orthonormal to [`ROTATION_TOLERANCE`](crate::rig_file::ROTATION_TOLERANCE),
+//! like a rig file (rotations orthonormal to [`ROTATION_TOLERANCE`](crate::file::ROTATION_TOLERANCE),
 //! positive focal lengths and image sizes, a rig the VCC model accepts). Errors name the field
 //! (`M1.data`, `right.projection_matrix`, ...); the file loaders ([`load_opencv_yaml_document`],
 //! [`load_ros_camera_info_document`]) put the file's path in front.
@@ -53,7 +53,7 @@ use vcc_core::{Mat3, Vec3};
 use yaml_rust2::{Yaml, YamlLoader};
 
 use crate::error::{Error, Result};
-use crate::rig_file::{RigDocument, check_model, check_rotation};
+use crate::file::{RigDocument, check_model, check_rotation};
 
 /// OpenCV's names of the distortion coefficients, in order.
 const DISTORTION_NAMES: [&str; 14] = [
@@ -81,12 +81,20 @@ fn preprocess(text: &str) -> String {
 
 /// The first document of `text`, which must be a mapping.
 fn load(text: &str) -> Result<Yaml> {
-    let docs =
-        YamlLoader::load_from_str(&preprocess(text)).map_err(|e| Error::Yaml(e.to_string()))?;
+    let docs = YamlLoader::load_from_str(&preprocess(text)).map_err(|e| Error::Syntax {
+        format: "YAML",
+        message: e.to_string(),
+    })?;
     match docs.into_iter().next() {
         Some(doc @ Yaml::Hash(_)) => Ok(doc),
-        Some(_) => Err(Error::Yaml("the top level is not a mapping".to_owned())),
-        None => Err(Error::Yaml("empty document".to_owned())),
+        Some(_) => Err(Error::Syntax {
+            format: "YAML",
+            message: "the top level is not a mapping".to_owned(),
+        }),
+        None => Err(Error::Syntax {
+            format: "YAML",
+            message: "empty document".to_owned(),
+        }),
     }
 }
 
@@ -590,7 +598,7 @@ pub fn split_ros_pair(pair: &str) -> Result<(PathBuf, PathBuf)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rig_file::resolve_rig_document;
+    use crate::file::resolve_rig_document;
     use vcc_core::camera::Camera;
     use vcc_core::rigs::rig_tripod;
     use vcc_core::so3::rotation_from_zyz;

@@ -1,0 +1,90 @@
+//! The `vcc-rt` binary itself (the production process, linked without any simulator): its
+//! argument and configuration checks and exit codes. The multi-process tests with the simulators
+//! are in the root package's `tests/rt_processes.rs` (they run the same code as `vcc rt`).
+
+use std::process::Command;
+
+const VCC_RT: &str = env!("CARGO_BIN_EXE_vcc-rt");
+const DEMO_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/rt-demo.toml");
+
+#[test]
+fn bad_config_exits_64_and_names_the_field() {
+    let dir = std::env::temp_dir().join(format!("vcc-rt-badcfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cases = [
+        (
+            "[loop]\nrate_hz = 250\n",
+            "loop.rate_hz: must be one of 125, 500, 1000, got 250",
+        ),
+        (
+            "[safety]\nrecovery_frames = 0\n",
+            "safety.recovery_frames: must be in 1..=100",
+        ),
+        (
+            "[limits]\ntorque = [1.0, 1.0, 1.0, 1.0, 1.0]\n",
+            "limits.torque",
+        ),
+        ("[loop]\nrate = 1000\n", "unknown field `rate`"),
+        ("rig = \"no-such-rig\"\n", "rig"),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let p = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&p, text).unwrap();
+        let out = Command::new(VCC_RT)
+            .arg("--config")
+            .arg(&p)
+            .arg("--check")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(64), "{text}: {err}");
+        assert!(err.contains(want), "{text}: {err}");
+    }
+    let out = Command::new(VCC_RT)
+        .args(["--config", "/nonexistent/x.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(64));
+    let out = Command::new(VCC_RT)
+        .args(["--config", DEMO_CONFIG, "--check"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("configuration OK"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The production process links no simulator, no plotting and no thread pool: `cargo tree` of
+/// the `vcc-rt` package (normal dependencies) names none of them.
+#[test]
+fn vcc_rt_depends_on_no_simulator_and_no_plotting() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    let out = Command::new(cargo)
+        .args([
+            "tree",
+            "-p",
+            "vcc-rt",
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+            "--offline",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run cargo tree");
+    let tree = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(tree.contains("vcc-rig"), "{tree}");
+    assert!(tree.contains("iceoryx2"), "{tree}");
+    for forbidden in ["vcc-sim ", "plotters", "rayon", "vcc-servo "] {
+        assert!(
+            !tree.lines().any(|l| l.starts_with(forbidden)),
+            "vcc-rt depends on {forbidden}:\n{tree}"
+        );
+    }
+}
