@@ -22,7 +22,9 @@ use vcc_ipc::msgs::{
 use vcc_ipc::reject::RejectCause;
 use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
 use vcc_rt::config::Config;
-use vcc_rt::cycle::{Controller, Cycle, CyclePorts, goal};
+use vcc_rt::controller::{build, goal};
+use vcc_rt::cycle::Cycle;
+use vcc_rt::ports::CyclePorts;
 use vcc_rt::safety::{Reason, State};
 use vcc_rt::target::{TargetIntake, reference_of_pose};
 use vcc_sim::ur5::Q_START;
@@ -45,12 +47,13 @@ fn run(kind: &str, hold: &str) {
     let rig = rig_o().unwrap();
     let scene = Ur5Scene::new("o", rig, rig).unwrap();
     let chain = scene.visual_chain().unwrap();
-    let (goal_pose, reference) = goal(&cfg, &chain).unwrap();
-    let ctrl = Controller::build(&cfg, chain, tuned_smc(chain.chain())).unwrap();
+    let g = goal(&cfg, &chain).unwrap();
+    let goal_pose = g.pose;
+    let ctrl = build(&cfg, chain, tuned_smc(chain.chain()), &g).unwrap();
     let mut cycle = Cycle::new(
         &cfg,
         ctrl,
-        reference,
+        &g,
         FeatureRules::for_rig(&rig.rig),
         JointStateRules::UR5,
         TargetIntake::new(
@@ -236,7 +239,13 @@ fn run(kind: &str, hold: &str) {
         },
     )
     .unwrap();
-    let got = cycle.reference();
+    let Some(got) = cycle.reference() else {
+        // The classical law servos to the desired pixels; it has no VCC reference.
+        assert_eq!(kind, "classical");
+        drop(ports);
+        drop(node);
+        return;
+    };
     assert!(
         (got.xs - want.xs).norm() < 1e-6,
         "{} vs {}",
@@ -256,6 +265,11 @@ fn run(kind: &str, hold: &str) {
 #[test]
 fn kinematic_cycle_does_not_allocate() {
     run("kinematic", "velocity");
+}
+
+#[test]
+fn classical_cycle_does_not_allocate() {
+    run("classical", "velocity");
 }
 
 #[test]

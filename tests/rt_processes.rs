@@ -32,6 +32,40 @@ fn cycles_since_frame(line: &str) -> u64 {
     rest.split(' ').next().unwrap().parse().expect("count")
 }
 
+/// `controller.kind = "classical"` (the 16-feature law in joint space) in the three-process
+/// demo: sim-robot, sim-camera and the loop at 1 kHz with the same safety machine.
+#[test]
+fn classical_controller_converges_in_the_three_process_demo() {
+    let d = TestDomain::new("rt-classical");
+    let cfg = derived_config(
+        "classical",
+        &[("kind = \"kinematic\"", "kind = \"classical\"")],
+    );
+    let out = Command::new(VCC)
+        .args([
+            "demo",
+            "--domain",
+            &d.name,
+            "--timeout",
+            "120",
+            "--no-plot",
+            "--config",
+        ])
+        .arg(&cfg)
+        .output()
+        .expect("run vcc demo");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "vcc demo (classical) failed: {text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("controller classical"), "{text}");
+    assert!(text.contains("converged: yes"), "{text}");
+    assert!(text.contains("waiting->servoing x1"), "{text}");
+    let _ = std::fs::remove_file(&cfg);
+}
+
 #[test]
 fn demo_converges() {
     let d = TestDomain::new("rt-demo");

@@ -3,6 +3,7 @@
 //! bad target is rejected with its cause and leaves the reference in force alone.
 
 use vcc_core::Vec3;
+use vcc_core::control::Controller;
 use vcc_core::control::{VisualChain, VisualReference};
 use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::pose::Pose;
@@ -13,7 +14,7 @@ use vcc_ipc::ports::PublisherId;
 use vcc_ipc::reject::RejectCause;
 use vcc_ipc::validate::TargetRules;
 use vcc_rt::config::Config;
-use vcc_rt::cycle::goal;
+use vcc_rt::controller::{build, goal};
 use vcc_rt::target::{TargetIntake, reference_of_pose};
 use vcc_sim::ur5_scenario::Ur5Scene;
 
@@ -22,6 +23,7 @@ const NOW: u64 = 5_000_000_000;
 struct Setup {
     rig: RigSetup,
     chain: VisualChain,
+    ctrl: Controller,
     goal: Pose,
     intake: TargetIntake,
     seq: u64,
@@ -32,11 +34,19 @@ impl Setup {
         let scene = Ur5Scene::new(name, rig, rig).unwrap();
         let chain = scene.visual_chain().unwrap();
         let cfg = Config::from_toml("").unwrap();
-        let (goal, _) = goal(&cfg, &chain).unwrap();
+        let g = goal(&cfg, &chain).unwrap();
+        let ctrl = build(
+            &cfg,
+            chain,
+            vcc_core::robot::ur5::tuned_smc(chain.chain()),
+            &g,
+        )
+        .unwrap();
         Self {
             rig,
             chain,
-            goal,
+            ctrl,
+            goal: g.pose,
             intake: TargetIntake::new(
                 TargetRules::for_rig(&rig.rig),
                 rig.world,
@@ -50,14 +60,16 @@ impl Setup {
         self.seq += 1;
         t.seq = self.seq;
         t.t_ns = NOW;
-        self.intake.accept(
-            &Received {
-                msg: t,
-                origin: PublisherId(7),
-            },
-            NOW,
-            &self.chain,
-        )
+        self.intake
+            .accept(
+                &Received {
+                    msg: t,
+                    origin: PublisherId(7),
+                },
+                NOW,
+                &self.ctrl,
+            )
+            .map(|g| g.reference.expect("a VCC reference for the kinematic law"))
     }
 
     fn pose_target(&self, pose: &Pose, frame: TargetFrame) -> Target {
@@ -172,7 +184,7 @@ fn bad_targets_are_rejected_with_their_cause() {
         origin: PublisherId(7),
     };
     assert_eq!(
-        s.intake.accept(&replay, NOW, &s.chain).map(|_| ()),
+        s.intake.accept(&replay, NOW, &s.ctrl).map(|_| ()),
         Err(RejectCause::Sequence)
     );
     let c = s.intake.counters;

@@ -553,3 +553,119 @@ fn step_timing() {
     let per = t0.elapsed().as_secs_f64() / f64::from(n) * 1e6;
     eprintln!("SmcController::step (torque mode): {per:.1} us per call ({acc:.3e})");
 }
+
+/// The corner pixels of the marker at configuration `q`.
+fn observation(c: &VisualChain, q: &Vec6) -> StereoObservation {
+    let pose = c.marker_pose(q).unwrap();
+    StereoObservation::project(c.model().rig(), &SquareMarker::default(), &pose.t, &pose.r).unwrap()
+}
+
+/// The classical law in joint space: its joint velocities produce exactly the object twist the
+/// 16-feature law asks for (`Ad J qdot = u`, checked against finite differences of the marker
+/// pose), and on ideal velocity-controlled joints it drives the corner pixels to the goal's.
+#[test]
+fn classical_joint_law_follows_the_ibvs_twist_and_converges() {
+    use vcc_core::control::{ClassicalJointLaw, ControlInputs, Controller, ControllerKind};
+    use vcc_core::ibvs::LhatVariant;
+    use vcc_core::servo::ClassicalLaw4;
+    let c = chain();
+    let q_goal = q_start() + Vec6::new(0.08, -0.05, 0.1, 0.06, -0.07, 0.1);
+    let desired = observation(&c, &q_goal);
+    let k_p = Vec6::repeat(2.0);
+    let mut law = ClassicalJointLaw::new(c, k_p, Vec6::repeat(10.0), &desired).unwrap();
+
+    // One step: the commanded joint velocities realise the IBVS twist.
+    let q = q_start();
+    let obs = observation(&c, &q);
+    let mut ibvs =
+        ClassicalLaw4::from_observation(*c.model().rig(), 1.0, LhatVariant::Mean, &desired)
+            .unwrap();
+    let u = ibvs.step(&obs).unwrap().to_vec6().component_mul(&k_p);
+    let cmd = law.step(&obs, &q).unwrap();
+    assert_eq!(cmd.speed_scale, 1.0);
+    let h = 1e-6;
+    let p0 = c.marker_pose(&q).unwrap();
+    let p1 = c.marker_pose(&(q + cmd.qdot * h)).unwrap();
+    let v = (p1.t - p0.t) / h;
+    let w = log(&(p1.r * p0.r.transpose())).unwrap() / h;
+    let got = Vec6::new(v.x, v.y, v.z, w.x, w.y, w.z);
+    assert!((got - u).norm() < 1e-5 * u.norm().max(1.0), "{got} vs {u}");
+
+    // Closed loop on ideal joints through the registry (1 ms ticks, 4 s).
+    let gains = vcc_core::control::ControllerGains {
+        k_p,
+        speed_limit: Vec6::repeat(1.0),
+        torque_limit: Vec6::repeat(150.0),
+        kappa: None,
+        adaptation: false,
+    };
+    let mut ctrl = Controller::build(
+        ControllerKind::Classical,
+        c,
+        config(OutputMode::Velocity),
+        &gains,
+        &desired,
+    )
+    .unwrap();
+    assert_eq!(ctrl.kind(), ControllerKind::Classical);
+    let mut q = q_start();
+    let e0 = (0..4)
+        .map(|i| (observation(&c, &q).left[i] - desired.left[i]).norm())
+        .fold(0.0, f64::max);
+    for k in 0..4000 {
+        let obs = observation(&c, &q);
+        let inputs = ControlInputs {
+            features: None,
+            observation: &obs,
+            q,
+            qdot: Vec6::zeros(),
+            reference: None,
+            t: k as f64 * 1e-3,
+            dt: 1e-3,
+        };
+        let (cmd, cond) = ctrl.step(&inputs).unwrap();
+        assert!(cond.is_finite() && cond >= 1.0);
+        q += cmd.qdot * 1e-3;
+    }
+    let obs = observation(&c, &q);
+    let e = (0..4)
+        .map(|i| {
+            (obs.left[i] - desired.left[i])
+                .norm()
+                .max((obs.right[i] - desired.right[i]).norm())
+        })
+        .fold(0.0, f64::max);
+    assert!(e0 > 10.0, "the goal is {e0} px away");
+    assert!(e < 0.05, "corner error {e} px after 4 s (from {e0} px)");
+    // The VCC kinds refuse to step without features and a reference.
+    let mut kin = Controller::build(
+        ControllerKind::Kinematic,
+        c,
+        config(OutputMode::Velocity),
+        &gains,
+        &desired,
+    )
+    .unwrap();
+    let inputs = ControlInputs {
+        features: None,
+        observation: &obs,
+        q,
+        qdot: Vec6::zeros(),
+        reference: None,
+        t: 0.0,
+        dt: 1e-3,
+    };
+    assert_eq!(kin.step(&inputs).unwrap_err(), Error::InvalidParameter);
+}
+
+/// Every kind's name round-trips and the names are those of the configuration files.
+#[test]
+fn controller_kinds_round_trip_their_names() {
+    use vcc_core::control::ControllerKind;
+    let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
+    assert_eq!(names, ["kinematic", "classical", "smc", "smc-velocity"]);
+    for k in ControllerKind::ALL {
+        assert_eq!(ControllerKind::from_name(k.name()), Some(k));
+    }
+    assert_eq!(ControllerKind::from_name("pid"), None);
+}

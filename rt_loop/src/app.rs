@@ -35,9 +35,11 @@ use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::{Domain, IpcError, Topic};
 
 use crate::config::{Config, OverrunPolicy, RealtimeMode};
-use crate::cycle::{Cycle, CyclePorts, LoopStats, TargetEvent};
+use crate::cycle::{Cycle, TargetEvent, WaitEvent};
 use crate::os;
+use crate::ports::CyclePorts;
 use crate::safety::{Reason, State, Transition};
+use crate::stats::LoopStats;
 
 /// The log level type of [`init_logging`].
 pub use log::LevelFilter;
@@ -113,6 +115,10 @@ enum Event {
     },
     ResetIgnored {
         state: State,
+    },
+    Wait {
+        cycle: u64,
+        event: WaitEvent,
     },
 }
 
@@ -521,6 +527,15 @@ fn rt_thread(
                 dropped += 1;
             }
         }
+        if let Some(event) = events.wait {
+            let ev = Event::Wait {
+                cycle: cycle.counters.cycles,
+                event,
+            };
+            if tx.enqueue(ev).is_err() {
+                dropped += 1;
+            }
+        }
         if let Some(t) = events.transition {
             let ev = Event::Transition {
                 cycle: cycle.counters.cycles,
@@ -585,6 +600,27 @@ fn rt_thread(
 }
 
 fn log_event(ev: &Event, rate_hz: u32) {
+    if let Event::Wait { cycle, event } = ev
+        && let Some(reason) = event.reason
+    {
+        let why = match reason {
+            Reason::FeaturesStale => "no valid camera frame yet (or too old)".to_owned(),
+            Reason::FeaturesInvalid => {
+                "the camera frames are rejected (see the rejection counts)".to_owned()
+            }
+            Reason::JointStateStale => "no joint state yet (or too old)".to_owned(),
+            Reason::JointStateInvalid => {
+                "the joint states are rejected (see the rejection counts)".to_owned()
+            }
+            Reason::NearSingular => format!(
+                "the view is ill-conditioned: conditioning {:.1} above safety.cond_enter \
+                 (or the control law cannot be evaluated at this view)",
+                event.conditioning
+            ),
+            other => other.name().to_owned(),
+        };
+        log::info!("waiting at cycle {cycle}: {} ({why})", reason.name());
+    }
     if let Event::ResetIgnored { state } = ev {
         log::info!(
             "fault reset requested (SIGUSR1) but no fault is latched (state {})",

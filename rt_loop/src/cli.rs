@@ -33,7 +33,8 @@ use vcc_rig::resolve_rig_document;
 
 use crate::app::{self, exit};
 use crate::config::{BaseMode, Config};
-use crate::cycle::{Controller, Cycle, goal};
+use crate::controller;
+use crate::cycle::Cycle;
 use crate::target::TargetIntake;
 
 /// The real-time visual-servo loop.
@@ -119,14 +120,24 @@ fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
     let model = VccModel::from_setup(&setup).map_err(|e| format!("rig: {e:?}"))?;
     let chain = VisualChain::new(model, Chain::ur5(), base, mount, ChainOptions::default())
         .map_err(|e| format!("robot: {e:?}"))?;
-    let (goal_pose, reference) =
-        goal(cfg, &chain).map_err(|e| format!("goal: not reachable in view: {e:?}"))?;
-    let ctrl = Controller::build(cfg, chain, tuned_smc(chain.chain()))
-        .map_err(|e| format!("controller: {e:?}"))?;
+    let goal =
+        controller::goal(cfg, &chain).map_err(|e| format!("goal: not reachable in view: {e:?}"))?;
+    let ctrl = controller::build(cfg, chain, tuned_smc(chain.chain()), &goal).map_err(|e| {
+        if goal.reference.is_none() {
+            format!(
+                "goal: not valid for the VCC model on rig `{}` ({e:?}): controller.kind = \"{}\" \
+                 needs it; use controller.kind = \"classical\" or another virtual camera",
+                doc.name,
+                cfg.controller.kind.name()
+            )
+        } else {
+            format!("controller: {e:?}")
+        }
+    })?;
     let cycle = Cycle::new(
         cfg,
         ctrl,
-        reference,
+        &goal,
         FeatureRules::for_rig(&setup.rig),
         JointStateRules::UR5,
         TargetIntake::new(
@@ -139,7 +150,7 @@ fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
         cycle,
         rig_name: doc.name,
         base,
-        goal: goal_pose,
+        goal: goal.pose,
     })
 }
 

@@ -134,28 +134,19 @@ pub enum OverrunPolicy {
     Late,
 }
 
-/// The controller.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum ControllerKind {
-    /// `qdot = J_s^-1 (dW_sd - K_p e)`, velocity commands (default).
-    #[default]
-    Kinematic,
-    /// The adaptive second-order sliding-mode controller, torque commands.
-    Smc,
-    /// The sliding-mode controller with velocity output.
-    SmcVelocity,
-}
+pub use vcc_core::control::ControllerKind;
 
-impl ControllerKind {
-    /// The name used in the file.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Kinematic => "kinematic",
-            Self::Smc => "smc",
-            Self::SmcVelocity => "smc-velocity",
-        }
-    }
+/// `controller.kind` from its name ([`ControllerKind::name`]: `kinematic`, `classical`, `smc`,
+/// `smc-velocity`).
+fn controller_kind<'de, D: serde::Deserializer<'de>>(d: D) -> Result<ControllerKind, D::Error> {
+    let name = String::deserialize(d)?;
+    ControllerKind::from_name(&name).ok_or_else(|| {
+        let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
+        serde::de::Error::custom(format!(
+            "unknown controller `{name}`, expected one of: {}",
+            names.join(", ")
+        ))
+    })
 }
 
 /// How the robot base pose is given.
@@ -258,7 +249,9 @@ impl Default for RobotConfig {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
-    /// Which controller.
+    /// Which controller (default `kinematic`; `classical` for rigs where the VCC model is poorly
+    /// conditioned: it uses the raw corner pixels, `k_p` then acts per twist channel).
+    #[serde(deserialize_with = "controller_kind")]
     pub kind: ControllerKind,
     /// Visual gain `K_p` per channel, 1/s, in (0, 100].
     pub k_p: [f64; JOINTS],

@@ -1,100 +1,31 @@
-//! One control cycle over pre-allocated state, and the ports it talks through.
+//! One control cycle over pre-allocated state.
 //!
 //! [`Cycle::step`] is the whole cycle without I/O: intake of the newest joint state and
 //! features (validated by vcc-ipc; a rejected sample is counted and never used), the control
-//! law (kinematic or sliding-mode), the safety state machine ([`crate::safety`]), command
-//! shaping ([`crate::shaping`]) and the [`JointCommand`] to publish; [`Cycle::intake_target`]
-//! takes a new servo target ([`crate::target`]). [`CyclePorts`] takes the newest samples without
-//! blocking (newest sample wins, older ones are counted as skipped) and
-//! publishes the command. [`LoopStats`] records wake-up lateness and compute time into
-//! pre-sized histograms.
+//! law (any kind of the registry, [`vcc_core::control::registry`]), the safety state machine
+//! ([`crate::safety`]), command shaping ([`crate::shaping`]) and the [`JointCommand`] to
+//! publish; [`Cycle::intake_target`] takes a new servo target ([`crate::target`]). The ports it
+//! talks through are in [`crate::ports`], the timing statistics in [`crate::stats`].
 //!
 //! Nothing here allocates, locks, formats or does I/O after construction
 //! (`tests/no_alloc_rt.rs` runs 10,000 cycles with the iceoryx2 calls under `assert_no_alloc`).
 
-use hdrhistogram::Histogram;
-use vcc_core::control::{
-    JointVelocityPi, KinematicLaw, OutputMode, SmcConfig, SmcController, SmcInputs, VisualChain,
-    VisualReference,
-};
-use vcc_core::pose::Pose;
-use vcc_core::so3::exp;
+use vcc_core::Vec6;
+use vcc_core::control::{ControlInputs, Controller, JointVelocityPi, OutputMode, VisualReference};
+use vcc_core::marker::StereoObservation;
 use vcc_core::vcc::MarkerFeatures;
-use vcc_core::{Vec3, Vec6};
+use vcc_ipc::Received;
 use vcc_ipc::msgs::{
     CommandMode, ControllerStatus, FaultReasons, JointCommand, JointState, StereoFeatures, Target,
 };
 use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::validate::{FeatureRules, JointStateRules, Validator};
-use vcc_ipc::{Publisher, Received, Subscriber};
 
-use crate::config::{Config, ControllerKind, JOINTS, TorqueHold};
-use crate::safety::{Observation, SafetyLimits, State, Supervisor, Transition};
+use crate::config::{Config, JOINTS, TorqueHold};
+use crate::controller::Goal;
+use crate::safety::{Observation, Reason, SafetyLimits, State, Supervisor, Transition};
 use crate::shaping::{Command, Shaped, Shaper};
-use crate::target::{TargetIntake, reference_of_pose};
-
-/// The control law.
-#[derive(Debug, Clone)]
-pub enum Controller {
-    /// The kinematic law (velocity output).
-    Kinematic(Box<KinematicLaw>),
-    /// The sliding-mode controller (torque or velocity output).
-    Smc(Box<SmcController>),
-}
-
-impl Controller {
-    /// Builds the configured controller on `chain`. `smc_base` gives the SMC gains not in the
-    /// file (the binary passes the simulator's tuned gains); `k_p`, `kappa`, adaptation, output
-    /// and the limits come from the configuration.
-    pub fn build(
-        cfg: &Config,
-        chain: VisualChain,
-        smc_base: SmcConfig,
-    ) -> Result<Self, vcc_core::Error> {
-        let k_p = Vec6::from(cfg.controller.k_p);
-        let speed = Vec6::from(cfg.limits.velocity);
-        match cfg.controller.kind {
-            ControllerKind::Kinematic => Ok(Self::Kinematic(Box::new(KinematicLaw::new(
-                chain, k_p, speed,
-            )?))),
-            ControllerKind::Smc | ControllerKind::SmcVelocity => {
-                let mut c = smc_base;
-                c.k_p = k_p;
-                if let Some(k) = cfg.controller.kappa {
-                    c.kappa = k;
-                }
-                c.adaptation = cfg.controller.adaptation;
-                c.output = if cfg.controller.kind == ControllerKind::Smc {
-                    OutputMode::Torque
-                } else {
-                    OutputMode::Velocity
-                };
-                c.torque_limit = Vec6::from(cfg.limits.torque);
-                c.speed_limit = speed;
-                let theta0 = chain.chain().theta_friction();
-                Ok(Self::Smc(Box::new(SmcController::new(chain, c, theta0)?)))
-            }
-        }
-    }
-
-    fn chain(&self) -> &VisualChain {
-        match self {
-            Self::Kinematic(k) => k.chain(),
-            Self::Smc(s) => s.chain(),
-        }
-    }
-}
-
-/// The goal marker pose of the configuration (relative to the marker pose at `robot.q_ref`, in
-/// its axes) and the static visual reference of that pose, with the controller's model.
-pub fn goal(cfg: &Config, chain: &VisualChain) -> Result<(Pose, VisualReference), vcc_core::Error> {
-    let start = chain.marker_pose(&Vec6::from(cfg.robot.q_ref))?;
-    let dp = Vec3::from(cfg.goal.offset_m);
-    let rot = Vec3::from(cfg.goal.rotvec_deg).map(f64::to_radians);
-    let pose = Pose::new(start.r * exp(&rot), start.t + start.r * dp)?;
-    let reference = reference_of_pose(chain, &pose)?;
-    Ok((pose, reference))
-}
+use crate::target::TargetIntake;
 
 /// Counters of the cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -151,24 +82,30 @@ pub struct TargetEvent {
     pub outcome: Result<(), RejectCause>,
 }
 
-/// What [`CyclePorts::run_cycle`] has for the log.
+/// The wait reason changed (Waiting only): what the loop waits for, for the log.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CycleEvents {
-    /// The state transition, if any.
-    pub transition: Option<Transition>,
-    /// The target received this cycle, if any.
-    pub target: Option<TargetEvent>,
+pub struct WaitEvent {
+    /// The new reason (`None`: left Waiting).
+    pub reason: Option<Reason>,
+    /// The conditioning at the change (NaN = none).
+    pub conditioning: f64,
 }
 
 /// The pre-allocated state of the cycle.
 #[derive(Debug, Clone)]
 pub struct Cycle {
     ctrl: Controller,
-    reference: VisualReference,
+    /// The VCC reference (`None` for a goal only the classical law can servo to).
+    reference: Option<VisualReference>,
     targets: TargetIntake,
     features: Validator<StereoFeatures>,
     joints: Validator<JointState>,
+    /// The held frame's VCC features (VCC kinds only).
     held: Option<MarkerFeatures>,
+    /// The held frame's corner pixels.
+    held_obs: Option<StereoObservation>,
+    /// The wait reason reported last.
+    wait_reported: Option<Reason>,
     held_seq: u64,
     last_joint: Option<JointState>,
     since_features: u64,
@@ -198,12 +135,12 @@ fn vec6(a: &[f64; JOINTS]) -> Vec6 {
 }
 
 impl Cycle {
-    /// A cycle for `cfg` with the given controller, initial reference (the configuration's
-    /// goal), validation rules and target intake.
+    /// A cycle for `cfg` with the given controller, initial goal (the configuration's `[goal]`),
+    /// validation rules and target intake.
     pub fn new(
         cfg: &Config,
         ctrl: Controller,
-        reference: VisualReference,
+        goal: &Goal,
         feature_rules: FeatureRules,
         joint_rules: JointStateRules,
         targets: TargetIntake,
@@ -231,11 +168,13 @@ impl Cycle {
             torque_active: false,
             hold_tau: [0.0; JOINTS],
             ctrl,
-            reference,
+            reference: goal.reference,
             targets,
             features: Validator::new(feature_rules),
             joints: Validator::new(joint_rules),
             held: None,
+            held_obs: None,
+            wait_reported: None,
             held_seq: 0,
             last_joint: None,
             since_features: u64::MAX,
@@ -277,9 +216,14 @@ impl Cycle {
         self.conditioning
     }
 
-    /// The visual reference.
-    pub fn reference(&self) -> &VisualReference {
-        &self.reference
+    /// The VCC visual reference (`None` for a goal only the classical law can servo to).
+    pub fn reference(&self) -> Option<&VisualReference> {
+        self.reference.as_ref()
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.ctrl
     }
 
     /// Clears a latched fault (the operator's explicit action): Fault -> Waiting, from where
@@ -303,15 +247,14 @@ impl Cycle {
         now_ns: u64,
     ) -> Option<TargetEvent> {
         let r = r?;
-        let outcome = self
-            .targets
-            .accept(&r, now_ns, self.ctrl.chain())
-            .map(|reference| {
-                self.reference = reference;
-                if self.supervisor.state() == State::Servoing {
-                    self.restart_controller(self.counters.cycles);
-                }
-            });
+        let outcome = self.targets.accept(&r, now_ns, &self.ctrl).map(|goal| {
+            self.reference = goal.reference;
+            // The intake built the same law from `desired`, so this cannot fail here.
+            let _ = self.ctrl.set_desired(&goal.desired);
+            if self.supervisor.state() == State::Servoing {
+                self.restart_controller(self.counters.cycles);
+            }
+        });
         Some(TargetEvent {
             seq: r.msg.seq,
             kind: r.msg.kind,
@@ -325,19 +268,25 @@ impl Cycle {
         now_ns: u64,
     ) -> (bool, Option<RejectCause>) {
         let Some(r) = r else { return (false, None) };
+        let uses_vcc = self.ctrl.kind().uses_vcc();
         let ok = self
             .features
             .accept(&r, now_ns)
             .and_then(|a| Ok((a, r.msg.to_observation()?)))
             .map_err(|e| RejectCause::of(&e))
             .and_then(|(a, obs)| {
+                if !uses_vcc {
+                    return Ok((a, obs, None));
+                }
                 let f = self.ctrl.chain().model().marker_features(&obs);
-                f.map(|f| (a, f)).map_err(|_| RejectCause::Unusable)
+                f.map(|f| (a, obs, Some(f)))
+                    .map_err(|_| RejectCause::Unusable)
             });
         match ok {
-            Ok((a, f)) => {
+            Ok((a, obs, f)) => {
                 self.counters.features_accepted += 1;
-                self.held = Some(f);
+                self.held = f;
+                self.held_obs = Some(obs);
                 self.held_seq = r.msg.seq;
                 self.since_features = 0;
                 self.feature_age_ns = a.age_ns;
@@ -376,44 +325,24 @@ impl Cycle {
 
     /// The request of the control law (Servoing) and the conditioning (every state).
     fn evaluate(&mut self, cycle: u64) -> Option<Command> {
-        let (Some(f), Some(j)) = (self.held.as_ref(), self.last_joint.as_ref()) else {
+        let (Some(obs), Some(j)) = (self.held_obs.as_ref(), self.last_joint.as_ref()) else {
             self.conditioning = f64::NAN;
             return None;
         };
-        let q = vec6(&j.q);
-        let qdot = vec6(&j.qdot);
+        let inputs = ControlInputs {
+            features: self.held.as_ref(),
+            observation: obs,
+            q: vec6(&j.q),
+            qdot: vec6(&j.qdot),
+            reference: self.reference.as_ref(),
+            t: cycle as f64 * self.dt,
+            dt: self.dt,
+        };
         if self.supervisor.state() != State::Servoing {
-            let chain = self.ctrl.chain();
-            self.conditioning = chain
-                .measure(f, &self.reference)
-                .and_then(|m| {
-                    chain
-                        .factor(&q, &m.p_o)
-                        .map(|fac| fac.cond_j().max(m.cond_jx))
-                })
-                .unwrap_or(f64::INFINITY);
+            self.conditioning = self.ctrl.conditioning(&inputs).unwrap_or(f64::INFINITY);
             return None;
         }
-        let result = match &mut self.ctrl {
-            Controller::Kinematic(k) => k.step(f, &q, &self.reference).map(|c| {
-                let d = k.diagnostics();
-                (c, d.cond_j.max(d.cond_jx))
-            }),
-            Controller::Smc(s) => s
-                .step(&SmcInputs {
-                    features: f,
-                    q,
-                    qdot,
-                    reference: &self.reference,
-                    t: cycle as f64 * self.dt,
-                    dt: self.dt,
-                })
-                .map(|c| {
-                    let d = s.diagnostics();
-                    (c, d.cond_j.max(d.cond_jx))
-                }),
-        };
-        match result {
+        match self.ctrl.step(&inputs) {
             Ok((c, cond)) => {
                 self.conditioning = cond;
                 Some(match c.output {
@@ -431,18 +360,30 @@ impl Cycle {
 
     /// Restarts the SMC's surface on (re-)entering Servoing (keeps the parameter estimate).
     fn restart_controller(&mut self, cycle: u64) {
-        if let (Controller::Smc(s), Some(f), Some(j)) =
-            (&mut self.ctrl, self.held.as_ref(), self.last_joint.as_ref())
-        {
-            let _ = s.reset_keep_estimate(&SmcInputs {
-                features: f,
+        if let (Some(obs), Some(j)) = (self.held_obs.as_ref(), self.last_joint.as_ref()) {
+            let _ = self.ctrl.restart(&ControlInputs {
+                features: self.held.as_ref(),
+                observation: obs,
                 q: vec6(&j.q),
                 qdot: vec6(&j.qdot),
-                reference: &self.reference,
+                reference: self.reference.as_ref(),
                 t: cycle as f64 * self.dt,
                 dt: self.dt,
             });
         }
+    }
+
+    /// The wait reason if it changed since it was last reported (for the log; Waiting only,
+    /// and once more with `None` when Waiting is left).
+    pub fn wait_event(&mut self) -> Option<WaitEvent> {
+        let now = self.supervisor.wait_reason();
+        (now != self.wait_reported).then(|| {
+            self.wait_reported = now;
+            WaitEvent {
+                reason: now,
+                conditioning: self.conditioning,
+            }
+        })
     }
 
     /// One cycle at `now_ns` with the newest samples taken this cycle (`None` = nothing new) and
@@ -632,184 +573,5 @@ impl Cycle {
         s.feature_age_max_ns = self.feature_age_max_ns;
         s.last_features_seq = self.features.last_seq().unwrap_or(0);
         s.last_joint_state_seq = self.joints.last_seq().unwrap_or(0);
-    }
-}
-
-/// The iceoryx2 ports of the real-time thread (created before arming, on that thread).
-#[derive(Debug)]
-pub struct CyclePorts {
-    /// Stereo features in.
-    pub features: Subscriber<StereoFeatures>,
-    /// Joint state in.
-    pub joints: Subscriber<JointState>,
-    /// Joint commands out.
-    pub commands: Publisher<JointCommand>,
-    /// Servo targets in.
-    pub targets: Subscriber<Target>,
-}
-
-/// The newest samples of one poll.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Polled {
-    /// Newest features.
-    pub features: Option<Received<StereoFeatures>>,
-    /// Newest joint state.
-    pub joint: Option<Received<JointState>>,
-    /// Newest target.
-    pub target: Option<Received<Target>>,
-}
-
-impl CyclePorts {
-    /// Takes the newest sample of each input without blocking; older ones are counted as skipped
-    /// in `counters`, receive errors too.
-    pub fn poll(&self, counters: &mut Counters) -> Polled {
-        let features = match self.features.receive_latest() {
-            Ok(Some((r, skipped))) => {
-                counters.features_skipped += skipped as u64;
-                Some(r)
-            }
-            Ok(None) => None,
-            Err(_) => {
-                counters.receive_errors += 1;
-                None
-            }
-        };
-        let joint = match self.joints.receive_latest() {
-            Ok(Some((r, skipped))) => {
-                counters.joints_skipped += skipped as u64;
-                Some(r)
-            }
-            Ok(None) => None,
-            Err(_) => {
-                counters.receive_errors += 1;
-                None
-            }
-        };
-        // Only the newest target counts: older ones were replaced before they took effect.
-        let target = match self.targets.receive_latest() {
-            Ok(r) => r.map(|(r, _)| r),
-            Err(_) => {
-                counters.receive_errors += 1;
-                None
-            }
-        };
-        Polled {
-            features,
-            joint,
-            target,
-        }
-    }
-
-    /// Publishes a command, counting success or failure.
-    pub fn publish(&self, cmd: &JointCommand, counters: &mut Counters) {
-        match self.commands.publish(cmd) {
-            Ok(_) => counters.commands_sent += 1,
-            Err(_) => counters.commands_failed += 1,
-        }
-    }
-
-    /// Connects to peers that appeared (allocates: only before arming).
-    pub fn update_connections(&self) -> vcc_ipc::Result<()> {
-        self.features.update_connections()?;
-        self.joints.update_connections()?;
-        self.targets.update_connections()?;
-        self.commands.update_connections()
-    }
-
-    /// A full cycle: poll, take a new target, step, publish.
-    pub fn run_cycle(
-        &self,
-        cycle: &mut Cycle,
-        now_ns: u64,
-        consecutive_overruns: u32,
-    ) -> CycleEvents {
-        let p = self.poll(&mut cycle.counters);
-        let target = cycle.intake_target(p.target, now_ns);
-        let out = cycle.step(now_ns, p.features, p.joint, consecutive_overruns);
-        self.publish(&out.command, &mut cycle.counters);
-        CycleEvents {
-            transition: out.transition,
-            target,
-        }
-    }
-}
-
-/// Wake-up lateness and compute time, pre-sized histograms (1 ns to 10 s, 3 digits), overruns.
-#[derive(Debug, Clone)]
-pub struct LoopStats {
-    /// Wake-up lateness (actual - deadline), ns.
-    pub lateness: Histogram<u64>,
-    /// Compute time of the cycle (wake-up to command published), ns.
-    pub compute: Histogram<u64>,
-    /// Cycles whose deadline was missed (the wake-up came after the next deadline).
-    pub overruns: u64,
-    /// Deadlines skipped by re-phasing.
-    pub skipped_deadlines: u64,
-    /// Current run of consecutive overruns.
-    pub consecutive: u32,
-    /// Longest run.
-    pub max_consecutive: u32,
-    /// Last lateness, ns.
-    pub lateness_last: u64,
-    /// Last compute time, ns.
-    pub compute_last: u64,
-}
-
-impl LoopStats {
-    /// Empty statistics (allocates the histograms: before arming).
-    pub fn new() -> Self {
-        let h = || {
-            Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)
-                .expect("1 ns .. 10 s with 3 digits is a valid histogram range")
-        };
-        Self {
-            lateness: h(),
-            compute: h(),
-            overruns: 0,
-            skipped_deadlines: 0,
-            consecutive: 0,
-            max_consecutive: 0,
-            lateness_last: 0,
-            compute_last: 0,
-        }
-    }
-
-    /// Records a wake-up `late_ns` after its deadline, with period `period_ns`; returns whether
-    /// it was an overrun (later than one period).
-    pub fn record_wakeup(&mut self, late_ns: u64, period_ns: u64) -> bool {
-        self.lateness_last = late_ns;
-        self.lateness.saturating_record(late_ns.max(1));
-        let overrun = late_ns >= period_ns;
-        if overrun {
-            self.overruns += 1;
-            self.consecutive = self.consecutive.saturating_add(1);
-            self.max_consecutive = self.max_consecutive.max(self.consecutive);
-        } else {
-            self.consecutive = 0;
-        }
-        overrun
-    }
-
-    /// Records a compute time.
-    pub fn record_compute(&mut self, ns: u64) {
-        self.compute_last = ns;
-        self.compute.saturating_record(ns.max(1));
-    }
-
-    /// Fills the timing part of a [`ControllerStatus`].
-    pub fn fill_status(&self, s: &mut ControllerStatus) {
-        s.overruns = self.overruns;
-        s.consecutive_overruns = self.consecutive;
-        s.max_consecutive_overruns = self.max_consecutive;
-        s.compute_last_ns = self.compute_last;
-        s.compute_max_ns = self.compute.max();
-        s.lateness_last_ns = self.lateness_last;
-        s.lateness_max_ns = self.lateness.max();
-    }
-}
-
-impl Default for LoopStats {
-    fn default() -> Self {
-        Self::new()
     }
 }

@@ -6,8 +6,10 @@
 //!
 //! * [`cli`]: the process entry (arguments, `--check`, exit codes), also run by `vcc rt`;
 //! * [`config`]: the TOML configuration, validated at load with errors naming the field;
+//! * [`controller`]: the configured controller (from the one registry of `vcc-core`) and goal;
 //! * [`cycle`]: one cycle over pre-allocated state (intake, control law, safety, shaping, the
-//!   command) and its iceoryx2 ports; [`target`]: targets set at run time;
+//!   command); [`ports`]: its iceoryx2 ports; [`stats`]: timing histograms; [`target`]: targets
+//!   set at run time;
 //! * [`safety`]: the Waiting -> Servoing -> Holding -> Fault state machine; [`shaping`]: the
 //!   velocity, acceleration and torque limits and the ramp to standstill;
 //! * [`app`]: the process (real-time set-up, loop and status threads, shutdown, exit codes);
@@ -22,8 +24,11 @@ pub mod app;
 pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod controller;
 pub mod cycle;
 pub mod os;
+pub mod ports;
 pub mod safety;
 pub mod shaping;
+pub mod stats;
 pub mod target;

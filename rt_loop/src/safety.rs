@@ -243,8 +243,10 @@ pub struct Supervisor {
     reasons: [u64; Reason::ALL.len()],
     /// The latched fault's reason.
     fault: Option<Reason>,
-    /// Fault bits of the current Holding/Fault reasons.
+    /// Fault bits of the current Holding/Fault reasons, or of the wait reason in Waiting.
     fault_bits: u32,
+    /// Why Waiting has not left for Servoing (`None` outside Waiting or before the first step).
+    wait_reason: Option<Reason>,
 }
 
 impl Supervisor {
@@ -258,7 +260,15 @@ impl Supervisor {
             reasons: [0; Reason::ALL.len()],
             fault: None,
             fault_bits: 0,
+            wait_reason: None,
         }
+    }
+
+    /// Why the supervisor is still Waiting after its last step: no frame or joint state yet
+    /// ([`Reason::FeaturesStale`], [`Reason::JointStateStale`]), the last input rejected, or the
+    /// conditioning above `cond_enter` ([`Reason::NearSingular`]). `None` outside Waiting.
+    pub fn wait_reason(&self) -> Option<Reason> {
+        self.wait_reason
     }
 
     /// The current state.
@@ -307,6 +317,7 @@ impl Supervisor {
         self.state = to;
         self.good_frames = 0;
         self.fault_bits = reason.fault_bit();
+        self.wait_reason = None;
         if to == State::Fault {
             self.fault = Some(reason);
         }
@@ -369,8 +380,23 @@ impl Supervisor {
         }
         match self.state {
             State::Waiting => {
-                let seen = o.cycles_since_features != u64::MAX && o.cycles_since_joint != u64::MAX;
-                (seen && self.hold_condition(o, self.limits.cond_enter).is_none())
+                let reason = if o.cycles_since_features == u64::MAX {
+                    Some(match o.features_rejected {
+                        Some(RejectCause::Stale) | None => Reason::FeaturesStale,
+                        Some(_) => Reason::FeaturesInvalid,
+                    })
+                } else if o.cycles_since_joint == u64::MAX {
+                    Some(match o.joint_rejected {
+                        Some(RejectCause::Stale) | None => Reason::JointStateStale,
+                        Some(_) => Reason::JointStateInvalid,
+                    })
+                } else {
+                    self.hold_condition(o, self.limits.cond_enter)
+                };
+                self.wait_reason = reason;
+                self.fault_bits = reason.map_or(0, Reason::fault_bit);
+                reason
+                    .is_none()
                     .then(|| self.go(State::Servoing, Reason::InputsReady))
             }
             State::Servoing => self
@@ -437,24 +463,31 @@ mod tests {
     fn waits_until_both_inputs_arrive() {
         let mut s = Supervisor::new(LIM);
         assert_eq!(s.step(&Observation::NONE), None);
+        assert_eq!(s.wait_reason(), Some(Reason::FeaturesStale));
         let only_features = Observation {
             cycles_since_joint: u64::MAX,
             ..good()
         };
         assert_eq!(s.step(&only_features), None);
+        assert_eq!(s.wait_reason(), Some(Reason::JointStateStale));
+        assert_eq!(s.fault_bits(), Reason::JointStateStale.fault_bit());
         let only_joints = Observation {
             cycles_since_features: u64::MAX,
             ..good()
         };
         assert_eq!(s.step(&only_joints), None);
-        // Both, but near-singular: still waiting.
+        assert_eq!(s.wait_reason(), Some(Reason::FeaturesStale));
+        // Both, but near-singular: still waiting, and it says why.
         let singular = Observation {
             conditioning: Some(1e4),
             ..good()
         };
         assert_eq!(s.step(&singular), None);
         assert_eq!(s.state(), State::Waiting);
+        assert_eq!(s.wait_reason(), Some(Reason::NearSingular));
+        assert_eq!(s.fault_bits(), Reason::NearSingular.fault_bit());
         let t = s.step(&good()).unwrap();
+        assert_eq!(s.wait_reason(), None);
         assert_eq!((t.from, t.to), (State::Waiting, State::Servoing));
         assert_eq!(s.count(State::Waiting, State::Servoing), 1);
     }

@@ -17,7 +17,7 @@
 //! projected corner inside both images). A rejected target is counted by cause and changes
 //! nothing: the loop keeps servoing to the reference it had. Nothing here allocates.
 
-use vcc_core::control::{VisualChain, VisualReference};
+use vcc_core::control::{Controller, VisualChain, VisualReference};
 use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::pose::Pose;
 use vcc_core::{Mat3, Vec3, Vec6};
@@ -44,6 +44,15 @@ pub fn reference_of_pose(
         dw: Vec6::zeros(),
         ddw: Vec6::zeros(),
     })
+}
+
+/// What an accepted target gives the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetGoal {
+    /// The VCC reference (`None` for the classical law).
+    pub reference: Option<VisualReference>,
+    /// The desired corner pixels (the classical law's `s_d`), px.
+    pub desired: StereoObservation,
 }
 
 /// Counters of the target intake.
@@ -92,13 +101,13 @@ impl TargetIntake {
         &mut self,
         r: &Received<Target>,
         now_ns: u64,
-        chain: &VisualChain,
-    ) -> Result<VisualReference, RejectCause> {
+        ctrl: &Controller,
+    ) -> Result<TargetGoal, RejectCause> {
         let out = self
             .validator
             .accept(r, now_ns)
             .map_err(|e| RejectCause::of(&e))
-            .and_then(|_| self.reference_of(&r.msg, chain));
+            .and_then(|_| self.goal_of(&r.msg, ctrl));
         match out {
             Ok(_) => {
                 self.counters.accepted += 1;
@@ -115,19 +124,16 @@ impl TargetIntake {
     }
 
     /// The reference of a validated target.
-    fn reference_of(
-        &self,
-        t: &Target,
-        chain: &VisualChain,
-    ) -> Result<VisualReference, RejectCause> {
+    /// The goal of a target for `ctrl`: the desired corner view and, for the VCC kinds, the
+    /// visual reference (which must be valid); the classical law needs only a desired view it
+    /// can triangulate.
+    fn goal_of(&self, t: &Target, ctrl: &Controller) -> Result<TargetGoal, RejectCause> {
+        let chain = ctrl.chain();
         let model = chain.model();
         let unusable = |_| RejectCause::Unusable;
-        match t.target_kind() {
+        let (desired, pose) = match t.target_kind() {
             Some(TargetKind::Features) => {
-                let obs = t.to_observation().map_err(|e| RejectCause::of(&e))?;
-                let f = model.marker_features(&obs).map_err(unusable)?;
-                model.check_marker(&f).map_err(unusable)?;
-                VisualReference::from_features(chain, &f).map_err(unusable)
+                (t.to_observation().map_err(|e| RejectCause::of(&e))?, None)
             }
             Some(TargetKind::Pose) => {
                 let r = rotation_matrix(&t.rotation);
@@ -140,8 +146,7 @@ impl TargetIntake {
                     },
                     None => return Err(RejectCause::Malformed),
                 };
-                // The goal view must be servoable: every corner in both images and valid for
-                // the model.
+                // The goal view must be servoable: every corner in both images.
                 let obs = StereoObservation::project(model.rig(), &self.marker, &pose.t, &pose.r)
                     .map_err(unusable)?;
                 let inside = obs
@@ -155,11 +160,29 @@ impl TargetIntake {
                 if !inside {
                     return Err(RejectCause::OutOfRange);
                 }
-                let f = model.marker_features(&obs).map_err(unusable)?;
-                model.check_marker(&f).map_err(unusable)?;
-                reference_of_pose(chain, &pose).map_err(unusable)
+                (obs, Some(pose))
             }
-            None => Err(RejectCause::Malformed),
+            None => return Err(RejectCause::Malformed),
+        };
+        if let Controller::Classical(c) = ctrl {
+            // The law's s_d and L_hat(s_d) must be computable from this view.
+            let mut probe = *c;
+            probe.set_desired(&desired).map_err(unusable)?;
+            return Ok(TargetGoal {
+                reference: None,
+                desired,
+            });
         }
+        // The VCC kinds: the goal view must be valid for the model.
+        let f = model.marker_features(&desired).map_err(unusable)?;
+        model.check_marker(&f).map_err(unusable)?;
+        let reference = match pose {
+            Some(pose) => reference_of_pose(chain, &pose).map_err(unusable)?,
+            None => VisualReference::from_features(chain, &f).map_err(unusable)?,
+        };
+        Ok(TargetGoal {
+            reference: Some(reference),
+            desired,
+        })
     }
 }

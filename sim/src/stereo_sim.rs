@@ -87,8 +87,10 @@ pub struct StereoSim {
     cfg: CameraConfig,
     rng: ChaCha8Rng,
     noise: Option<rand_distr::Normal<f64>>,
-    pending: VecDeque<(f64, MarkerFeatures)>,
+    pending: VecDeque<(f64, StereoObservation, MarkerFeatures)>,
     held: Option<MarkerFeatures>,
+    /// The corner pixels of the held frame (what the classical law uses).
+    held_obs: Option<StereoObservation>,
     held_capture: f64,
     next_frame: u64,
     stats: CameraStats,
@@ -129,6 +131,7 @@ impl StereoSim {
             noise,
             pending: VecDeque::new(),
             held: None,
+            held_obs: None,
             held_capture: f64::NAN,
             next_frame: 0,
             stats: CameraStats::default(),
@@ -164,14 +167,15 @@ impl StereoSim {
     /// [`CoreError::InvalidParameter`] if a corner is outside an image, or the error of
     /// [`VccModel::marker_features`].
     pub fn prime(&mut self, pose: &Pose) -> Result<(), CoreError> {
-        let f = self.capture(pose)?;
+        let (obs, f) = self.capture(pose)?;
         self.held = Some(f);
+        self.held_obs = Some(obs);
         self.held_capture = -self.cfg.latency;
         Ok(())
     }
 
     /// One exposure: project, check visibility, add noise, compute the features.
-    fn capture(&mut self, pose: &Pose) -> Result<MarkerFeatures, CoreError> {
+    fn capture(&mut self, pose: &Pose) -> Result<(StereoObservation, MarkerFeatures), CoreError> {
         let corners = self.marker.corners(&pose.t, &pose.r);
         let mut obs = StereoObservation {
             left: [Vec2::zeros(); 4],
@@ -202,7 +206,13 @@ impl StereoSim {
                 px.y += d.sample(&mut self.rng);
             }
         }
-        self.model.marker_features(&obs)
+        Ok((obs, self.model.marker_features(&obs)?))
+    }
+
+    /// The noisy corner pixels of the held frame (the same frame as [`StereoSim::tick`]'s
+    /// features; `None` before any).
+    pub fn held_observation(&self) -> Option<&StereoObservation> {
+        self.held_obs.as_ref()
     }
 
     /// Advances to tick time `t` (s) with the marker at `pose`: exposes the frames due, delivers
@@ -216,17 +226,18 @@ impl StereoSim {
             // the drop draw comes first so that the noise stream does not depend on it
             let u: f64 = rand::Rng::random(&mut self.rng);
             match self.capture(pose) {
-                Ok(f) if u >= self.cfg.drop_prob => {
-                    self.pending.push_back((t_exp, f));
+                Ok((obs, f)) if u >= self.cfg.drop_prob => {
+                    self.pending.push_back((t_exp, obs, f));
                 }
                 Ok(_) => self.stats.dropped += 1,
                 Err(_) => self.stats.lost += 1,
             }
         }
-        while let Some((t_exp, f)) = self.pending.front().copied() {
+        while let Some((t_exp, obs, f)) = self.pending.front().copied() {
             if t_exp + self.cfg.latency <= t + 1e-9 {
                 self.pending.pop_front();
                 self.held = Some(f);
+                self.held_obs = Some(obs);
                 self.held_capture = t_exp;
                 self.stats.delivered += 1;
             } else {

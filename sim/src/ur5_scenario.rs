@@ -28,10 +28,10 @@
 //! `deg`). Final values are at the end; RMS over the whole run.
 
 use vcc_core::control::{
-    ChainOptions, Command, KinematicLaw, MarkerMount, OutputMode, SignMode, SmcConfig,
-    SmcController, SmcInputs, VisualChain, VisualReference,
+    ChainOptions, Command, ControlInputs, Controller, ControllerGains, MarkerMount, OutputMode,
+    SignMode, SmcConfig, VisualChain, VisualReference,
 };
-use vcc_core::marker::SquareMarker;
+use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::pose::Pose;
 use vcc_core::rigs::RigSetup;
 use vcc_core::robot::{Chain, ThetaFriction};
@@ -48,40 +48,9 @@ use crate::ur5::{
 /// The paper's visual offset of the tracking task, px on `(u_l, v_l, u_rv)`.
 pub const PAPER_OFFSET_PX: [f64; 3] = [118.0, 20.0, -100.0];
 
-/// Which controller runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum ControllerKind {
-    /// The adaptive second-order SMC with torque output (docs/method.md §7).
-    #[default]
-    Smc,
-    /// The SMC with velocity output `qdot_r`, through the inner velocity loop.
-    SmcVelocity,
-    /// The kinematic law `qdot = J_s^-1 (dW_sd - K_p e)`, through the inner velocity loop.
-    Kinematic,
-}
-
-impl ControllerKind {
-    /// All kinds.
-    pub const ALL: [ControllerKind; 3] = [
-        ControllerKind::Smc,
-        ControllerKind::SmcVelocity,
-        ControllerKind::Kinematic,
-    ];
-
-    /// The name on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            ControllerKind::Smc => "smc",
-            ControllerKind::SmcVelocity => "smc-velocity",
-            ControllerKind::Kinematic => "kinematic",
-        }
-    }
-
-    /// The kind of a name.
-    pub fn from_name(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.name() == s)
-    }
-}
+/// Which controller runs: the one list of `vcc-core` ([`vcc_core::control::ControllerKind`]).
+/// The velocity kinds (kinematic, classical, smc-velocity) run through the inner velocity loop.
+pub use vcc_core::control::ControllerKind;
 
 /// The regulation goal relative to the start pose, in the start marker's axes `(x_o, y_o, z_o)`
 /// (so that it means the same on every rig): `p_goal = p_start + R_start dp`,
@@ -505,12 +474,6 @@ impl TaskEval {
     }
 }
 
-/// The controller of a run.
-enum Ctrl {
-    Smc(Box<SmcController>),
-    Kin(Box<KinematicLaw>),
-}
-
 /// Runs a scenario on a scene. Errors only if the set-up is invalid (for example the start pose
 /// is not visible).
 pub fn run_ur5(scene: &Ur5Scene, task: Task, cfg: &Ur5Config) -> Result<Ur5Run, CoreError> {
@@ -530,21 +493,17 @@ pub fn run_ur5(scene: &Ur5Scene, task: Task, cfg: &Ur5Config) -> Result<Ur5Run, 
     let mut smc_cfg = cfg.smc;
     smc_cfg.adaptation = cfg.adaptation;
     smc_cfg.sign = cfg.sign;
-    let mut ctrl = match cfg.controller {
-        ControllerKind::Smc | ControllerKind::SmcVelocity => {
-            smc_cfg.output = if cfg.controller == ControllerKind::Smc {
-                OutputMode::Torque
-            } else {
-                OutputMode::Velocity
-            };
-            Ctrl::Smc(Box::new(SmcController::new(vchain, smc_cfg, theta0)?))
-        }
-        ControllerKind::Kinematic => Ctrl::Kin(Box::new(KinematicLaw::new(
-            vchain,
-            smc_cfg.k_p,
-            smc_cfg.speed_limit,
-        )?)),
+    let gains = ControllerGains {
+        k_p: smc_cfg.k_p,
+        speed_limit: smc_cfg.speed_limit,
+        torque_limit: smc_cfg.torque_limit,
+        kappa: Some(smc_cfg.kappa),
+        adaptation: cfg.adaptation,
     };
+    let desired_of =
+        |pose: &Pose| StereoObservation::project(vchain.model().rig(), &marker, &pose.t, &pose.r);
+    let mut desired = desired_of(&eval.at(0.0)?.pose)?;
+    let mut ctrl = Controller::build(cfg.controller, vchain, smc_cfg, &gains, &desired)?;
     let start_pose = vchain.marker_pose(&plant.q)?;
     camera.prime(&start_pose)?;
     let r_s0 = frame_of(&start_pose.r, ysign);
@@ -568,24 +527,33 @@ pub fn run_ur5(scene: &Ur5Scene, task: Task, cfg: &Ur5Config) -> Result<Ur5Run, 
             }
         }
         let (q, qdot) = (plant.q, plant.qdot);
-        let result: Result<Command, CoreError> = match (&mut ctrl, &held) {
-            (_, None) => Err(CoreError::NonFinite),
-            (Ctrl::Smc(c), Some(f)) => c.step(&SmcInputs {
-                features: f,
-                q,
-                qdot,
-                reference: &reference,
-                t,
-                dt: cfg.dt,
-            }),
-            (Ctrl::Kin(c), Some(f)) => c.step(f, &q, &reference),
+        if cfg.controller == ControllerKind::Classical {
+            let d = desired_of(&des.pose)?;
+            if d != desired {
+                desired = d;
+                ctrl.set_desired(&desired)?;
+            }
+        }
+        let result: Result<Command, CoreError> = match (&held, camera.held_observation()) {
+            (Some(f), Some(obs)) => ctrl
+                .step(&ControlInputs {
+                    features: Some(f),
+                    observation: obs,
+                    q,
+                    qdot,
+                    reference: Some(&reference),
+                    t,
+                    dt: cfg.dt,
+                })
+                .map(|(c, _)| c),
+            _ => Err(CoreError::NonFinite),
         };
         let (cmd, err) = match result {
             Ok(c) => (c, None),
             Err(e) => {
                 let c = match &ctrl {
-                    Ctrl::Smc(c) => c.fallback(&q, &qdot),
-                    Ctrl::Kin(_) => Command {
+                    Controller::Smc(c) => c.fallback(&q, &qdot),
+                    Controller::Kinematic(_) | Controller::Classical(_) => Command {
                         output: OutputMode::Velocity,
                         tau: Vec6::zeros(),
                         qdot: Vec6::zeros(),
@@ -645,8 +613,8 @@ pub fn run_ur5(scene: &Ur5Scene, task: Task, cfg: &Ur5Config) -> Result<Ur5Run, 
         prev_tau = Some(tau);
         if cfg.record_every > 0 && k % cfg.record_every == 0 {
             let th = match &ctrl {
-                Ctrl::Smc(c) => *c.theta_hat(),
-                Ctrl::Kin(_) => theta0,
+                Controller::Smc(c) => *c.theta_hat(),
+                Controller::Kinematic(_) | Controller::Classical(_) => theta0,
             };
             let mut masses = Vec6::zeros();
             for (i, mm) in masses.iter_mut().enumerate() {
@@ -684,8 +652,8 @@ pub fn run_ur5(scene: &Ur5Scene, task: Task, cfg: &Ur5Config) -> Result<Ur5Run, 
     acc.finish(&mut m);
     m.camera = *camera.stats();
     let theta_final = match &ctrl {
-        Ctrl::Smc(c) => *c.theta_hat(),
-        Ctrl::Kin(_) => theta0,
+        Controller::Smc(c) => *c.theta_hat(),
+        Controller::Kinematic(_) | Controller::Classical(_) => theta0,
     };
     Ok(Ur5Run {
         task,

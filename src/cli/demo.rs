@@ -189,8 +189,16 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
         ChainOptions::default(),
     )
     .map_err(|e| Failure::other(anyhow::anyhow!("chain: {e:?}")))?;
-    let (goal, reference) = vcc_rt::cycle::goal(&cfg, &chain)
+    let g = vcc_rt::controller::goal(&cfg, &chain)
         .map_err(|e| Failure::other(anyhow::anyhow!("goal: {e:?}")))?;
+    let goal = g.pose;
+    let reference = g.reference.ok_or_else(|| {
+        Failure::other(anyhow::anyhow!(
+            "goal: not valid for the VCC model on this rig ({:?}); the demo measures its visual \
+             error with the VCC features",
+            g.vcc_error
+        ))
+    })?;
 
     let vcc = std::env::current_exe()?;
     // The loop runs as `vcc rt` (this executable) unless --rt-exe names a vcc-rt binary, so that

@@ -26,6 +26,9 @@ pub enum ControllerArg {
     SmcVelocity,
     /// The kinematic law qdot = J_s^-1 (dW_sd - K_p e), through the inner velocity loop.
     Kinematic,
+    /// The classical 16-feature stereo IBVS law in joint space, qdot = (Ad J)^-1 (-K pinv(L_hat)
+    /// (s - s_d)), through the inner velocity loop (docs/method.md §5).
+    Classical,
 }
 
 impl From<ControllerArg> for ControllerKind {
@@ -34,6 +37,7 @@ impl From<ControllerArg> for ControllerKind {
             ControllerArg::Smc => ControllerKind::Smc,
             ControllerArg::SmcVelocity => ControllerKind::SmcVelocity,
             ControllerArg::Kinematic => ControllerKind::Kinematic,
+            ControllerArg::Classical => ControllerKind::Classical,
         }
     }
 }

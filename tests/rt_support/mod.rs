@@ -175,7 +175,7 @@ pub fn demo_setting() -> DemoSetting {
     let scene = vcc_sim::ur5_scenario::Ur5Scene::new("o", rig, rig).expect("scene");
     let chain = scene.visual_chain().expect("chain");
     let cfg = vcc_rt::config::Config::load(std::path::Path::new(DEMO_CONFIG)).expect("config");
-    let (goal, _) = vcc_rt::cycle::goal(&cfg, &chain).expect("goal");
+    let goal = vcc_rt::controller::goal(&cfg, &chain).expect("goal").pose;
     DemoSetting {
         rig,
         chain,
