@@ -15,7 +15,7 @@
 //! * `smc_stages/*`: its visual measurement, the guarded factorisation of `J_s`, `cond(J(q))`,
 //!   and the kinematic joint-velocity law for comparison.
 //!
-//! Inputs (src/cli/bench/inputs.rs, shared with `vcc bench`) cycle through 64 random valid
+//! Inputs (`vcc_sim::bench_inputs`, shared with `vcc bench`) cycle through 64 random valid
 //! observations of rig O's Monte Carlo box (docs/method.md §9), 64 random joint states, and 64 valid
 //! joint states of a UR5 carrying the marker in rig O. Before timing, every routine is run 1,000 times under a counting
 //! global allocator and the bench stops if any of them allocates.
@@ -82,9 +82,7 @@ fn assert_allocation_free(name: &str, mut f: impl FnMut(usize)) {
     assert_eq!(n, 0, "{name}: {n} allocations in 1,000 calls");
 }
 
-#[path = "../src/cli/bench/inputs.rs"]
-#[allow(dead_code)]
-mod inputs;
+use vcc_sim::bench_inputs as inputs;
 
 const N_INPUTS: usize = 64;
 

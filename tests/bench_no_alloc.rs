@@ -3,9 +3,7 @@
 //! regressor included), with and without cache eviction, under a counting `assert_no_alloc`
 //! allocator (its own test binary, like tests/no_alloc.rs).
 
-#[path = "../src/cli/bench/inputs.rs"]
-#[allow(dead_code)]
-mod inputs;
+use vcc_sim::bench_inputs as inputs;
 
 use assert_no_alloc::{AllocDisabler, assert_no_alloc, reset_violation_count, violation_count};
 use vcc_core::control::SmcInputs;

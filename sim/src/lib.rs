@@ -5,6 +5,7 @@
 //!
 //! Units and frames follow docs/method.md §1 (m, rad, s, px; everything in frame 0 unless stated).
 
+pub mod bench_inputs;
 pub mod csv_out;
 pub mod diagnostic;
 pub mod error;

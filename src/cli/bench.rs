@@ -17,7 +17,7 @@ use vcc_rt::os::{self, RtRequest, RtStatus};
 
 use super::Failure;
 
-pub mod inputs;
+use vcc_sim::bench_inputs as inputs;
 
 /// Long help of `vcc bench`.
 pub const LONG_ABOUT: &str = "\

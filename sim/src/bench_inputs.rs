@@ -1,10 +1,10 @@
-//! Inputs of the controller benchmarks (issue 7), shared by `vcc bench` and `benches/core.rs`
-//! (which includes this file with `#[path]`): random valid marker observations of rig O and, for
+//! Inputs of the controller benchmarks, shared by `vcc bench`, `benches/core.rs` and the
+//! harness's zero-allocation test: random valid marker observations of rig O and, for
 //! the sliding-mode controller, random valid joint states of a UR5 whose flange carries the
 //! marker. Everything is generated before any timing; the streams are deterministic in the seed.
 
-use std::f64::consts::FRAC_PI_2;
-
+use crate::montecarlo::{PoseBox, StudyConfig, acceptable, pose_pair, stream_seed};
+use crate::scenario::{ObjectPose, paper_poses};
 use vcc_core::control::{
     ChainOptions, MarkerMount, SmcConfig, SmcController, VisualChain, VisualReference,
 };
@@ -14,8 +14,6 @@ use vcc_core::rigs::{RigSetup, rig_o};
 use vcc_core::robot::Chain;
 use vcc_core::vcc::{MarkerFeatures, VccModel};
 use vcc_core::{Vec3, Vec6};
-use vcc_sim::montecarlo::{PoseBox, StudyConfig, acceptable, pose_pair, stream_seed};
-use vcc_sim::scenario::{ObjectPose, paper_poses};
 
 /// The rig of the benchmarks (the paper's rig O).
 pub const RIG: &str = "o";
@@ -25,7 +23,7 @@ pub const LAMBDA: f64 = 5.0;
 pub const DT: f64 = 1e-3;
 /// The arm's configuration when the marker is at the centre of rig O's workspace, rad
 /// (flange horizontal, far from the UR5 singularities; as the UR5 simulator's start).
-pub const Q_HOME: [f64; 6] = [0.0, -1.5, 1.55, -0.05, FRAC_PI_2, 0.0];
+pub const Q_HOME: [f64; 6] = vcc_core::robot::placement::Q_START;
 /// Half-width of the uniform joint perturbation around [`Q_HOME`], rad.
 pub const Q_SPREAD: f64 = 0.25;
 /// Half-width of the uniform joint velocities, rad/s.
