@@ -10,8 +10,8 @@ use std::path::PathBuf;
 /// Result alias used throughout `vcc-rig`.
 pub type Result<T> = std::result::Result<T, Error>;
 
-/// Everything that can go wrong reading a rig: files, TOML and YAML, field values, rigs the
-/// VCC model refuses, unknown rig names.
+/// Everything that can go wrong reading a rig: files, TOML, YAML and XML, field values,
+/// implausible units, rigs the VCC model refuses, unknown rig names.
 #[non_exhaustive]
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -43,6 +43,18 @@ pub enum Error {
         field: String,
         /// What is wrong with it, including the value that was given.
         message: String,
+    },
+    /// A length of the rig is implausible in its declared unit (docs: [`crate::units`]), most
+    /// often a calibration saved in millimetres read as metres. The message names the unit that
+    /// would be plausible and how to declare it (`units = "mm"`).
+    #[error("{field}: {message}")]
+    Units {
+        /// Dotted key path of the field, e.g. `T` or `extrinsics.right.centre`.
+        field: String,
+        /// The length, the plausible range and the fix.
+        message: String,
+        /// The unit in which every length of the rig would be plausible, if there is one.
+        suggested: Option<crate::units::LengthUnit>,
     },
     /// `vcc-core` refused the rig built from the file (for example a degenerate rig for the VCC
     /// model, docs/method.md §2.4).

@@ -16,6 +16,7 @@
 //!
 //! [extrinsics]
 //! kind = "poses"                   # or "opencv"
+//! # units = "m"                    # length unit of centres, look_at and T: "m", "cm" or "mm"
 //! left = { centre = [0.0, 0.0, -1.5], zyz_deg = [0.0, 0.0, 0.0] }
 //! right = { centre = [1.5, 0.0, 0.0], look_at = [0.0, 0.0, 0.3], roll_deg = 2.0 }
 //!
@@ -39,6 +40,19 @@
 //! default `R_l0 = I`, `c_l = 0` (frame 0 = the left camera frame); then `R_r0 = R R_l0` and
 //! `c_r = c_l - R_l0^T R^T T` (docs/method.md §1).
 //!
+//! **Imported calibration** (`[calibration]` instead of `[left]`, `[right]` and `[extrinsics]`):
+//! `file = "stereo.yml"` (one OpenCV `FileStorage` file, YAML or XML), `opencv = ["intrinsics.yml",
+//! "extrinsics.yml"]` (the pair of OpenCV's `stereo_calib.cpp`) or `ros = ["left.yaml",
+//! "right.yaml"]` (two ROS `camera_info` files), relative to the rig file, with optional
+//! `units = "mm"` (the unit of `T`, default `"m"`) and `image_size = [width, height]` (px, for a
+//! calibration without one). `[virtual_camera]` and `[world]` apply as usual. See
+//! [`crate::import`].
+//!
+//! **Units** ([`crate::units`]): lengths are in metres unless `[extrinsics]` (or
+//! `[calibration]`) says `units = "cm"` or `"mm"`. The baseline must be 1 mm to 5 m and each
+//! camera centre within 20 m of frame 0; anything else is refused as implausible, with the unit
+//! that would make it plausible named (`units = "mm"` for extrinsics written in millimetres).
+//!
 //! Parsing rejects unknown keys and reports every problem with the dotted key path of the field,
 //! for example `right.intrinsics.fx: must be > 0, got -3`. Rotations must be orthonormal to
 //! 1e-6 with determinant +1, every number finite, focal lengths and image sizes positive, and
@@ -46,7 +60,7 @@
 //! virtual y axis is degenerate, docs/method.md §2.4).
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 use vcc_core::camera::{Camera, Distortion, Intrinsics, StereoRig, look_at};
@@ -57,7 +71,8 @@ use vcc_core::vcc::VccModel;
 use vcc_core::{Mat3, Vec3};
 
 use crate::error::{Error, Result};
-use crate::import;
+use crate::import::{Calibration, Options, Source};
+use crate::units::{Declaration, Length, LengthUnit, check_lengths};
 
 /// Tolerance of the orthonormality check of every rotation in a rig file: `max |R^T R - I|`.
 pub const ROTATION_TOLERANCE: f64 = 1e-6;
@@ -81,11 +96,24 @@ struct RigToml {
     name: String,
     #[serde(default)]
     description: String,
-    left: CameraToml,
-    right: CameraToml,
-    extrinsics: ExtrinsicsToml,
+    left: Option<CameraToml>,
+    right: Option<CameraToml>,
+    extrinsics: Option<ExtrinsicsToml>,
+    calibration: Option<CalibrationToml>,
     virtual_camera: Option<VirtualToml>,
     world: Option<WorldToml>,
+}
+
+/// `[calibration]`: a calibration file to import (crate::import).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CalibrationToml {
+    file: Option<PathBuf>,
+    opencv: Option<[PathBuf; 2]>,
+    ros: Option<[PathBuf; 2]>,
+    #[serde(default)]
+    units: LengthUnit,
+    image_size: Option<[u32; 2]>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -135,6 +163,8 @@ struct ExtrinsicsToml {
     t: Option<[f64; 3]>,
     left: Option<PoseToml>,
     right: Option<PoseToml>,
+    #[serde(default)]
+    units: LengthUnit,
 }
 
 #[derive(Debug, Deserialize)]
@@ -394,15 +424,52 @@ fn not_allowed(field: &str, kind: &str, why: &str) -> Error {
     Error::invalid(field, format!("not allowed with kind = \"{kind}\" ({why})"))
 }
 
-impl RigToml {
-    fn build(&self) -> Result<RigDocument> {
-        if self.name.trim().is_empty() {
-            return Err(Error::invalid("name", "must not be empty"));
-        }
-        let lo = self.left.build("left")?;
-        let ro = self.right.build("right")?;
-        let ex = &self.extrinsics;
-        let rig = match ex.kind {
+impl CalibrationToml {
+    /// The calibration, its relative paths taken relative to `base` (the rig file's directory).
+    fn calibration(&self, base: &Path) -> Result<Calibration> {
+        let source = match (&self.file, &self.opencv, &self.ros) {
+            (Some(f), None, None) => Source::OpenCv(vec![f.clone()]),
+            (None, Some([a, b]), None) => Source::OpenCv(vec![a.clone(), b.clone()]),
+            (None, None, Some([left, right])) => Source::Ros {
+                left: left.clone(),
+                right: right.clone(),
+            },
+            _ => {
+                return Err(Error::invalid(
+                    "calibration",
+                    "give exactly one of file = \"stereo.yml\" (one OpenCV file, YAML or XML), \
+                     opencv = [\"intrinsics.yml\", \"extrinsics.yml\"] or ros = \
+                     [\"left.yaml\", \"right.yaml\"]",
+                ));
+            }
+        };
+        let image_size = match self.image_size {
+            Some([w, h]) if w == 0 || h == 0 => {
+                return Err(Error::invalid(
+                    "calibration.image_size",
+                    format!("width and height must be > 0, got [{w}, {h}]"),
+                ));
+            }
+            Some([w, h]) => Some((w, h)),
+            None => None,
+        };
+        let calibration = Calibration {
+            source,
+            options: Options {
+                units: self.units,
+                image_size,
+            },
+        };
+        Ok(calibration.relative_to(base))
+    }
+}
+
+impl ExtrinsicsToml {
+    /// `(R_l0, c_l, R_r0, c_r)` with the centres in metres, after the plausibility check of the
+    /// lengths in `units` (crate::units).
+    fn build(&self) -> Result<(Mat3, Vec3, Mat3, Vec3)> {
+        let ex = self;
+        let (r_l0, c_l, r_r0, c_r, baseline_field, right_field) = match ex.kind {
             ExtrinsicsKind::Poses => {
                 if ex.r.is_some() {
                     return Err(not_allowed(
@@ -432,9 +499,14 @@ impl RigToml {
                 })?;
                 let (r_l0, c_l) = left.build("extrinsics.left")?;
                 let (r_r0, c_r) = right.build("extrinsics.right")?;
-                let l = camera("left", &lo, r_l0, c_l)?;
-                let r = camera("right", &ro, r_r0, c_r)?;
-                stereo(l, r)?
+                (
+                    r_l0,
+                    c_l,
+                    r_r0,
+                    c_r,
+                    ("extrinsics.right.centre", "baseline |c_r - c_l|"),
+                    ("extrinsics.right.centre", "|c_r|"),
+                )
             }
             ExtrinsicsKind::Opencv => {
                 if ex.right.is_some() {
@@ -459,10 +531,81 @@ impl RigToml {
                 // docs/method.md §1: R_r0 = R R_l0, c_r = c_l - R_l0^T R^T T.
                 let r_r0 = r * r_l0;
                 let c_r = c_l - r_l0.transpose() * r.transpose() * t;
-                let l = camera("left", &lo, r_l0, c_l)?;
-                let rc = camera("right", &ro, r_r0, c_r)?;
-                stereo(l, rc)?
+                (
+                    r_l0,
+                    c_l,
+                    r_r0,
+                    c_r,
+                    ("extrinsics.T", "baseline |T|"),
+                    ("extrinsics.T", "|c_r| (the right camera centre)"),
+                )
             }
+        };
+        check_lengths(
+            &[
+                Length::baseline(baseline_field.0, baseline_field.1, (c_r - c_l).norm()),
+                Length::centre("extrinsics.left.centre", "|c_l|", c_l.norm()),
+                Length::centre(right_field.0, right_field.1, c_r.norm()),
+            ],
+            ex.units,
+            &Declaration::Table("extrinsics"),
+        )?;
+        let s = ex.units.metres();
+        Ok((r_l0, c_l * s, r_r0, c_r * s))
+    }
+}
+
+impl RigToml {
+    /// The stereo rig of a rig file that describes it (`[left]`, `[right]`, `[extrinsics]`).
+    fn described_rig(&self) -> Result<StereoRig> {
+        let missing = |section: &str| {
+            Error::invalid(
+                section,
+                "missing: give [left], [right] and [extrinsics], or import a calibration with \
+                 [calibration]",
+            )
+        };
+        let lo = self.left.as_ref().ok_or_else(|| missing("left"))?;
+        let ro = self.right.as_ref().ok_or_else(|| missing("right"))?;
+        let ex = self
+            .extrinsics
+            .as_ref()
+            .ok_or_else(|| missing("extrinsics"))?;
+        let lo = lo.build("left")?;
+        let ro = ro.build("right")?;
+        let (r_l0, c_l, r_r0, c_r) = ex.build()?;
+        let l = camera("left", &lo, r_l0, c_l)?;
+        let r = camera("right", &ro, r_r0, c_r)?;
+        stereo(l, r)
+    }
+
+    /// Builds the document; relative calibration paths are taken relative to `base`.
+    fn build(&self, base: &Path) -> Result<RigDocument> {
+        if self.name.trim().is_empty() {
+            return Err(Error::invalid("name", "must not be empty"));
+        }
+        let mut description = self.description.clone();
+        let rig = match &self.calibration {
+            Some(c) => {
+                for (section, present) in [
+                    ("left", self.left.is_some()),
+                    ("right", self.right.is_some()),
+                    ("extrinsics", self.extrinsics.is_some()),
+                ] {
+                    if present {
+                        return Err(Error::invalid(
+                            section,
+                            "not allowed with [calibration] (the calibration gives it)",
+                        ));
+                    }
+                }
+                let calibration = c.calibration(base)?;
+                if description.is_empty() {
+                    description = format!("imported from {}", calibration.describe());
+                }
+                calibration.rig(&Declaration::Table("calibration"))?
+            }
+            None => self.described_rig()?,
         };
         let r_vl = match &self.virtual_camera {
             Some(v) => matrix_or_zyz(
@@ -499,7 +642,7 @@ impl RigToml {
         check_model(&setup)?;
         Ok(RigDocument {
             name: self.name.clone(),
-            description: self.description.clone(),
+            description,
             setup,
         })
     }
@@ -550,9 +693,15 @@ pub(crate) fn check_model(setup: &RigSetup) -> Result<()> {
 }
 
 /// Parses and validates a rig file's text, keeping its name and description.
+/// Relative paths of a `[calibration]` table are taken relative to the current directory (use
+/// [`load_rig_document`] to take them relative to the file).
 pub fn parse_rig_document(text: &str) -> Result<RigDocument> {
+    parse_rig_document_in(text, Path::new(""))
+}
+
+fn parse_rig_document_in(text: &str, base: &Path) -> Result<RigDocument> {
     let raw: RigToml = toml::from_str(text)?;
-    raw.build()
+    raw.build(base)
 }
 
 /// Parses and validates a rig file's text into a [`RigSetup`].
@@ -560,14 +709,16 @@ pub fn parse_rig(text: &str) -> Result<RigSetup> {
     parse_rig_document(text).map(|d| d.setup)
 }
 
-/// Reads, parses and validates a rig file. Errors start with the file's path.
+/// Reads, parses and validates a rig file; the paths of its `[calibration]` table are relative
+/// to the file's directory. Errors start with the file's path.
 pub fn load_rig_document(path: impl AsRef<Path>) -> Result<RigDocument> {
     let path = path.as_ref();
     let text = std::fs::read_to_string(path).map_err(|cause| Error::Io {
         path: path.to_owned(),
         cause,
     })?;
-    parse_rig_document(&text).map_err(|e| Error::InFile {
+    let base = path.parent().unwrap_or(Path::new(""));
+    parse_rig_document_in(&text, base).map_err(|e| Error::InFile {
         path: path.to_owned(),
         inner: Box::new(e),
     })
@@ -588,13 +739,14 @@ fn builtin_description(name: &str) -> &'static str {
     }
 }
 
-/// A built-in rig (`o`, `a`, `tripod`, see [`rigs::builtin`]) or a rig file, with its name.
+/// A built-in rig (`o`, `a`, `tripod`, see [`rigs::builtin`]), an imported calibration or a
+/// rig file, with its name: the forms of [`crate::FORMS`].
 ///
 /// A built-in name wins over a file of the same name; write `./o` for such a file. A path ending
-/// in `.yaml` or `.yml` is read as an OpenCV stereo-calibration YAML
-/// ([`import::load_opencv_yaml_document`], `T` in metres) and `ros:LEFT.yaml,RIGHT.yaml` as
-/// two ROS `camera_info` files ([`import::load_ros_camera_info_document`]); any other path
-/// as a TOML rig file.
+/// in `.yaml`, `.yml` or `.xml`, `opencv:INTRINSICS,EXTRINSICS` and `ros:LEFT.yaml,RIGHT.yaml`
+/// are calibrations, read in metres ([`Calibration::from_spec`], [`Calibration::load`]); any
+/// other path is a TOML rig file ([`load_rig_document`]), which may import a calibration with
+/// its `[calibration]` table.
 pub fn resolve_rig_document(name_or_path: &str) -> Result<RigDocument> {
     if let Some(setup) = rigs::builtin(name_or_path) {
         return Ok(RigDocument {
@@ -603,14 +755,10 @@ pub fn resolve_rig_document(name_or_path: &str) -> Result<RigDocument> {
             setup,
         });
     }
-    if let Some(pair) = name_or_path.strip_prefix("ros:") {
-        let (left, right) = import::split_ros_pair(pair)?;
-        return import::load_ros_camera_info_document(left, right);
+    if let Some(calibration) = Calibration::from_spec(name_or_path) {
+        return calibration?.load();
     }
     let path = Path::new(name_or_path);
-    if import::is_yaml_path(path) {
-        return import::load_opencv_yaml_document(path);
-    }
     if !path.exists() && path.extension().is_none() && path.components().count() == 1 {
         return Err(Error::UnknownRig {
             name: name_or_path.to_owned(),
@@ -625,7 +773,7 @@ pub fn resolve_rig(name_or_path: &str) -> Result<RigSetup> {
 }
 
 /// A TOML basic string (quoted, with escapes).
-fn toml_string(s: &str) -> String {
+pub(crate) fn toml_string(s: &str) -> String {
     let mut out = String::with_capacity(s.len() + 2);
     out.push('"');
     for c in s.chars() {
@@ -854,7 +1002,20 @@ right = { centre = [0.3, 0, 0], R_c0 = [[1, 0, 0], [0, 1, 0], [0, 0, 1]] }
         let e = err(&GOOD.replace("centre = [0.3, 0, 0]", "centre = [0, 0.3, 0]"));
         assert!(e.starts_with("extrinsics: degenerate rig"), "{e}");
         let e = err(&GOOD.replace("centre = [0.3, 0, 0]", "centre = [0.0001, 0, 0]"));
-        assert!(e.contains("extrinsics: the camera centres coincide"), "{e}");
+        assert!(
+            e.starts_with(
+                "extrinsics.right.centre: baseline |c_r - c_l| = 0.0001 m is implausible"
+            ),
+            "{e}"
+        );
+        // the same baseline declared in cm is 1 mm: plausible, and the rig is built
+        let s = parse_rig(
+            &GOOD
+                .replace("centre = [0.3, 0, 0]", "centre = [0.1, 0, 0]")
+                .replace("kind = \"poses\"", "kind = \"poses\"\nunits = \"cm\""),
+        )
+        .unwrap();
+        assert!((s.rig.right.centre - Vec3::new(1e-3, 0.0, 0.0)).norm() < 1e-15);
     }
 
     #[test]

@@ -65,15 +65,18 @@ fn config_error(msg: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(exit::CONFIG)
 }
 
-/// Resolves the rig relative to the configuration file's directory (for `ros:LEFT,RIGHT`, each
-/// of the two files).
+/// Resolves the rig relative to the configuration file's directory (for the pairs
+/// `ros:LEFT,RIGHT` and `opencv:INTRINSICS,EXTRINSICS`, each of the two files). A rig file's
+/// own `[calibration]` paths are relative to the rig file (vcc_rig resolves those).
 fn rig_path(config: &Path, rig: &str) -> String {
-    if let Some((left, right)) = rig.strip_prefix("ros:").and_then(|p| p.split_once(',')) {
-        return format!(
-            "ros:{},{}",
-            rig_path(config, left.trim()),
-            rig_path(config, right.trim())
-        );
+    for prefix in ["ros:", "opencv:"] {
+        if let Some((a, b)) = rig.strip_prefix(prefix).and_then(|p| p.split_once(',')) {
+            return format!(
+                "{prefix}{},{}",
+                rig_path(config, a.trim()),
+                rig_path(config, b.trim())
+            );
+        }
     }
     if vcc_core::rigs::builtin(rig).is_some() || Path::new(rig).is_absolute() {
         return rig.to_owned();
@@ -209,5 +212,36 @@ pub fn run(args: Args) -> ExitCode {
             eprintln!("vcc-rt: {e}");
             ExitCode::from(e.code())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rig_path;
+    use std::path::Path;
+
+    #[test]
+    fn rig_paths_are_relative_to_the_configuration_file() {
+        let dir = std::env::temp_dir().join(format!("vcc-rt-rig-path-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in ["rig.toml", "i.yml", "e.xml", "l.yaml", "r.yaml"] {
+            std::fs::write(dir.join(f), "").unwrap();
+        }
+        let config = dir.join("rt.toml");
+        let d = dir.display();
+        assert_eq!(rig_path(&config, "o"), "o");
+        assert_eq!(rig_path(&config, "rig.toml"), format!("{d}/rig.toml"));
+        assert_eq!(
+            rig_path(&config, "opencv:i.yml, e.xml"),
+            format!("opencv:{d}/i.yml,{d}/e.xml")
+        );
+        assert_eq!(
+            rig_path(&config, "ros:l.yaml,r.yaml"),
+            format!("ros:{d}/l.yaml,{d}/r.yaml")
+        );
+        // a file that is not next to the configuration is left as given (the current directory)
+        assert_eq!(rig_path(&config, "missing.yml"), "missing.yml");
+        assert_eq!(rig_path(Path::new("rt.toml"), "/abs/x.yml"), "/abs/x.yml");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -391,10 +391,12 @@ impl Default for SafetyConfig {
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
-    /// The rig: a built-in name (`o`, `a`, `tripod`) or a rig file (resolved by the binary,
-    /// relative paths against the configuration file's directory): a TOML rig file, an OpenCV
-    /// stereo-calibration YAML (a path ending in `.yaml` or `.yml`, `T` in metres) or two ROS
-    /// `camera_info` files as `ros:LEFT.yaml,RIGHT.yaml` (see `vcc_rig::import`).
+    /// The rig, in any of the forms of [`vcc_rig::FORMS`] (resolved by the binary, relative
+    /// paths against the configuration file's directory): a built-in name (`o`, `a`,
+    /// `tripod`), a TOML rig file, an OpenCV calibration (`.yml`, `.yaml` or `.xml`, or the pair
+    /// `opencv:INTRINSICS,EXTRINSICS` of `stereo_calib.cpp`) or two ROS `camera_info` files
+    /// `ros:LEFT.yaml,RIGHT.yaml`. Calibrations are read in metres; one saved in mm is imported
+    /// through a rig file with `[calibration] file = "...", units = "mm"`.
     pub rig: RigName,
     /// `[loop]`.
     #[serde(rename = "loop")]

@@ -36,7 +36,10 @@ subcommand says otherwise. W is the task frame of the rig: p_0 = R_0W p_W + t_0W
 x right, y down, z forward, and p_c = R_c0 (p - c_c).
 
 Rigs: the built-in rigs of docs/method.md §9 are `o` (the default, the paper's), `a` and `tripod`; \
-any other value of --rig is read as a rig file (TOML, see configs/*.toml).
+--rig also takes a rig file (TOML, see configs/*.toml), an OpenCV calibration (FILE.yml, \
+FILE.yaml, FILE.xml, or opencv:INTRINSICS,EXTRINSICS) or two ROS camera_info files \
+(ros:LEFT.yaml,RIGHT.yaml), in metres; a calibration saved in mm is imported through a rig file \
+with units = \"mm\". The --help of a subcommand with --rig lists the forms.
 
 Exit codes: 0 success (an invalid point is a result, not a failure), 2 bad arguments or rig \
 file, 1 other failures.";
@@ -102,10 +105,16 @@ but refused, 71 a fault was latched, 1 IPC set-up failed.";
 /// The `--rig` option shared by the subcommands that work on a rig.
 #[derive(Debug, Clone, Args)]
 pub struct RigArg {
-    /// Rig: a built-in (`o` = the paper's rig O, `a`, `tripod`; docs/method.md §9) or a rig file
-    /// (TOML; see configs/o.toml). A built-in name wins over a file of the same name: write
-    /// `./o` for the file.
-    #[arg(long, value_name = "o|a|tripod|FILE", default_value = "o")]
+    /// Rig: a built-in (`o`, `a`, `tripod`), a rig file (TOML), an OpenCV calibration (.yml,
+    /// .yaml, .xml; `opencv:INTRINSICS,EXTRINSICS`) or `ros:LEFT.yaml,RIGHT.yaml`; in metres
+    /// (mm: `units = "mm"` in a rig file; --help lists the forms)
+    // The long help (--help) is the list of the forms, `vcc_rig::FORMS`.
+    #[arg(
+        long,
+        value_name = "o|a|tripod|FILE|opencv:I,E|ros:L,R",
+        default_value = "o",
+        long_help = vcc_rig::FORMS
+    )]
     pub rig: String,
 }
 
