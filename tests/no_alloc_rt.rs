@@ -40,8 +40,10 @@ const T0: u64 = 1_000_000_000_000;
 fn run(kind: &str, hold: &str) {
     let td = ipc_support::TestDomain::new(&format!("noalloc-{kind}-{hold}"));
     let domain = td.domain();
+    // The classical run also times its phases (loop.profile): the clock reads allocate nothing.
+    let profile = kind == "classical";
     let cfg = Config::from_toml(&format!(
-        "[controller]\nkind = \"{kind}\"\n[safety]\ntorque_hold = \"{hold}\"\n"
+        "[loop]\nprofile = {profile}\n[controller]\nkind = \"{kind}\"\n[safety]\ntorque_hold = \"{hold}\"\n"
     ))
     .unwrap();
     let rig = rig_o().unwrap();
@@ -162,7 +164,8 @@ fn run(kind: &str, hold: &str) {
             t.t_ns = now;
             t_pub.publish(t).unwrap();
         }
-        let _ = ports.run_cycle(&mut cycle, now, 0);
+        let ev = ports.run_cycle(&mut cycle, now, 0, 1);
+        assert_eq!(ev.phases.is_some(), profile);
         while let Ok(Some(c)) = c_sub.receive() {
             received += 1;
             if !c.msg.values.iter().all(|v| v.is_finite()) {

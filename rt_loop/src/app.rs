@@ -39,7 +39,7 @@ use crate::cycle::{Cycle, TargetEvent, WaitEvent};
 use crate::os;
 use crate::ports::CyclePorts;
 use crate::safety::{Reason, State, Transition};
-use crate::stats::LoopStats;
+use crate::stats::{LoopStats, PhaseStats};
 
 /// The log level type of [`init_logging`].
 pub use log::LevelFilter;
@@ -183,6 +183,11 @@ pub struct Summary {
     pub lateness_ns: Percentiles,
     /// Compute time, ns.
     pub compute_ns: Percentiles,
+    /// Per-phase compute time, ns (`loop.profile` only; see
+    /// [`PhaseStats::NAMES`](crate::stats::PhaseStats::NAMES)).
+    pub phases_ns: Vec<(&'static str, Percentiles)>,
+    /// `loop.spin_us`, us.
+    pub spin_us: u32,
     /// Final state.
     pub final_state: &'static str,
     /// The latched fault, if any.
@@ -220,6 +225,7 @@ impl Summary {
         cfg: &Config,
         rt: os::RtStatus,
         stats: &LoopStats,
+        phases: Option<&PhaseStats>,
         cycle: &Cycle,
         dropped: u64,
         signalled: bool,
@@ -251,6 +257,14 @@ impl Summary {
             max_consecutive_overruns: stats.max_consecutive,
             lateness_ns: Percentiles::of(&stats.lateness),
             compute_ns: Percentiles::of(&stats.compute),
+            phases_ns: phases.map_or_else(Vec::new, |p| {
+                PhaseStats::NAMES
+                    .iter()
+                    .zip(p.phases.iter())
+                    .map(|(n, h)| (*n, Percentiles::of(h)))
+                    .collect()
+            }),
+            spin_us: cfg.loop_.spin_us,
             final_state: s.state().name(),
             fault: s.fault().map(Reason::name),
             transitions,
@@ -321,6 +335,16 @@ impl Summary {
                 .map(|f| format!(" (fault: {f})"))
                 .unwrap_or_default(),
         );
+        if !self.phases_ns.is_empty() {
+            t.push_str(&format!(
+                "compute by phase us (p50/p99, spin_us {}):",
+                self.spin_us
+            ));
+            for (name, p) in &self.phases_ns {
+                t.push_str(&format!(" {name} {:.2}/{:.2}", us(p.p50), us(p.p99)));
+            }
+            t.push('\n');
+        }
         if self.targets != [0, 0] {
             t.push_str(&format!(
                 "targets accepted {} rejected {}; in force: {}\n",
@@ -486,21 +510,34 @@ fn rt_thread(
         tx.enqueue(Event::Status(status)).is_ok()
     };
 
+    let mut phase_stats = cfg.loop_.profile.then(PhaseStats::new);
+    let target_every = u64::from(cfg.loop_.target_every);
+    let spin_ns = i64::from(cfg.loop_.spin_us) * 1000;
     let mut next = os::add_ns(&os::monotonic_now(), period_i);
     let mut signalled = false;
     loop {
-        if let Err(e) = os::sleep_until(&next) {
+        let wake_at = if spin_ns > 0 {
+            os::add_ns(&next, -spin_ns)
+        } else {
+            next
+        };
+        if let Err(e) = os::sleep_until(&wake_at) {
             log::error!("clock_nanosleep failed: {e}");
             break;
         }
-        let woke = os::monotonic_now();
+        let mut woke = os::monotonic_now();
+        while spin_ns > 0 && os::diff_ns(&woke, &next) < 0 {
+            std::hint::spin_loop();
+            woke = os::monotonic_now();
+        }
         let late = os::diff_ns(&woke, &next).max(0) as u64;
         stats.record_wakeup(late, period);
         if stop.load(Ordering::Relaxed) {
             signalled = true;
             break;
         }
-        let now_ns = vcc_ipc::clock::monotonic_ns();
+        // One clock read per cycle: `woke` is CLOCK_MONOTONIC, as every message stamp.
+        let now_ns = os::timespec_ns(&woke);
         if os::take_fault_reset_request() {
             let ev = match cycle.reset_fault() {
                 Some(t) => Event::Transition {
@@ -517,7 +554,7 @@ fn rt_thread(
                 dropped += 1;
             }
         }
-        let events = ports.run_cycle(&mut cycle, now_ns, stats.consecutive);
+        let events = ports.run_cycle(&mut cycle, now_ns, stats.consecutive, target_every);
         if let Some(event) = events.target {
             let ev = Event::Target {
                 cycle: cycle.counters.cycles,
@@ -554,6 +591,9 @@ fn rt_thread(
         }
         let done = os::monotonic_now();
         stats.record_compute(os::diff_ns(&done, &woke).max(0) as u64);
+        if let (Some(ps), Some(p)) = (phase_stats.as_mut(), events.phases) {
+            ps.record(&p, os::timespec_ns(&done).saturating_sub(p.end_ns));
+        }
         next = os::add_ns(&next, period_i);
         if cfg.loop_.overrun_policy == OverrunPolicy::Skip {
             let behind = os::diff_ns(&done, &next);
@@ -593,7 +633,15 @@ fn rt_thread(
         ControllerState::Stopped as u32
     };
     let _ = tx.enqueue(Event::Status(last));
-    let summary = Summary::new(cfg, rt, &stats, &cycle, dropped, signalled);
+    let summary = Summary::new(
+        cfg,
+        rt,
+        &stats,
+        phase_stats.as_ref(),
+        &cycle,
+        dropped,
+        signalled,
+    );
     drop(ports);
     drop(node);
     Ok((summary, cycle))

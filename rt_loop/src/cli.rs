@@ -56,6 +56,12 @@ pub struct Args {
     /// Write the end-of-run summary as JSON.
     #[arg(long, value_name = "FILE")]
     pub summary: Option<PathBuf>,
+    /// Time every phase of the cycle and print the breakdown in the summary (`loop.profile`).
+    #[arg(long)]
+    pub profile: bool,
+    /// Override `loop.spin_us` (wake this many us early and spin to the deadline).
+    #[arg(long, value_name = "US")]
+    pub spin_us: Option<u32>,
     /// Log debug messages too.
     #[arg(long)]
     pub verbose: bool,
@@ -179,6 +185,12 @@ pub fn run(args: Args) -> ExitCode {
     }
     if let Some(d) = args.duration {
         cfg.loop_.duration_s = d;
+    }
+    if args.profile {
+        cfg.loop_.profile = true;
+    }
+    if let Some(s) = args.spin_us {
+        cfg.loop_.spin_us = s;
     }
     if let Err(e) = cfg.validate() {
         return config_error(e);

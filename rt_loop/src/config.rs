@@ -24,13 +24,16 @@
 //! stack_prefault_kib = 256
 //! overrun_policy = "skip"   # skip (re-phase, count missed cycles) | late (run every cycle late)
 //! status_every = 100        # cycles between snapshots to the status thread
+//! spin_us = 0               # wake this early and spin to the deadline (0..=500; CPU cost)
+//! target_every = 10         # cycles between polls of the Target service (1..=1000)
+//! profile = false           # time every phase of the cycle (vcc-rt --profile)
 //! [ipc]
 //! domain = "vcc"
 //! [robot]
 //! base = "auto"             # or "explicit" with base_position / base_rotvec_deg
 //! q_ref = [0.0, -1.5, 1.55, -0.05, 1.5707963, 0.0]
 //! [controller]
-//! kind = "kinematic"        # kinematic | smc | smc-velocity
+//! kind = "kinematic"        # kinematic | classical | smc | smc-velocity
 //! k_p = [4.0, 4.0, 4.0, 4.0, 4.0, 4.0]
 //! [goal]                    # relative to the marker pose at q_ref, in its axes
 //! offset_m = [-0.08, -0.06, 0.05]
@@ -182,6 +185,17 @@ pub struct LoopConfig {
     pub status_every: u32,
     /// Stop after this many seconds (0 = until SIGINT/SIGTERM).
     pub duration_s: f64,
+    /// Wake this many microseconds before each deadline and spin to it (0..=500, default 0 =
+    /// sleep to the deadline). Keeps the core's caches and clocks warm, so the cycle computes
+    /// faster, at the cost of `spin_us` of CPU per period (e.g. 100 us at 1 kHz = 10 % of a core).
+    pub spin_us: u32,
+    /// Cycles between polls of the Target service (1..=1000, default 10: a target takes effect
+    /// within 10 ms at 1 kHz; features and joint states are polled every cycle).
+    pub target_every: u32,
+    /// Time every phase of the cycle (receive, validation, controller, shaping and safety,
+    /// publish, bookkeeping) into histograms and print them in the summary (`vcc-rt --profile`;
+    /// costs about 6 clock reads per cycle).
+    pub profile: bool,
 }
 
 impl Default for LoopConfig {
@@ -196,6 +210,9 @@ impl Default for LoopConfig {
             overrun_policy: OverrunPolicy::Skip,
             status_every: 100,
             duration_s: 0.0,
+            spin_us: 0,
+            target_every: 10,
+            profile: false,
         }
     }
 }
@@ -532,6 +549,8 @@ impl Config {
             4096,
         )?;
         check_int("loop.status_every", u64::from(l.status_every), 1, 100_000)?;
+        check_int("loop.spin_us", u64::from(l.spin_us), 0, 500)?;
+        check_int("loop.target_every", u64::from(l.target_every), 1, 1000)?;
         check_range("loop.duration_s", l.duration_s, 0.0, 1e6, false)?;
         if vcc_ipc::Domain::new(&self.ipc.domain).is_err() {
             return Err(invalid(

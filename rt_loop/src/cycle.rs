@@ -106,6 +106,10 @@ pub struct Cycle {
     held_obs: Option<StereoObservation>,
     /// The wait reason reported last.
     wait_reported: Option<Reason>,
+    /// Time the phases of [`Cycle::step`] (`loop.profile`).
+    profile: bool,
+    /// Validation and controller durations of the last step, ns (profiling on).
+    phases: [u64; 2],
     held_seq: u64,
     last_joint: Option<JointState>,
     since_features: u64,
@@ -175,6 +179,8 @@ impl Cycle {
             held: None,
             held_obs: None,
             wait_reported: None,
+            profile: cfg.loop_.profile,
+            phases: [0; 2],
             held_seq: 0,
             last_joint: None,
             since_features: u64::MAX,
@@ -373,6 +379,25 @@ impl Cycle {
         }
     }
 
+    /// True if the phases are timed (`loop.profile`).
+    pub fn profiling(&self) -> bool {
+        self.profile
+    }
+
+    /// `CLOCK_MONOTONIC` in ns when profiling, else 0 (no clock read).
+    pub fn profile_clock(&self) -> u64 {
+        if self.profile {
+            vcc_ipc::clock::monotonic_ns()
+        } else {
+            0
+        }
+    }
+
+    /// Validation and controller durations of the last [`Cycle::step`], ns (profiling on).
+    pub fn step_phases(&self) -> [u64; 2] {
+        self.phases
+    }
+
     /// The wait reason if it changed since it was last reported (for the log; Waiting only,
     /// and once more with `None` when Waiting is left).
     pub fn wait_event(&mut self) -> Option<WaitEvent> {
@@ -399,6 +424,7 @@ impl Cycle {
         self.counters.cycles += 1;
         self.since_features = self.since_features.saturating_add(1);
         self.since_joint = self.since_joint.saturating_add(1);
+        let t0 = self.profile_clock();
         let (features_new, features_rejected) = self.intake_features(features, now_ns);
         let joint_rejected = self.intake_joint(joint, now_ns);
         let limit_violated = self.last_joint.as_ref().is_some_and(|j| {
@@ -410,7 +436,12 @@ impl Cycle {
         });
 
         let was = self.supervisor.state();
+        let t1 = self.profile_clock();
         let request = self.evaluate(cycle);
+        if self.profile {
+            let t2 = vcc_ipc::clock::monotonic_ns();
+            self.phases = [t1.saturating_sub(t0), t2.saturating_sub(t1)];
+        }
         let shaped = request.map(|r| self.shaper.shape(&r));
         let non_finite = matches!(shaped, Some(Shaped::NonFinite(_)));
         if non_finite {

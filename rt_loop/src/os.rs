@@ -106,14 +106,19 @@ pub fn monotonic_now() -> libc::timespec {
     ts
 }
 
-/// `a + ns` for a normalised timespec (`0 <= tv_nsec < 1e9`) and `ns >= 0`.
+/// `a + ns` for a normalised timespec (`0 <= tv_nsec < 1e9`), `ns` of either sign.
 #[inline]
 pub fn add_ns(a: &libc::timespec, ns: i64) -> libc::timespec {
     let total = a.tv_nsec + ns;
     libc::timespec {
-        tv_sec: a.tv_sec + total / NS_PER_S,
-        tv_nsec: total % NS_PER_S,
+        tv_sec: a.tv_sec + total.div_euclid(NS_PER_S),
+        tv_nsec: total.rem_euclid(NS_PER_S),
     }
+}
+
+/// A timespec as nanoseconds (negative times as 0).
+pub fn timespec_ns(t: &libc::timespec) -> u64 {
+    u64::try_from(t.tv_sec * NS_PER_S + t.tv_nsec).unwrap_or(0)
 }
 
 /// `a - b` in ns (negative if `a` is earlier).

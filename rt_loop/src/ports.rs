@@ -18,6 +18,25 @@ pub struct CycleEvents {
     pub target: Option<TargetEvent>,
     /// The wait reason changed this cycle, if it did.
     pub wait: Option<WaitEvent>,
+    /// The phases' durations (profiling on), ns.
+    pub phases: Option<Phases>,
+}
+
+/// Durations of the phases of one cycle, ns (`loop.profile`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Phases {
+    /// Wake-up to the samples taken (the iceoryx2 receive calls).
+    pub receive: u64,
+    /// Validation of the samples (and, for the VCC kinds, their features).
+    pub validation: u64,
+    /// The control law (or, outside Servoing, the conditioning of the view).
+    pub controller: u64,
+    /// The target intake, command shaping, the safety state machine and the command message.
+    pub shaping: u64,
+    /// The iceoryx2 publish of the command.
+    pub publish: u64,
+    /// When the command was published, ns (`CLOCK_MONOTONIC`; the bookkeeping runs from here).
+    pub end_ns: u64,
 }
 
 /// The iceoryx2 ports of the real-time thread (created before arming, on that thread).
@@ -48,6 +67,12 @@ impl CyclePorts {
     /// Takes the newest sample of each input without blocking; older ones are counted as skipped
     /// in `counters`, receive errors too.
     pub fn poll(&self, counters: &mut Counters) -> Polled {
+        self.poll_some(counters, true)
+    }
+
+    /// [`CyclePorts::poll`], with the Target service only if `with_target` (it is polled at a
+    /// lower rate, `loop.target_every`).
+    pub fn poll_some(&self, counters: &mut Counters, with_target: bool) -> Polled {
         let features = match self.features.receive_latest() {
             Ok(Some((r, skipped))) => {
                 counters.features_skipped += skipped as u64;
@@ -71,12 +96,16 @@ impl CyclePorts {
             }
         };
         // Only the newest target counts: older ones were replaced before they took effect.
-        let target = match self.targets.receive_latest() {
-            Ok(r) => r.map(|(r, _)| r),
-            Err(_) => {
-                counters.receive_errors += 1;
-                None
+        let target = if with_target {
+            match self.targets.receive_latest() {
+                Ok(r) => r.map(|(r, _)| r),
+                Err(_) => {
+                    counters.receive_errors += 1;
+                    None
+                }
             }
+        } else {
+            None
         };
         Polled {
             features,
@@ -101,21 +130,42 @@ impl CyclePorts {
         self.commands.update_connections()
     }
 
-    /// A full cycle: poll, take a new target, step, publish.
+    /// A full cycle: poll (the Target service every `target_every` cycles), take a new
+    /// target, step, publish. With the cycle's profiling on, the phases' durations are in
+    /// [`CycleEvents::phases`].
     pub fn run_cycle(
         &self,
         cycle: &mut Cycle,
         now_ns: u64,
         consecutive_overruns: u32,
+        target_every: u64,
     ) -> CycleEvents {
-        let p = self.poll(&mut cycle.counters);
+        let with_target = cycle.counters.cycles.is_multiple_of(target_every.max(1));
+        let p = self.poll_some(&mut cycle.counters, with_target);
+        let t_recv = cycle.profile_clock();
         let target = cycle.intake_target(p.target, now_ns);
         let out = cycle.step(now_ns, p.features, p.joint, consecutive_overruns);
+        let t_step = cycle.profile_clock();
         self.publish(&out.command, &mut cycle.counters);
+        let t_pub = cycle.profile_clock();
+        let phases = cycle.profiling().then(|| {
+            let inner = cycle.step_phases();
+            Phases {
+                receive: t_recv.saturating_sub(now_ns),
+                validation: inner[0],
+                controller: inner[1],
+                shaping: t_step
+                    .saturating_sub(t_recv)
+                    .saturating_sub(inner[0] + inner[1]),
+                publish: t_pub.saturating_sub(t_step),
+                end_ns: t_pub,
+            }
+        });
         CycleEvents {
             transition: out.transition,
             target,
             wait: cycle.wait_event(),
+            phases,
         }
     }
 }

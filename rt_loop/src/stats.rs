@@ -44,11 +44,11 @@ impl LoopStats {
         }
     }
 
-    /// Records a wake-up `late_ns` after its deadline, with period `period_ns`; returns whether
-    /// it was an overrun (later than one period).
+    /// Notes a wake-up `late_ns` after its deadline, with period `period_ns`; returns whether
+    /// it was an overrun (later than one period). Only counters change here: the histogram takes
+    /// the value in [`LoopStats::record_compute`], after the command is out.
     pub fn record_wakeup(&mut self, late_ns: u64, period_ns: u64) -> bool {
         self.lateness_last = late_ns;
-        self.lateness.saturating_record(late_ns.max(1));
         let overrun = late_ns >= period_ns;
         if overrun {
             self.overruns += 1;
@@ -60,10 +60,11 @@ impl LoopStats {
         overrun
     }
 
-    /// Records a compute time.
+    /// Records a compute time and the cycle's wake-up lateness (bookkeeping after the publish).
     pub fn record_compute(&mut self, ns: u64) {
         self.compute_last = ns;
         self.compute.saturating_record(ns.max(1));
+        self.lateness.saturating_record(self.lateness_last.max(1));
     }
 
     /// Fills the timing part of a [`ControllerStatus`].
@@ -79,6 +80,58 @@ impl LoopStats {
 }
 
 impl Default for LoopStats {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Per-phase durations of the cycle (`loop.profile`), pre-sized histograms like [`LoopStats`].
+#[derive(Debug, Clone)]
+pub struct PhaseStats {
+    /// One histogram per phase, in the order of [`PhaseStats::NAMES`], ns.
+    pub phases: [Histogram<u64>; 6],
+}
+
+impl PhaseStats {
+    /// The phases: receive, validation, controller, shaping (with the safety machine and the
+    /// target intake), publish, bookkeeping (events, status, statistics).
+    pub const NAMES: [&'static str; 6] = [
+        "receive",
+        "validation",
+        "controller",
+        "shaping",
+        "publish",
+        "bookkeeping",
+    ];
+
+    /// Empty statistics (allocates: before arming).
+    pub fn new() -> Self {
+        let h = || {
+            Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)
+                .expect("1 ns .. 10 s with 3 digits is a valid histogram range")
+        };
+        Self {
+            phases: [h(), h(), h(), h(), h(), h()],
+        }
+    }
+
+    /// Records one cycle's phases (`bookkeeping` last, measured by the caller), ns.
+    pub fn record(&mut self, p: &crate::ports::Phases, bookkeeping: u64) {
+        let v = [
+            p.receive,
+            p.validation,
+            p.controller,
+            p.shaping,
+            p.publish,
+            bookkeeping,
+        ];
+        for (h, x) in self.phases.iter_mut().zip(v) {
+            h.saturating_record(x.max(1));
+        }
+    }
+}
+
+impl Default for PhaseStats {
     fn default() -> Self {
         Self::new()
     }
