@@ -117,6 +117,52 @@ pub fn rig_tripod() -> Result<RigSetup> {
     })
 }
 
+/// An axis-aligned box of frame 0 (m): the workspace over which a rig is checked and its virtual
+/// camera tuned, and the box of the Monte Carlo start and goal positions (docs/method.md §9).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorkspaceBox {
+    /// Centre of the box, m, frame 0.
+    pub centre: Vec3,
+    /// Half-widths along the frame-0 axes, m (all `> 0`).
+    pub half: Vec3,
+}
+
+impl WorkspaceBox {
+    /// The box with corners `min` and `max` (m, frame 0).
+    pub fn from_min_max(min: &Vec3, max: &Vec3) -> Self {
+        Self {
+            centre: (min + max) * 0.5,
+            half: (max - min) * 0.5,
+        }
+    }
+
+    /// The corner with the smallest coordinates, m.
+    pub fn min(&self) -> Vec3 {
+        self.centre - self.half
+    }
+
+    /// The corner with the largest coordinates, m.
+    pub fn max(&self) -> Vec3 {
+        self.centre + self.half
+    }
+}
+
+/// The Monte Carlo position box of a built-in rig (docs/method.md §9), or `None`: rig O centre
+/// `(0, 0, 0)`, half-widths `(0.25, 0.20, 0.25)`; rig A `(0.4, 0.6, 1.25)`, `(0.30, 0.25, 0.35)`;
+/// tripod `(0.15, 0, 1.5)`, `(0.45, 0.35, 0.50)` (m, frame 0).
+pub fn builtin_workspace(name: &str) -> Option<WorkspaceBox> {
+    let (c, h) = match name {
+        "o" => ([0.0, 0.0, 0.0], [0.25, 0.20, 0.25]),
+        "a" => ([0.4, 0.6, 1.25], [0.30, 0.25, 0.35]),
+        "tripod" => ([0.15, 0.0, 1.5], [0.45, 0.35, 0.50]),
+        _ => return None,
+    };
+    Some(WorkspaceBox {
+        centre: Vec3::from(c),
+        half: Vec3::from(h),
+    })
+}
+
 /// Names of the built-in rigs, in the order of docs/method.md §9.
 pub const BUILTIN_NAMES: [&str; 3] = ["o", "a", "tripod"];
 

@@ -21,6 +21,11 @@
 //!
 //! [virtual_camera]                 # optional, default R_vl = Ry(90 deg)
 //! zyz_deg = [0.0, 90.0, 0.0]       # or R_vl = [[...], [...], [...]]
+//! # or, instead of the table: virtual_camera = "auto" (tuned at load over [workspace])
+//!
+//! [workspace]                      # optional: the box the rig is checked and tuned over
+//! centre = [0.0, 0.0, 0.0]         # m, frame 0
+//! half_size = [0.25, 0.2, 0.25]    # m; or min = [...] and max = [...]
 //!
 //! [world]                          # optional, default identity: p_0 = R_0W p_W + t_0W
 //! zyz_deg = [0.0, -45.0, 0.0]      # or R_0W = [[...], [...], [...]]
@@ -39,6 +44,16 @@
 //! default `R_l0 = I`, `c_l = 0` (frame 0 = the left camera frame); then `R_r0 = R R_l0` and
 //! `c_r = c_l - R_l0^T R^T T` (docs/method.md §1).
 //!
+//! **Virtual camera.** `[virtual_camera]` gives `R_vl` (docs/method.md §2.1); omitted, it is the
+//! default `Ry(90 deg)`. `virtual_camera = "auto"` tunes it when the file is loaded
+//! ([`crate::tune::tune`] over the rig's workspace box with the default margin), so the rig
+//! carries the rotation that minimises the worst `cond(J_X)` over that box.
+//!
+//! **Workspace.** `[workspace]` is the frame-0 box (m) over which `vcc rig check` and
+//! `vcc rig tune` evaluate `J_X` and from which `vcc montecarlo` draws positions: `centre` and
+//! `half_size` (all `> 0`), or `min` and `max` (`min < max` on every axis). Without it the box is
+//! [`crate::tune::default_workspace`].
+//!
 //! Parsing rejects unknown keys and reports every problem with the dotted key path of the field,
 //! for example `right.intrinsics.fx: must be > 0, got -3`. Rotations must be orthonormal to
 //! 1e-6 with determinant +1, every number finite, focal lengths and image sizes positive, and
@@ -51,7 +66,7 @@ use std::path::Path;
 use serde::Deserialize;
 use vcc_core::camera::{Camera, Distortion, Intrinsics, StereoRig, look_at};
 use vcc_core::pose::Pose;
-use vcc_core::rigs::{self, RigSetup, default_virtual_rotation};
+use vcc_core::rigs::{self, RigSetup, WorkspaceBox, default_virtual_rotation};
 use vcc_core::so3::{rotation_from_zyz, rz};
 use vcc_core::vcc::VccModel;
 use vcc_core::{Mat3, Vec3};
@@ -71,6 +86,33 @@ pub struct RigDocument {
     pub description: String,
     /// The validated set-up.
     pub setup: RigSetup,
+    /// The declared workspace box (`[workspace]`, m, frame 0), if any.
+    pub workspace: Option<WorkspaceBox>,
+    /// How `R_vl` was given.
+    pub virtual_camera: VirtualCameraSource,
+}
+
+/// How a rig's virtual rotation `R_vl` was given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VirtualCameraSource {
+    /// Not given: the default `Ry(90 deg)` (built-in rigs, imported calibrations, files without
+    /// `[virtual_camera]`).
+    Default,
+    /// Given in the file's `[virtual_camera]` table.
+    File,
+    /// `virtual_camera = "auto"`: tuned when the file was loaded.
+    Auto,
+}
+
+impl VirtualCameraSource {
+    /// A short description for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Default => "the default Ry(90 deg), no [virtual_camera] in the rig",
+            Self::File => "from the rig file's [virtual_camera]",
+            Self::Auto => "virtual_camera = \"auto\", tuned at load over the workspace",
+        }
+    }
 }
 
 type Matrix = [[f64; 3]; 3];
@@ -84,8 +126,64 @@ struct RigToml {
     left: CameraToml,
     right: CameraToml,
     extrinsics: ExtrinsicsToml,
-    virtual_camera: Option<VirtualToml>,
+    /// A table (`VirtualToml`) or the string `"auto"`; read by hand for a clear message.
+    virtual_camera: Option<toml::Value>,
     world: Option<WorldToml>,
+    workspace: Option<WorkspaceToml>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorkspaceToml {
+    #[serde(alias = "center")]
+    centre: Option<[f64; 3]>,
+    half_size: Option<[f64; 3]>,
+    min: Option<[f64; 3]>,
+    max: Option<[f64; 3]>,
+}
+
+impl WorkspaceToml {
+    fn build(&self) -> Result<WorkspaceBox> {
+        let b = match (&self.centre, &self.half_size, &self.min, &self.max) {
+            (Some(c), Some(h), None, None) => {
+                let h = vec3("workspace.half_size", h)?;
+                if !h.iter().all(|x| *x > 0.0) {
+                    return Err(Error::invalid(
+                        "workspace.half_size",
+                        format!(
+                            "every half-width must be > 0 m, got [{}, {}, {}]",
+                            h.x, h.y, h.z
+                        ),
+                    ));
+                }
+                WorkspaceBox {
+                    centre: vec3("workspace.centre", c)?,
+                    half: h,
+                }
+            }
+            (None, None, Some(lo), Some(hi)) => {
+                let (lo, hi) = (vec3("workspace.min", lo)?, vec3("workspace.max", hi)?);
+                if !(0..3).all(|i| lo[i] < hi[i]) {
+                    return Err(Error::invalid(
+                        "workspace.max",
+                        format!(
+                            "must exceed workspace.min on every axis, got min [{}, {}, {}], max \
+                             [{}, {}, {}]",
+                            lo.x, lo.y, lo.z, hi.x, hi.y, hi.z
+                        ),
+                    ));
+                }
+                WorkspaceBox::from_min_max(&lo, &hi)
+            }
+            _ => {
+                return Err(Error::invalid(
+                    "workspace",
+                    "give either centre and half_size, or min and max (m, frame 0)",
+                ));
+            }
+        };
+        Ok(b)
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -464,16 +562,40 @@ impl RigToml {
                 stereo(l, rc)?
             }
         };
-        let r_vl = match &self.virtual_camera {
-            Some(v) => matrix_or_zyz(
-                "virtual_camera",
-                "R_vl",
-                v.r_vl.as_ref(),
-                v.zyz_deg.as_ref(),
-                default_virtual_rotation(),
-            )?,
-            None => default_virtual_rotation(),
+        let (r_vl, virtual_camera) = match &self.virtual_camera {
+            None => (default_virtual_rotation(), VirtualCameraSource::Default),
+            Some(toml::Value::String(s)) if s == "auto" => {
+                (default_virtual_rotation(), VirtualCameraSource::Auto)
+            }
+            Some(toml::Value::Table(t)) => {
+                let v: VirtualToml = t
+                    .clone()
+                    .try_into()
+                    .map_err(|e: toml::de::Error| Error::invalid("virtual_camera", e.message()))?;
+                let r = matrix_or_zyz(
+                    "virtual_camera",
+                    "R_vl",
+                    v.r_vl.as_ref(),
+                    v.zyz_deg.as_ref(),
+                    default_virtual_rotation(),
+                )?;
+                (r, VirtualCameraSource::File)
+            }
+            Some(other) => {
+                return Err(Error::invalid(
+                    "virtual_camera",
+                    format!(
+                        "must be a table ([virtual_camera] with zyz_deg or R_vl) or the string \
+                         \"auto\", got {other}"
+                    ),
+                ));
+            }
         };
+        let workspace = self
+            .workspace
+            .as_ref()
+            .map(WorkspaceToml::build)
+            .transpose()?;
         let world = match &self.world {
             Some(w) => {
                 let r = matrix_or_zyz(
@@ -495,12 +617,28 @@ impl RigToml {
             }
             None => Pose::IDENTITY,
         };
-        let setup = RigSetup { rig, r_vl, world };
+        let mut setup = RigSetup { rig, r_vl, world };
+        if virtual_camera == VirtualCameraSource::Auto {
+            let b = match workspace {
+                Some(b) => b,
+                None => crate::tune::default_workspace(&self.name, &setup).0,
+            };
+            let t = crate::tune::tune(&setup.rig, &setup.r_vl, &b, crate::tune::DEFAULT_MARGIN)
+                .map_err(|e| {
+                    Error::invalid(
+                        "virtual_camera",
+                        format!("\"auto\": cannot tune the virtual camera: {e}"),
+                    )
+                })?;
+            setup.r_vl = t.r_vl;
+        }
         check_model(&setup)?;
         Ok(RigDocument {
             name: self.name.clone(),
             description: self.description.clone(),
             setup,
+            workspace,
+            virtual_camera,
         })
     }
 }
@@ -601,6 +739,8 @@ pub fn resolve_rig_document(name_or_path: &str) -> Result<RigDocument> {
             name: name_or_path.to_owned(),
             description: builtin_description(name_or_path).to_owned(),
             setup,
+            workspace: None,
+            virtual_camera: VirtualCameraSource::Default,
         });
     }
     if let Some(pair) = name_or_path.strip_prefix("ros:") {
@@ -721,6 +861,62 @@ pub fn rig_to_toml(setup: &RigSetup, name: &str) -> String {
     let _ = writeln!(out, "R_0W = {}", mat_toml(&setup.world.r));
     let _ = writeln!(out, "t_0W = {}", vec_toml(&setup.world.t));
     out
+}
+
+fn toml_array(v: &[f64]) -> toml_edit::Item {
+    toml_edit::value(v.iter().copied().collect::<toml_edit::Array>())
+}
+
+/// The text of a rig file with its virtual camera set to `R_vl = Rz(phi) Ry(theta) Rz(psi)`
+/// (`zyz_deg = [phi, theta, psi]`, deg) and, if `workspace` is given, its `[workspace]` table set
+/// to that box (`centre`, `half_size`, m, frame 0). Every other key, comment and the layout of
+/// `text` are kept. `comment` lines (without `#`) are written above the new `[virtual_camera]`.
+/// The result is parsed again and must give that rotation.
+///
+/// Errors: [`Error::Toml`]-like errors if `text` is not TOML ([`Error::Syntax`]) and any error of
+/// [`parse_rig_document`] on the result.
+pub fn with_virtual_camera(
+    text: &str,
+    zyz_deg: [f64; 3],
+    workspace: Option<&WorkspaceBox>,
+    comment: &[String],
+) -> Result<String> {
+    let mut doc: toml_edit::DocumentMut =
+        text.parse()
+            .map_err(|e: toml_edit::TomlError| Error::Syntax {
+                format: "TOML",
+                message: e.to_string(),
+            })?;
+    doc.remove("virtual_camera");
+    let mut t = toml_edit::Table::new();
+    t["zyz_deg"] = toml_array(&zyz_deg);
+    let mut prefix = String::from("\n");
+    for line in comment {
+        prefix.push_str("# ");
+        prefix.push_str(line);
+        prefix.push('\n');
+    }
+    t.decor_mut().set_prefix(prefix);
+    doc.insert("virtual_camera", toml_edit::Item::Table(t));
+    if let Some(b) = workspace {
+        doc.remove("workspace");
+        let mut w = toml_edit::Table::new();
+        w["centre"] = toml_array(b.centre.as_slice());
+        w["half_size"] = toml_array(b.half.as_slice());
+        w.decor_mut()
+            .set_prefix("\n# The box (m, frame 0) the virtual camera was tuned over.\n");
+        doc.insert("workspace", toml_edit::Item::Table(w));
+    }
+    let out = doc.to_string();
+    let parsed = parse_rig_document(&out)?;
+    let want = zyz("virtual_camera.zyz_deg", &zyz_deg)?;
+    if parsed.setup.r_vl != want {
+        return Err(Error::invalid(
+            "virtual_camera",
+            "the rewritten file does not give the tuned rotation",
+        ));
+    }
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -855,6 +1051,120 @@ right = { centre = [0.3, 0, 0], R_c0 = [[1, 0, 0], [0, 1, 0], [0, 0, 1]] }
         assert!(e.starts_with("extrinsics: degenerate rig"), "{e}");
         let e = err(&GOOD.replace("centre = [0.3, 0, 0]", "centre = [0.0001, 0, 0]"));
         assert!(e.contains("extrinsics: the camera centres coincide"), "{e}");
+    }
+
+    #[test]
+    fn workspace_tables_parse_in_both_forms_and_bad_ones_name_the_field() {
+        let d = parse_rig_document(GOOD).unwrap();
+        assert_eq!(d.workspace, None);
+        assert_eq!(d.virtual_camera, VirtualCameraSource::Default);
+        let d = parse_rig_document(&format!(
+            "{GOOD}\n[workspace]\ncentre = [0.1, 0, 1.5]\nhalf_size = [0.2, 0.1, 0.3]\n"
+        ))
+        .unwrap();
+        let b = d.workspace.unwrap();
+        assert_eq!(b.centre, Vec3::new(0.1, 0.0, 1.5));
+        assert_eq!(b.half, Vec3::new(0.2, 0.1, 0.3));
+        let d = parse_rig_document(&format!(
+            "{GOOD}\n[workspace]\nmin = [-0.1, -0.1, 1.2]\nmax = [0.3, 0.1, 1.8]\n"
+        ))
+        .unwrap();
+        let b = d.workspace.unwrap();
+        assert!((b.centre - Vec3::new(0.1, 0.0, 1.5)).norm() < 1e-15);
+        assert!((b.half - Vec3::new(0.2, 0.1, 0.3)).norm() < 1e-15);
+        let e = err(&format!(
+            "{GOOD}\n[workspace]\ncentre = [0, 0, 1]\nhalf_size = [0.1, 0, 0.1]\n"
+        ));
+        assert!(
+            e.starts_with("workspace.half_size: every half-width"),
+            "{e}"
+        );
+        let e = err(&format!(
+            "{GOOD}\n[workspace]\nmin = [0, 0, 1]\nmax = [0.1, 0.1, 1]\n"
+        ));
+        assert!(e.starts_with("workspace.max: must exceed"), "{e}");
+        let e = err(&format!(
+            "{GOOD}\n[workspace]\ncentre = [0, 0, 1]\nmax = [0.1, 0.1, 1]\n"
+        ));
+        assert!(e.starts_with("workspace: give either"), "{e}");
+    }
+
+    #[test]
+    fn virtual_camera_auto_is_tuned_at_load_and_bad_values_are_named() {
+        let auto = GOOD.replacen(
+            "description = \"a side-by-side pair\"",
+            "description = \"a side-by-side pair\"\nvirtual_camera = \"auto\"",
+            1,
+        );
+        let d = parse_rig_document(&auto).unwrap();
+        assert_eq!(d.virtual_camera, VirtualCameraSource::Auto);
+        let (b, _) = crate::tune::default_workspace(&d.name, &d.setup);
+        let t = crate::tune::tune(
+            &d.setup.rig,
+            &default_virtual_rotation(),
+            &b,
+            crate::tune::DEFAULT_MARGIN,
+        )
+        .unwrap();
+        assert_eq!(d.setup.r_vl, t.r_vl);
+        assert_ne!(d.setup.r_vl, default_virtual_rotation());
+        let e = err(&auto.replace("\"auto\"", "\"automatic\""));
+        assert!(e.starts_with("virtual_camera: must be a table"), "{e}");
+        let e = err(&format!("{GOOD}\n[virtual_camera]\nzyz = [0, 0, 0]\n"));
+        assert!(e.starts_with("virtual_camera: unknown field `zyz`"), "{e}");
+    }
+
+    #[test]
+    fn with_virtual_camera_replaces_only_that_entry_and_keeps_comments() {
+        let text = GOOD
+            .replacen(
+                "description = \"a side-by-side pair\"",
+                "description = \"a side-by-side pair\"\nvirtual_camera = \"auto\"",
+                1,
+            )
+            .replace("[right]", "# the right camera, as calibrated\n[right]");
+        let out = with_virtual_camera(
+            &text,
+            [1.5, 12.25, -3.0],
+            None,
+            &["tuned for a test".to_owned()],
+        )
+        .unwrap();
+        assert!(
+            out.contains("# the right camera, as calibrated\n[right]"),
+            "{out}"
+        );
+        assert!(
+            out.contains("# tuned for a test\n[virtual_camera]\nzyz_deg = [1.5, 12.25, -3.0]"),
+            "{out}"
+        );
+        assert!(!out.contains("auto"), "{out}");
+        let d = parse_rig_document(&out).unwrap();
+        let want = rotation_from_zyz(&Vec3::new(1.5, 12.25, -3.0).map(f64::to_radians));
+        assert_eq!(d.setup.r_vl, want);
+        assert_eq!(d.virtual_camera, VirtualCameraSource::File);
+        let base = parse_rig_document(GOOD).unwrap();
+        assert_eq!(d.setup.rig, base.setup.rig);
+        assert_eq!(d.setup.world, base.setup.world);
+        assert_eq!(d.workspace, None);
+        // A second rewrite replaces the table, and a box is written when given.
+        let b = WorkspaceBox {
+            centre: Vec3::new(0.0, 0.0, 1.0),
+            half: Vec3::new(0.1, 0.2, 0.3),
+        };
+        let out2 = with_virtual_camera(&out, [0.0, 10.0, 0.0], Some(&b), &[]).unwrap();
+        assert_eq!(out2.matches("[virtual_camera]").count(), 1, "{out2}");
+        let d2 = parse_rig_document(&out2).unwrap();
+        assert_eq!(d2.workspace, Some(b));
+        // A rig the rewrite would break is refused.
+        let e = with_virtual_camera(
+            &GOOD.replace("centre = [0.3, 0, 0]", "centre = [0, 0.3, 0]"),
+            [0.0, 0.0, 0.0],
+            None,
+            &[],
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("degenerate"), "{e}");
     }
 
     #[test]

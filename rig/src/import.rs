@@ -53,7 +53,7 @@ use vcc_core::{Mat3, Vec3};
 use yaml_rust2::{Yaml, YamlLoader};
 
 use crate::error::{Error, Result};
-use crate::file::{RigDocument, check_model, check_rotation};
+use crate::file::{RigDocument, VirtualCameraSource, check_model, check_rotation};
 
 /// OpenCV's names of the distortion coefficients, in order.
 const DISTORTION_NAMES: [&str; 14] = [
@@ -557,6 +557,8 @@ pub fn load_opencv_yaml_document(path: impl AsRef<Path>) -> Result<RigDocument> 
             path.display()
         ),
         setup,
+        workspace: None,
+        virtual_camera: VirtualCameraSource::Default,
     })
 }
 
@@ -579,6 +581,8 @@ pub fn load_ros_camera_info_document(
             rp.display()
         ),
         setup,
+        workspace: None,
+        virtual_camera: VirtualCameraSource::Default,
     })
 }
 

@@ -2,7 +2,8 @@
 //!
 //! The user's stereo rig, read from the files they have: rig files in TOML ([`file`]) and
 //! stereo calibrations written by OpenCV or ROS ([`import`]), checked field by field and turned
-//! into `vcc-core`'s [`RigSetup`](vcc_core::rigs::RigSetup). `std` only at this edge; it depends
+//! into `vcc-core`'s [`RigSetup`](vcc_core::rigs::RigSetup); the virtual camera chosen for the rig
+//! and the rig checked over its workspace before it servoes ([`tune`]). `std` only at this edge; it depends
 //! on `vcc-core` and the parsers, nothing else, so the real-time process (`vcc-rt`) can read a
 //! rig without linking the simulators.
 //!
@@ -12,6 +13,7 @@
 pub mod error;
 pub mod file;
 pub mod import;
+pub mod tune;
 
 pub use error::{Error, Result};
-pub use file::{RigDocument, resolve_rig, resolve_rig_document};
+pub use file::{RigDocument, VirtualCameraSource, resolve_rig, resolve_rig_document};

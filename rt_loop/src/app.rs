@@ -48,7 +48,8 @@ pub mod exit {
     pub const OK: u8 = 0;
     /// Other failures (IPC set-up, ...).
     pub const OTHER: u8 = 1;
-    /// Configuration error (file, field out of range, rig).
+    /// Configuration error (file, field out of range, rig, or a goal where `J_X` is invalid or
+    /// `cond(J_X)` exceeds `safety.cond_enter`).
     pub const CONFIG: u8 = 64;
     /// Real-time set-up required but refused.
     pub const RT_SETUP: u8 = 70;

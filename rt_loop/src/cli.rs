@@ -7,11 +7,18 @@
 //! Loads and validates the configuration ([`crate::config`]), resolves the rig (a built-in
 //! name, a rig file or a calibration, relative to the configuration file; [`vcc_rig`]) and the
 //! robot base (`auto`: [`vcc_core::robot::placement`], the same placement the simulators use),
-//! builds the controller and runs [`crate::app::run`].
-//! `--check` stops after validation and prints what would run.
+//! checks the rig over its workspace and at the goal ([`vcc_rig::tune::check_rig`], the report
+//! `vcc rig check` prints), builds the controller and runs [`crate::app::run`].
+//! `--check` stops after validation and prints the rig report and what would run.
+//!
+//! The goal is refused (exit code 64, before anything runs) when `J_X` is invalid at the goal
+//! marker pose (docs/method.md §2.4) or its condition number exceeds `safety.cond_enter`: the
+//! supervisor would hold there, so the loop could never settle. The message names the cause and
+//! the remedy (`vcc rig tune`, `virtual_camera = "auto"` in the rig file, another goal).
 //!
 //! Exit codes: 0 clean stop (or a valid `--check`), 2 bad arguments, 64 configuration error
-//! (the message names the field and its allowed range), 70 real-time set-up required
+//! (the message names the field and its allowed range, or the goal's conditioning), 70 real-time
+//! set-up required
 //! (`loop.realtime = "require"`) but refused, 71 a fault was latched during the run, 1 other
 //! failures (IPC set-up).
 
@@ -29,11 +36,12 @@ use vcc_core::robot::ur5::tuned_smc;
 use vcc_core::so3::{exp, log};
 use vcc_core::vcc::VccModel;
 use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
-use vcc_rig::resolve_rig_document;
+use vcc_rig::tune::{CheckReport, Recommendation, WorkspaceSource, check_rig, workspace_of};
+use vcc_rig::{RigDocument, resolve_rig_document};
 
 use crate::app::{self, exit};
 use crate::config::{BaseMode, Config};
-use crate::cycle::{Controller, Cycle, goal};
+use crate::cycle::{Controller, Cycle, goal, goal_pose};
 use crate::target::TargetIntake;
 
 /// The real-time visual-servo loop.
@@ -43,7 +51,9 @@ pub struct Args {
     /// The configuration file (TOML; see configs/rt-demo.toml).
     #[arg(long, value_name = "FILE")]
     pub config: PathBuf,
-    /// Validate the configuration and exit (0 if valid, 64 if not).
+    /// Validate the configuration, print the rig check (J_X over the rig's workspace and at the
+    /// goal, recommendation) and exit: 0 if valid, 64 if not (also when J_X is invalid at the
+    /// goal or cond(J_X) there exceeds safety.cond_enter).
     #[arg(long)]
     pub check: bool,
     /// Override `ipc.domain`.
@@ -93,9 +103,23 @@ struct Built {
     goal: Pose,
 }
 
-fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
-    let doc = resolve_rig_document(&rig_path(config_path, &cfg.rig.0))
-        .map_err(|e| format!("rig: {e}"))?;
+/// The rig, the robot and the goal of a configuration, resolved.
+struct Prepared {
+    doc: RigDocument,
+    rig_source: String,
+    base: Pose,
+    chain: VisualChain,
+    goal: Pose,
+}
+
+fn prepare(cfg: &Config, config_path: &Path) -> Result<Prepared, String> {
+    let rig = rig_path(config_path, &cfg.rig.0);
+    let doc = resolve_rig_document(&rig).map_err(|e| format!("rig: {e}"))?;
+    let rig_source = if vcc_core::rigs::builtin(&rig).is_some() {
+        "built-in".to_owned()
+    } else {
+        rig
+    };
     let setup = doc.setup;
     let mount = MarkerMount::default();
     let base = match cfg.robot.base {
@@ -119,6 +143,58 @@ fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
     let model = VccModel::from_setup(&setup).map_err(|e| format!("rig: {e:?}"))?;
     let chain = VisualChain::new(model, Chain::ur5(), base, mount, ChainOptions::default())
         .map_err(|e| format!("robot: {e:?}"))?;
+    let goal = goal_pose(cfg, &chain).map_err(|e| format!("goal: {e}"))?;
+    Ok(Prepared {
+        doc,
+        rig_source,
+        base,
+        chain,
+        goal,
+    })
+}
+
+/// The rig check of a prepared configuration over `workspace` (default: the rig's own box); a
+/// rig that does not pass is tuned to tell whether a tuned virtual camera would.
+fn report_of(
+    p: &Prepared,
+    cfg: &Config,
+    workspace: Option<vcc_core::rigs::WorkspaceBox>,
+) -> Result<CheckReport, String> {
+    let (b, src) = match workspace {
+        Some(b) => (b, WorkspaceSource::Given),
+        None => workspace_of(&p.doc),
+    };
+    check_rig(
+        &p.doc,
+        &p.rig_source,
+        &b,
+        src,
+        Some(&p.goal),
+        cfg.safety.cond_enter,
+        true,
+    )
+    .map_err(|e| format!("rig: {e}"))
+}
+
+/// The rig check of a vcc-rt configuration file (what `vcc-rt --check` prints and `vcc rig
+/// check --config` shows): `J_X` over the rig's workspace (or `workspace`, m, frame 0), the
+/// configured goal, against `safety.cond_enter`, with a tuned alternative when the rig does not
+/// pass. Errors: the configuration error, as text.
+pub fn check_report(
+    config: &Path,
+    workspace: Option<vcc_core::rigs::WorkspaceBox>,
+) -> Result<CheckReport, String> {
+    let cfg = Config::load(config).map_err(|e| e.to_string())?;
+    cfg.validate().map_err(|e| e.to_string())?;
+    let p = prepare(&cfg, config)?;
+    report_of(&p, &cfg, workspace)
+}
+
+fn build(cfg: &Config, p: Prepared) -> Result<Built, String> {
+    let Prepared {
+        doc, base, chain, ..
+    } = p;
+    let setup = doc.setup;
     let (goal_pose, reference) =
         goal(cfg, &chain).map_err(|e| format!("goal: not reachable in view: {e:?}"))?;
     let ctrl = Controller::build(cfg, chain, tuned_smc(chain.chain()))
@@ -169,7 +245,25 @@ pub fn run(args: Args) -> ExitCode {
     if let Err(e) = cfg.validate() {
         return config_error(e);
     }
-    let built = match build(&cfg, &args.config) {
+    let prepared = match prepare(&cfg, &args.config) {
+        Ok(p) => p,
+        Err(e) => return config_error(e),
+    };
+    let report = match report_of(&prepared, &cfg, None) {
+        Ok(r) => r,
+        Err(e) => return config_error(e),
+    };
+    if args.check {
+        print!("{report}");
+    } else if report.recommendation != Recommendation::Vcc {
+        for line in report.to_string().lines() {
+            log::warn!("rig check: {line}");
+        }
+    }
+    if let Some(refusal) = report.goal_refusal("safety.cond_enter") {
+        return config_error(refusal);
+    }
+    let built = match build(&cfg, prepared) {
         Ok(b) => b,
         Err(e) => return config_error(e),
     };

@@ -340,7 +340,8 @@ pub struct SafetyConfig {
     pub joint_state_stale_cycles: u32,
     /// Fresh valid frames in a row needed to leave Holding, 1..=100.
     pub recovery_frames: u32,
-    /// Holding when `max(cond J, cond J_X)` exceeds this, > 1.
+    /// Holding when `max(cond J, cond J_X)` exceeds this, > 1. A goal whose `cond(J_X)` exceeds
+    /// it is refused at start-up (exit code 64; `vcc rig tune` lowers it).
     pub cond_enter: f64,
     /// ... and leave only below this (hysteresis), in (1, cond_enter).
     pub cond_exit: f64,

@@ -88,12 +88,18 @@ impl Controller {
 /// The goal marker pose of the configuration (relative to the marker pose at `robot.q_ref`, in
 /// its axes) and the static visual reference of that pose, with the controller's model.
 pub fn goal(cfg: &Config, chain: &VisualChain) -> Result<(Pose, VisualReference), vcc_core::Error> {
+    let pose = goal_pose(cfg, chain)?;
+    let reference = reference_of_pose(chain, &pose)?;
+    Ok((pose, reference))
+}
+
+/// The goal marker pose of the configuration (frame 0): `p = p_ref + R_ref offset_m`,
+/// `R = R_ref exp(rotvec)` with `(p_ref, R_ref)` the marker pose at `robot.q_ref`.
+pub fn goal_pose(cfg: &Config, chain: &VisualChain) -> Result<Pose, vcc_core::Error> {
     let start = chain.marker_pose(&Vec6::from(cfg.robot.q_ref))?;
     let dp = Vec3::from(cfg.goal.offset_m);
     let rot = Vec3::from(cfg.goal.rotvec_deg).map(f64::to_radians);
-    let pose = Pose::new(start.r * exp(&rot), start.t + start.r * dp)?;
-    let reference = reference_of_pose(chain, &pose)?;
-    Ok((pose, reference))
+    Pose::new(start.r * exp(&rot), start.t + start.r * dp)
 }
 
 /// Counters of the cycle.

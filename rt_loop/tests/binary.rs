@@ -88,3 +88,66 @@ fn vcc_rt_depends_on_no_simulator_and_no_plotting() {
         );
     }
 }
+
+/// The goal check (docs/method.md §2.4): on the parallel rig of configs/parallel.toml with the
+/// default virtual rotation `J_X` is ill-conditioned at the goal, so `--check` exits 64 naming
+/// `cond(J_X)`, `safety.cond_enter` and the remedy; the same rig with `virtual_camera = "auto"`
+/// (tuned at load) passes.
+#[test]
+fn an_ill_conditioned_goal_exits_64_and_an_auto_tuned_rig_passes() {
+    let dir = std::env::temp_dir().join(format!("vcc-rt-goalcond-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let parallel = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/parallel.toml");
+    let text = std::fs::read_to_string(parallel).unwrap();
+    let auto_rig = dir.join("parallel-auto.toml");
+    let auto_text = text.replacen(
+        "name = \"parallel\"\n",
+        "name = \"parallel\"\nvirtual_camera = \"auto\"\n",
+        1,
+    );
+    assert_ne!(auto_text, text);
+    std::fs::write(&auto_rig, auto_text).unwrap();
+    let run = |rig: &str, extra: &str| {
+        let p = dir.join("cfg.toml");
+        std::fs::write(&p, format!("rig = \"{rig}\"\n{extra}")).unwrap();
+        Command::new(VCC_RT)
+            .arg("--config")
+            .arg(&p)
+            .arg("--check")
+            .output()
+            .unwrap()
+    };
+    let out = run(parallel, "");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(64), "{err}");
+    assert!(err.contains("configuration error: goal at"), "{err}");
+    assert!(err.contains("cond(J_X) = "), "{err}");
+    assert!(
+        err.contains("> safety.cond_enter = 500 on rig `parallel`"),
+        "{err}"
+    );
+    assert!(err.contains("vcc rig tune --rig"), "{err}");
+    // A higher limit lets the same goal through: the refusal is the limit's, not the rig's.
+    let out = run(
+        parallel,
+        "[safety]\ncond_enter = 5000.0\ncond_exit = 3000.0\n",
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = run(auto_rig.to_str().unwrap(), "");
+    let so = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(so.contains("tuned at load"), "{so}");
+    assert!(so.contains("recommendation: VCC"), "{so}");
+    assert!(so.contains("configuration OK"), "{so}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -88,25 +88,26 @@ pub struct PoseBox {
 }
 
 impl PoseBox {
-    /// The box of a built-in rig (`o`, `a`, `tripod`), or `None`.
+    /// The box of a built-in rig (`o`, `a`, `tripod`), or `None`: the positions of
+    /// [`vcc_core::rigs::builtin_workspace`], the facing rotation `F = Ry(-45 deg)` for rig O and
+    /// `I` otherwise.
     pub fn builtin(name: &str) -> Option<Self> {
-        match name {
-            "o" => Some(Self {
-                centre: [0.0, 0.0, 0.0],
-                half: [0.25, 0.20, 0.25],
-                facing_zyz_deg: [0.0, -45.0, 0.0],
-            }),
-            "a" => Some(Self {
-                centre: [0.4, 0.6, 1.25],
-                half: [0.30, 0.25, 0.35],
-                facing_zyz_deg: [0.0; 3],
-            }),
-            "tripod" => Some(Self {
-                centre: [0.15, 0.0, 1.5],
-                half: [0.45, 0.35, 0.50],
-                facing_zyz_deg: [0.0; 3],
-            }),
-            _ => None,
+        let b = vcc_core::rigs::builtin_workspace(name)?;
+        let facing_zyz_deg = if name == "o" {
+            [0.0, -45.0, 0.0]
+        } else {
+            [0.0; 3]
+        };
+        Some(Self::from_workspace(&b, facing_zyz_deg))
+    }
+
+    /// The pose region over a position box (m, frame 0) with the facing rotation `F` given as ZYZ
+    /// angles in deg.
+    pub fn from_workspace(b: &vcc_core::rigs::WorkspaceBox, facing_zyz_deg: [f64; 3]) -> Self {
+        Self {
+            centre: b.centre.into(),
+            half: b.half.into(),
+            facing_zyz_deg,
         }
     }
 

@@ -11,6 +11,7 @@ pub mod listen;
 pub mod map;
 pub mod montecarlo;
 pub mod replay;
+pub mod rig;
 pub mod scenario;
 pub mod sim_camera;
 pub mod sim_robot;
@@ -39,7 +40,8 @@ Rigs: the built-in rigs of docs/method.md §9 are `o` (the default, the paper's)
 any other value of --rig is read as a rig file (TOML, see configs/*.toml).
 
 Exit codes: 0 success (an invalid point is a result, not a failure), 2 bad arguments or rig \
-file, 1 other failures.";
+file, 1 other failures; `vcc rt` has those of vcc-rt (64 configuration error, including a goal \
+where J_X is invalid or cond(J_X) exceeds safety.cond_enter).";
 
 /// The `vcc` command line.
 #[derive(Debug, Parser)]
@@ -65,6 +67,9 @@ pub enum Command {
     /// The Monte Carlo study of docs/method.md §9: outcome rates per method and condition.
     #[command(long_about = montecarlo::LONG_ABOUT)]
     Montecarlo(montecarlo::MonteCarloArgs),
+    /// Choose the virtual camera for a rig (tune) and check a rig over its workspace (check).
+    #[command(long_about = rig::LONG_ABOUT, subcommand)]
+    Rig(rig::RigCommand),
     /// Closed-loop runs of the servo laws on the built-in simulator (the paper scenario).
     #[command(long_about = scenario::LONG_ABOUT, subcommand)]
     Scenario(scenario::ScenarioCommand),
@@ -96,8 +101,10 @@ const RT_ABOUT: &str = "\
 The real-time visual-servo loop: the same process as the `vcc-rt` binary (rt_loop/, which links \
 no simulator and is what a deployment runs), here run by the `vcc` executable so that `cargo run \
 -- rt` and `vcc demo` need nothing else built. Options and exit codes as `vcc-rt --help`: 0 clean \
-stop or a valid --check, 2 bad arguments, 64 configuration error, 70 real-time set-up required \
-but refused, 71 a fault was latched, 1 IPC set-up failed.";
+stop or a valid --check, 2 bad arguments, 64 configuration error (a field out of range, the rig, \
+or a goal where J_X is invalid or cond(J_X) exceeds safety.cond_enter: run `vcc rig tune`), 70 \
+real-time set-up required but refused, 71 a fault was latched, 1 IPC set-up failed. --check also \
+prints the rig check of `vcc rig check --config`.";
 
 /// The `--rig` option shared by the subcommands that work on a rig.
 #[derive(Debug, Clone, Args)]
@@ -193,6 +200,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
         Command::Map(args) => map::run(&args, out),
         Command::Scenario(cmd) => scenario::run_command(&cmd, out),
         Command::Montecarlo(args) => montecarlo::run(&args, out),
+        Command::Rig(cmd) => rig::run_command(&cmd, out),
         Command::SimRobot(args) => sim_robot::run(&args, out),
         Command::SimCamera(args) => sim_camera::run(&args, out),
         Command::Replay(args) => replay::run(&args, out),

@@ -6,7 +6,12 @@ use std::time::Instant;
 use anyhow::Context as _;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use vcc_core::Vec3;
+use vcc_core::rigs::WorkspaceBox;
+use vcc_core::robot::placement::facing_pose;
 use vcc_core::servo::Method;
+use vcc_core::so3::zyz_from_rotation;
+use vcc_rig::tune::workspace_of;
 use vcc_sim::montecarlo::{Condition, PoseBox, StudyConfig, markdown_table, run_study};
 
 use super::{Failure, RigArg};
@@ -16,8 +21,12 @@ pub const LONG_ABOUT: &str = "\
 The Monte Carlo study of docs/method.md §9: n random start/goal pairs per rig, each run by every \
 method under every condition, on the kinematic simulator (dt = 10 ms, T = 6 s, lambda = 5 1/s).
 
-Poses: positions uniform in a frame-0 box (built in for rigs o, a and tripod; give --box for a \
-rig file), orientations F Rz(psi) exp(S(tau (cos b, sin b, 0))) with tau <= 35 deg. A pose is kept \
+Poses: positions uniform in a frame-0 box, orientations F Rz(psi) exp(S(tau (cos b, sin b, 0))) \
+with tau <= 35 deg. The box is --box, else the rig file's [workspace] table, else the built-in \
+box of rigs o, a and tripod (also for rig files of those names), else +-0.1 m around the rig's \
+workspace centre (as `vcc rig check`). F is --facing, else Ry(-45 deg) for rig o and I for a and \
+tripod, else for other rigs the rotation that faces both cameras at the box centre (z_o along \
+the bisector of the two viewing directions, y_o along the left camera's y axis). A pose is kept \
 only if every corner is inside both images (10 px margin, depth > 0.05 m) with D > 0.10 m and the \
 marker faces both cameras within 75 deg.
 
@@ -44,11 +53,12 @@ pub struct MonteCarloArgs {
     /// Methods, comma-separated (see `vcc scenario paper --help`), or all.
     #[arg(long, default_value = "all")]
     methods: String,
-    /// Pose box for rig files: cx,cy,cz,hx,hy,hz (centre and half-widths, m, frame 0).
+    /// Pose box: cx,cy,cz,hx,hy,hz (centre and half-widths, m, frame 0). Default: the rig's
+    /// [workspace], its built-in box, or +-0.1 m around its workspace centre.
     #[arg(long, value_name = "CX,CY,CZ,HX,HY,HZ", allow_hyphen_values = true)]
     r#box: Option<String>,
     /// Facing rotation F of the sampled orientations as ZYZ angles in deg (default: the rig's
-    /// built-in value, identity for files).
+    /// built-in value; for other rigs the rotation facing both cameras at the box centre).
     #[arg(long, value_name = "PHI,THETA,PSI", allow_hyphen_values = true)]
     facing: Option<String>,
     /// Control period, s.
@@ -71,7 +81,8 @@ pub struct MonteCarloArgs {
     quiet: bool,
 }
 
-fn numbers<const N: usize>(s: &str, what: &str) -> Result<[f64; N], Failure> {
+/// `N` comma-separated finite numbers; a usage error naming `what` otherwise.
+pub(crate) fn numbers<const N: usize>(s: &str, what: &str) -> Result<[f64; N], Failure> {
     let v: Vec<f64> = s
         .split(',')
         .map(|t| t.trim().parse::<f64>())
@@ -107,23 +118,35 @@ fn list<T: Copy>(
 /// Runs `vcc montecarlo`.
 pub fn run(args: &MonteCarloArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let doc = args.rig.load()?;
-    let mut pose_box = match (&args.r#box, PoseBox::builtin(&doc.name)) {
-        (Some(b), _) => {
+    let builtin = PoseBox::builtin(&doc.name);
+    let workspace = match &args.r#box {
+        Some(b) => {
             let [cx, cy, cz, hx, hy, hz] = numbers::<6>(b, "--box")?;
-            PoseBox {
-                centre: [cx, cy, cz],
-                half: [hx, hy, hz],
-                facing_zyz_deg: [0.0; 3],
+            WorkspaceBox {
+                centre: Vec3::new(cx, cy, cz),
+                half: Vec3::new(hx, hy, hz),
             }
         }
-        (None, Some(b)) => b,
-        (None, None) => {
-            return Err(Failure::usage(anyhow::anyhow!(
-                "--box is required for rig `{}` (no built-in pose box)",
-                doc.name
-            )));
+        None => workspace_of(&doc).0,
+    };
+    if !workspace.half.iter().all(|h| *h > 0.0) {
+        return Err(Failure::usage(anyhow::anyhow!(
+            "--box: the half-widths must be > 0 m"
+        )));
+    }
+    let facing_zyz_deg = match &builtin {
+        Some(b) => b.facing_zyz_deg,
+        None => {
+            let f = facing_pose(&doc.setup, &workspace.centre).map_err(|e| {
+                Failure::usage(anyhow::anyhow!(
+                    "no facing rotation at the box centre of rig `{}` ({e}): give --facing",
+                    doc.name
+                ))
+            })?;
+            zyz_from_rotation(&f.r).map(f64::to_degrees).into()
         }
     };
+    let mut pose_box = PoseBox::from_workspace(&workspace, facing_zyz_deg);
     if let Some(f) = &args.facing {
         pose_box.facing_zyz_deg = numbers::<3>(f, "--facing")?;
     }
