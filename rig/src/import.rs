@@ -112,7 +112,7 @@ use vcc_core::{Mat3, Vec3};
 use yaml_rust2::{Yaml, YamlLoader};
 
 use crate::error::{Error, Result};
-use crate::file::{RigDocument, check_model, check_rotation, toml_string};
+use crate::file::{RigDocument, VirtualCameraSource, check_model, check_rotation, toml_string};
 use crate::units::{Declaration, Length, LengthUnit, check_lengths};
 
 /// OpenCV's names of the distortion coefficients, in order.
@@ -1094,6 +1094,8 @@ impl Calibration {
             name: self.name(),
             description: format!("imported from {}", self.describe()),
             setup,
+            workspace: None,
+            virtual_camera: VirtualCameraSource::Default,
         })
     }
 }

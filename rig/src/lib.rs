@@ -6,7 +6,8 @@
 //! turned into `vcc-core`'s [`RigSetup`](vcc_core::rigs::RigSetup). `std` only at this edge; it
 //! depends on `vcc-core` and the parsers, nothing else, so the real-time process (`vcc-rt`) can
 //! read a rig without linking the simulators. The accepted forms of a rig value are
-//! [`FORMS`].
+//! [`FORMS`]. The virtual camera is chosen for the rig and the rig checked over its workspace
+//! before it servoes by [`tune`].
 //!
 //! Units and frames follow docs/method.md §1 (m, rad, s, px; everything in frame 0 unless
 //! stated).
@@ -14,10 +15,11 @@
 pub mod error;
 pub mod file;
 pub mod import;
+pub mod tune;
 pub mod units;
 
 pub use error::{Error, Result};
-pub use file::{RigDocument, resolve_rig, resolve_rig_document};
+pub use file::{RigDocument, VirtualCameraSource, resolve_rig, resolve_rig_document};
 pub use import::Calibration;
 pub use units::LengthUnit;
 

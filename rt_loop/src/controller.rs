@@ -60,11 +60,16 @@ impl Goal {
 /// The configuration's goal marker pose (relative to the marker pose at `robot.q_ref`, in its
 /// axes) and its goal (see [`Goal`]), with the controller's model.
 pub fn goal(cfg: &Config, chain: &VisualChain) -> Result<Goal, vcc_core::Error> {
+    Goal::of_pose(chain, &SquareMarker::default(), goal_pose(cfg, chain)?)
+}
+
+/// The goal marker pose of the configuration (frame 0): `p = p_ref + R_ref offset_m`,
+/// `R = R_ref exp(rotvec)` with `(p_ref, R_ref)` the marker pose at `robot.q_ref`.
+pub fn goal_pose(cfg: &Config, chain: &VisualChain) -> Result<Pose, vcc_core::Error> {
     let start = chain.marker_pose(&Vec6::from(cfg.robot.q_ref))?;
     let dp = Vec3::from(cfg.goal.offset_m);
     let rot = Vec3::from(cfg.goal.rotvec_deg).map(f64::to_radians);
-    let pose = Pose::new(start.r * exp(&rot), start.t + start.r * dp)?;
-    Goal::of_pose(chain, &SquareMarker::default(), pose)
+    Pose::new(start.r * exp(&rot), start.t + start.r * dp)
 }
 
 /// The gains and limits of the configuration, as the registry takes them.
