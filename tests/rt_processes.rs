@@ -1,5 +1,7 @@
 //! Multi-process tests of the real-time loop `vcc-rt` (issue 6) with `vcc sim-robot` and
-//! `vcc sim-camera`: the demo converges; a bad configuration gives exit code 64 and names the
+//! `vcc sim-camera`: the demo converges, also on a parallel rig (`--rig`); the simulators, vcc-rt
+//! and the demo given one configuration with an explicit base all place the robot on it; a bad
+//! configuration gives exit code 64 and names the
 //! field; SIGKILL of the camera -> Holding within 3 frame periods with finite commands, and
 //! Servoing again after it restarts; NaN features are rejected and counted while the loop runs;
 //! vcc-rt restarts (after SIGKILL and SIGTERM) while the producers run. The CPU-hog tests are in
@@ -15,7 +17,7 @@ mod rt_support;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use ipc_support::{LONG, TestDomain, VCC};
+use ipc_support::{LONG, TestDomain, VCC, VccProcess};
 use rt_support::{
     DEMO_CONFIG, RtProcess, camera, demo_setting, derived_config, robot, stamped, summary_counts,
 };
@@ -61,6 +63,193 @@ fn demo_converges() {
     assert!(final_px < 2.0, "{text}");
     assert!(plot.with_extension("csv").exists());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The last `|e_lin| = X px` of a demo's output.
+fn final_error_px(text: &str) -> f64 {
+    text.split("|e_lin| = ")
+        .last()
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .expect("final error")
+}
+
+#[test]
+fn demo_converges_on_a_parallel_rig() {
+    // configs/parallel-tuned.toml: 12 cm baseline, parallel axes, R_vl = I. The automatic base
+    // must put the marker in view at the start and at the goal, and the three processes must
+    // all use this rig (one effective configuration).
+    let d = TestDomain::new("rt-demo-par");
+    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/parallel-tuned.toml");
+    let out = Command::new(VCC)
+        .args([
+            "demo",
+            "--rig",
+            rig,
+            "--domain",
+            &d.name,
+            "--timeout",
+            "120",
+        ])
+        .arg("--no-plot")
+        .output()
+        .expect("run vcc demo");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "vcc demo failed: {text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("rig `parallel-tuned`"), "{text}");
+    assert!(text.contains("converged: yes"), "{text}");
+    assert!(!text.contains("warning"), "{text}");
+    assert!(final_error_px(&text) < 2.0, "{text}");
+}
+
+/// `[x, y, z]` after `key` in `line` (the `{:?}` of a slice).
+fn vec_after(line: &str, key: &str) -> [f64; 3] {
+    let rest = line
+        .split(key)
+        .nth(1)
+        .unwrap_or_else(|| panic!("{key} in {line}"));
+    let inner = rest.trim_start().trim_start_matches('[');
+    let inner = inner.split(']').next().unwrap();
+    let v: Vec<f64> = inner
+        .split(',')
+        .map(|x| x.trim().parse().unwrap_or_else(|_| panic!("{line}")))
+        .collect();
+    [v[0], v[1], v[2]]
+}
+
+fn dist(a: [f64; 3], b: &vcc_core::Vec3) -> f64 {
+    (vcc_core::Vec3::from(a) - b).norm()
+}
+
+#[test]
+fn simulators_vcc_rt_and_the_demo_use_the_same_explicit_base() {
+    use vcc_core::Vec3;
+    use vcc_core::control::MarkerMount;
+    use vcc_core::pose::Pose;
+    use vcc_core::robot::Chain;
+    use vcc_core::robot::placement::{Q_START, facing_pose, placement};
+    use vcc_core::so3::log;
+
+    // Rig O's automatic base moved by (4, -3, 5) cm: the marker starts elsewhere, still in view.
+    let rig = vcc_core::rigs::rig_o().unwrap();
+    let mount = MarkerMount::default();
+    let auto = placement(&facing_pose(&rig, &Vec3::zeros()).unwrap(), &mount).unwrap();
+    let base_t = auto.t + Vec3::new(0.04, -0.03, 0.05);
+    let rv = log(&auto.r).unwrap().map(f64::to_degrees);
+    let explicit = format!(
+        "base = \"explicit\"\nbase_position = [{:?}, {:?}, {:?}]\nbase_rotvec_deg = [{:?}, {:?}, {:?}]\n#",
+        base_t.x, base_t.y, base_t.z, rv.x, rv.y, rv.z
+    );
+    let cfg = derived_config("explicit-base", &[("base = \"auto\"", &explicit)]);
+    let cfg_s = cfg.display().to_string();
+    // The marker at Q_START on that base, computed here.
+    let base = Pose::new(vcc_core::so3::exp(&rv.map(f64::to_radians)), base_t).unwrap();
+    let t_fo = Pose::new(mount.rot_fo, mount.r_fo).unwrap();
+    let flange = Chain::ur5().flange(&vcc_core::Vec6::from(Q_START)).unwrap();
+    let start = base.compose(&flange).compose(&t_fo);
+    assert!(
+        start.t.norm() > 0.05,
+        "the explicit base must move the marker"
+    );
+
+    // vcc rt --check: the base it would run with.
+    let out = rt_support::vcc_rt()
+        .args(["--config", &cfg_s, "--check"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dist(vec_after(&text, "base at"), &base_t) < 1e-12, "{text}");
+
+    // vcc sim-robot: the base it prints and the true marker pose it publishes at rest.
+    let d = TestDomain::new("rt-explicit");
+    let domain = d.domain();
+    let (node, _) = vcc_ipc::create_node(&domain, "t-explicit-pose").unwrap();
+    let poses = Topic::<MarkerPose>::open(&node, &domain)
+        .unwrap()
+        .subscriber(None)
+        .unwrap();
+    let robot = VccProcess::spawn(&["sim-robot", "--domain", &d.name, "--config", &cfg_s]);
+    let line = robot
+        .wait_line(LONG, |l| l.starts_with("sim-robot: base at"))
+        .unwrap_or_else(|| panic!("{:?} {:?}", robot.lines(), robot.errors()));
+    assert!(dist(vec_after(&line, "base at"), &base_t) < 1e-12, "{line}");
+    assert!(
+        dist(vec_after(&line, "marker start at"), &start.t) < 1e-12,
+        "{line}"
+    );
+    let first = ipc_support::wait_for(LONG, || poses.receive().ok().flatten())
+        .expect("a marker pose from sim-robot");
+    // At rest on the hold loop: within 1 mm and 0.1 deg of the start.
+    let p = Vec3::from(first.msg.position);
+    let r = vcc_ipc::msgs::rotation_matrix(&first.msg.rotation);
+    assert!((p - start.t).norm() < 1e-3, "{p:?} vs {:?}", start.t);
+    assert!(vcc_core::so3::angle(&(r * start.r.transpose())) < 0.1f64.to_radians());
+    drop(poses);
+    drop(node);
+    drop(robot);
+
+    // vcc sim-camera: its scripted path is about the same start.
+    let cam = VccProcess::spawn(&[
+        "sim-camera",
+        "--domain",
+        &d.name,
+        "--config",
+        &cfg_s,
+        "--source",
+        "scripted",
+        "--count",
+        "1",
+        "--quiet",
+    ]);
+    let line = cam
+        .wait_line(LONG, |l| l.contains("scripted path about"))
+        .unwrap_or_else(|| panic!("{:?} {:?}", cam.lines(), cam.errors()));
+    assert!(
+        dist(vec_after(&line, "scripted path about"), &start.t) < 1e-12,
+        "{line}"
+    );
+    drop(cam);
+
+    // vcc demo: the one configuration it gives the three processes keeps the base.
+    let out = Command::new(VCC)
+        .args([
+            "demo",
+            "--config",
+            &cfg_s,
+            "--domain",
+            &d.name,
+            "--timeout",
+            "2",
+        ])
+        .arg("--no-plot")
+        .output()
+        .expect("run vcc demo");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("base explicit"), "{text}");
+    let eff = text
+        .lines()
+        .find_map(|l| {
+            l.split("configuration of sim-robot, sim-camera and vcc rt: ")
+                .nth(1)
+        })
+        .unwrap_or_else(|| panic!("{text}"));
+    let c = vcc_rt::config::Config::load(std::path::Path::new(eff.trim())).unwrap();
+    assert_eq!(c.robot.base, vcc_rt::config::BaseMode::Explicit);
+    assert!(
+        dist(c.robot.base_position, &base_t) < 1e-12,
+        "{:?}",
+        c.robot
+    );
+    let _ = std::fs::remove_file(&cfg);
 }
 
 #[test]

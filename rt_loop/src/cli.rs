@@ -5,8 +5,8 @@
 //! ```
 //!
 //! Loads and validates the configuration ([`crate::config`]), resolves the rig (a built-in
-//! name, a rig file or a calibration, relative to the configuration file; [`vcc_rig`]) and the
-//! robot base (`auto`: [`vcc_core::robot::placement`], the same placement the simulators use),
+//! name, a rig file or a calibration, relative to the configuration file; [`vcc_rig`]), the
+//! robot base and the goal ([`crate::setup::resolve`], the same as the simulators' `--config`),
 //! builds the controller and runs [`crate::app::run`].
 //! `--check` stops after validation and prints what would run.
 //!
@@ -20,20 +20,15 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use vcc_core::Vec3;
-use vcc_core::control::{ChainOptions, MarkerMount, VisualChain};
 use vcc_core::marker::SquareMarker;
-use vcc_core::pose::Pose;
-use vcc_core::robot::Chain;
-use vcc_core::robot::placement::{facing_pose, placement, workspace_centre};
 use vcc_core::robot::ur5::tuned_smc;
-use vcc_core::so3::{exp, log};
-use vcc_core::vcc::VccModel;
+use vcc_core::so3::log;
 use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
-use vcc_rig::resolve_rig_document;
 
 use crate::app::{self, exit};
-use crate::config::{BaseMode, Config};
-use crate::cycle::{Controller, Cycle, goal};
+use crate::config::{Config, ConfigError};
+use crate::cycle::{Controller, Cycle};
+use crate::setup::{self, Setup};
 use crate::target::TargetIntake;
 
 /// The real-time visual-servo loop.
@@ -65,82 +60,34 @@ fn config_error(msg: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(exit::CONFIG)
 }
 
-/// Resolves the rig relative to the configuration file's directory (for `ros:LEFT,RIGHT`, each
-/// of the two files).
-fn rig_path(config: &Path, rig: &str) -> String {
-    if let Some((left, right)) = rig.strip_prefix("ros:").and_then(|p| p.split_once(',')) {
-        return format!(
-            "ros:{},{}",
-            rig_path(config, left.trim()),
-            rig_path(config, right.trim())
-        );
-    }
-    if vcc_core::rigs::builtin(rig).is_some() || Path::new(rig).is_absolute() {
-        return rig.to_owned();
-    }
-    let candidate = config.parent().unwrap_or(Path::new(".")).join(rig);
-    if candidate.exists() {
-        candidate.display().to_string()
-    } else {
-        rig.to_owned()
-    }
-}
-
 struct Built {
     cycle: Cycle,
-    rig_name: String,
-    base: Pose,
-    goal: Pose,
+    setup: Setup,
 }
 
-fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
-    let doc = resolve_rig_document(&rig_path(config_path, &cfg.rig.0))
-        .map_err(|e| format!("rig: {e}"))?;
-    let setup = doc.setup;
-    let mount = MarkerMount::default();
-    let base = match cfg.robot.base {
-        BaseMode::Auto => {
-            let centre = workspace_centre(&doc.name, &setup);
-            facing_pose(&setup, &centre)
-                .and_then(|start| placement(&start, &mount))
-                .map_err(|e| {
-                    format!(
-                        "robot.base: no automatic placement for rig `{}`: {e:?}",
-                        doc.name
-                    )
-                })?
-        }
-        BaseMode::Explicit => {
-            let rv = Vec3::from(cfg.robot.base_rotvec_deg).map(f64::to_radians);
-            Pose::new(exp(&rv), Vec3::from(cfg.robot.base_position))
-                .map_err(|e| format!("robot.base_position: {e:?}"))?
-        }
-    };
-    let model = VccModel::from_setup(&setup).map_err(|e| format!("rig: {e:?}"))?;
-    let chain = VisualChain::new(model, Chain::ur5(), base, mount, ChainOptions::default())
-        .map_err(|e| format!("robot: {e:?}"))?;
-    let (goal_pose, reference) =
-        goal(cfg, &chain).map_err(|e| format!("goal: not reachable in view: {e:?}"))?;
-    let ctrl = Controller::build(cfg, chain, tuned_smc(chain.chain()))
-        .map_err(|e| format!("controller: {e:?}"))?;
+fn build(cfg: &Config, config_path: &Path) -> Result<Built, ConfigError> {
+    let setup = setup::resolve(cfg, setup::config_dir(config_path))?;
+    let rig = &setup.rig.setup;
+    let ctrl =
+        Controller::build(cfg, setup.chain, tuned_smc(setup.chain.chain())).map_err(|e| {
+            ConfigError::Setup {
+                field: "controller",
+                error: format!("{e:?}"),
+            }
+        })?;
     let cycle = Cycle::new(
         cfg,
         ctrl,
-        reference,
-        FeatureRules::for_rig(&setup.rig),
+        setup.reference,
+        FeatureRules::for_rig(&rig.rig),
         JointStateRules::UR5,
         TargetIntake::new(
-            TargetRules::for_rig(&setup.rig),
-            setup.world,
+            TargetRules::for_rig(&rig.rig),
+            rig.world,
             SquareMarker::default(),
         ),
     );
-    Ok(Built {
-        cycle,
-        rig_name: doc.name,
-        base,
-        goal: goal_pose,
-    })
+    Ok(Built { cycle, setup })
 }
 
 /// Runs the process with the command line of this executable (the `vcc-rt` binary).
@@ -173,27 +120,34 @@ pub fn run(args: Args) -> ExitCode {
         Ok(b) => b,
         Err(e) => return config_error(e),
     };
+    let s = &built.setup;
+    for w in s.warnings(&cfg) {
+        log::warn!("{w}");
+    }
     if args.check {
         let v3 = |v: &Vec3| format!("{:.4},{:.4},{:.4}", v.x, v.y, v.z);
-        let rotvec_deg = log(&built.goal.r)
+        let rotvec_deg = log(&s.goal.r)
             .map(|w| v3(&w.map(f64::to_degrees)))
             .unwrap_or_else(|e| format!("({e:?})"));
         println!(
             "vcc-rt: configuration OK: {} Hz, controller {}, realtime {:?}, rig `{}`, domain `{}`, \
              base at {:?} m, goal at {:?} m\n\
+             {}\n\
              goal as `vcc target` takes it (frame 0): --position={} --rotvec-deg={}",
             cfg.loop_.rate_hz,
             cfg.controller.kind.name(),
             cfg.loop_.realtime,
-            built.rig_name,
+            s.rig.name,
             cfg.ipc.domain,
-            built.base.t.as_slice(),
-            built.goal.t.as_slice(),
-            v3(&built.goal.t),
+            s.base.t.as_slice(),
+            s.goal.t.as_slice(),
+            s.base_summary(),
+            v3(&s.goal.t),
             rotvec_deg,
         );
         return ExitCode::SUCCESS;
     }
+    log::info!("rig `{}`: {}", s.rig.name, s.base_summary());
     match app::run(&cfg, built.cycle) {
         Ok(summary) => {
             print!("{}", summary.text());

@@ -9,9 +9,10 @@
 //!
 //! The rig is given by name or file (`rig = "o"`): this crate does not parse rig files (it does
 //! not depend on vcc-sim); the binary resolves the name and passes the parsed
-//! [`vcc_core::rigs::RigSetup`] in. Likewise `robot.base = "auto"` (the simulator's placement of
-//! the base for the rig) is resolved by the binary; an explicit base is
-//! `base_position` + `base_rotvec_deg`.
+//! [`vcc_core::rigs::RigSetup`] in. The rig, `robot.base = "auto"` (the automatic placement of
+//! the base for the rig and the goal) and the goal are resolved by [`crate::setup::resolve`],
+//! the same for vcc-rt and the simulators; an explicit base is `base_position` +
+//! `base_rotvec_deg`.
 //!
 //! ```toml
 //! rig = "o"
@@ -80,6 +81,22 @@ pub enum ConfigError {
         /// The value found, as text.
         got: String,
     },
+    /// The values are valid but cannot be set up ([`crate::setup::resolve`]): the rig file
+    /// cannot be read, the explicit base is not a pose, the goal is not in view of the model.
+    Setup {
+        /// Dotted key, e.g. `rig`.
+        field: &'static str,
+        /// What went wrong, as text.
+        error: String,
+    },
+    /// `robot.base = "auto"` found no start for the marker that is in view and valid at the
+    /// start, at the goal and on the way ([`vcc_core::robot::placement::auto_placement`]).
+    NoPlacement {
+        /// The rig's name.
+        rig: String,
+        /// What failed at the workspace centre and at the nearest and farthest distances.
+        report: vcc_core::robot::placement::NoPlacement,
+    },
 }
 
 impl fmt::Display for ConfigError {
@@ -92,6 +109,14 @@ impl fmt::Display for ConfigError {
                 allowed,
                 got,
             } => write!(f, "{field}: must be {allowed}, got {got}"),
+            Self::Setup { field, error } => write!(f, "{field}: {error}"),
+            Self::NoPlacement { rig, report } => write!(
+                f,
+                "robot.base = \"auto\": no placement of the robot for rig `{rig}` with the \
+                 marker in both images and valid at the start, at the goal and on the way \
+                 ({report}); set robot.base = \"explicit\" with base_position and \
+                 base_rotvec_deg, or a goal ([goal]) nearer the start"
+            ),
         }
     }
 }
@@ -162,7 +187,7 @@ impl ControllerKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum BaseMode {
-    /// The simulator's placement for the rig (resolved by the binary).
+    /// The automatic placement for the rig and the goal ([`crate::setup::resolve`]).
     #[default]
     Auto,
     /// `base_position` and `base_rotvec_deg`.

@@ -6,6 +6,8 @@
 //!
 //! * [`cli`]: the process entry (arguments, `--check`, exit codes), also run by `vcc rt`;
 //! * [`config`]: the TOML configuration, validated at load with errors naming the field;
+//! * [`setup`]: the rig, the robot base (`auto` or explicit) and the goal of a configuration,
+//!   resolved the same way for vcc-rt and the simulators;
 //! * [`cycle`]: one cycle over pre-allocated state (intake, control law, safety, shaping, the
 //!   command) and its iceoryx2 ports; [`target`]: targets set at run time;
 //! * [`safety`]: the Waiting -> Servoing -> Holding -> Fault state machine; [`shaping`]: the
@@ -25,5 +27,6 @@ pub mod config;
 pub mod cycle;
 pub mod os;
 pub mod safety;
+pub mod setup;
 pub mod shaping;
 pub mod target;

@@ -9,15 +9,15 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 use vcc_core::Vec3;
-use vcc_core::control::{ChainOptions, MarkerMount, VisualChain};
 use vcc_core::pose::Pose;
 use vcc_core::robot::Chain;
+use vcc_core::robot::placement::Q_START;
 use vcc_core::so3::{angle, log};
 use vcc_core::vcc::VccModel;
 use vcc_core::{Mat3, Vec6};
 use vcc_ipc::msgs::{ControllerState, ControllerStatus, JointState, MarkerPose};
-use vcc_rig::resolve_rig_document;
-use vcc_rt::config::Config;
+use vcc_rt::config::{Config, RigName};
+use vcc_rt::setup;
 use vcc_sim::ur5_scenario::{
     ControllerKind, GoalOffset, Task, Ur5Config, Ur5Metrics, Ur5Record, Ur5Run, Ur5Scene,
 };
@@ -33,7 +33,16 @@ as three processes talking over iceoryx2 shared memory.
 Starts `vcc sim-robot` (the simulated UR5 at 1 kHz), `vcc sim-camera` (30 Hz stereo features \
 with noise, latency and drops) and the real-time control loop (`vcc rt`, the code of the `vcc-rt` \
 binary, run by this executable; --rt-exe runs a separate vcc-rt binary instead) with the configuration --config (default: configs/rt-demo.toml, built in), in a \
-domain of their own. The demo subscribes to the true marker pose and computes the visual error \
+domain of their own.
+
+One configuration for all three: the demo resolves the rig (--rig, if given, replaces the \
+configuration's `rig`; relative to the working directory), the robot base (`robot.base = \
+\"auto\"`: the automatic placement for the rig and the goal; `\"explicit\"`: base_position and \
+base_rotvec_deg, honoured as given) and the goal, writes the effective configuration (the rig \
+as an absolute path, the base explicit) to its log directory and passes that one file as \
+--config to vcc sim-robot, vcc sim-camera and vcc rt, so all three place the robot identically.
+
+The demo subscribes to the true marker pose and computes the visual error \
 (px, rad) and the Cartesian error (mm, deg) against the goal; once |e_lin| < 2 px and the \
 orientation error < 1 deg have held for 1 s (converged), or after --timeout, it stops vcc-rt \
 (SIGTERM: ramp down, hold, exit), then the simulators, and prints a summary: final errors, \
@@ -41,7 +50,8 @@ cycles, overruns, wake-up latency and compute time p50/p99/max, state transition
 plot (PNG) and the sampled errors (CSV).
 
 Works without real-time privileges: vcc-rt then warns and runs with normal scheduling, and the \
-summary says so. Exit codes: 0 converged, 1 not converged or a process failed, 2 bad arguments.";
+summary says so. Exit codes: 0 converged, 1 not converged or a process failed, 2 bad arguments \
+or a configuration that cannot be set up (e.g. no automatic placement of the robot for the rig).";
 
 /// Arguments of `vcc demo`.
 #[derive(Debug, Clone, Args)]
@@ -49,6 +59,10 @@ pub struct DemoArgs {
     /// vcc-rt configuration (default: the built-in configs/rt-demo.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// Rig, replacing the configuration's `rig`: a built-in (`o`, `a`, `tripod`) or a rig file
+    /// (relative to the working directory), e.g. configs/parallel-tuned.toml.
+    #[arg(long, value_name = "o|a|tripod|FILE")]
+    rig: Option<String>,
     /// Domain of the three processes (default: `demo-<pid>`).
     #[arg(long, value_name = "NAME")]
     domain: Option<String>,
@@ -165,32 +179,52 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
     }
     let tmp = std::env::temp_dir().join(format!("vcc-demo-{pid}"));
     std::fs::create_dir_all(&tmp)?;
-    let config_path = match &args.config {
-        Some(p) => p.clone(),
-        None => {
-            let p = tmp.join("rt-demo.toml");
-            std::fs::write(&p, DEMO_CONFIG)?;
-            p
-        }
+    let usage =
+        |what: &str, e: &dyn std::fmt::Display| Failure::usage(anyhow::anyhow!("{what}: {e}"));
+    let (text, mut cfg, dir) = match &args.config {
+        Some(p) => (
+            std::fs::read_to_string(p).map_err(|e| usage("--config", &e))?,
+            Config::load(p).map_err(|e| usage("--config", &e))?,
+            setup::config_dir(p).to_path_buf(),
+        ),
+        None => (
+            DEMO_CONFIG.to_owned(),
+            Config::from_toml(DEMO_CONFIG).map_err(|e| usage("built-in configuration", &e))?,
+            PathBuf::from("."),
+        ),
     };
-    let cfg =
-        Config::load(&config_path).map_err(|e| Failure::usage(anyhow::anyhow!("--config: {e}")))?;
-    let doc = resolve_rig_document(&cfg.rig.0)
-        .map_err(|e| Failure::usage(anyhow::anyhow!("rig: {e}")))?;
-    let scene = Ur5Scene::new(&doc.name, doc.setup, doc.setup)
-        .map_err(|e| Failure::other(anyhow::anyhow!("scene: {e:?}")))?;
-    let model = VccModel::from_setup(&doc.setup)
-        .map_err(|e| Failure::other(anyhow::anyhow!("rig: {e:?}")))?;
-    let chain = VisualChain::new(
-        model,
-        Chain::ur5(),
-        scene.base,
-        MarkerMount::default(),
-        ChainOptions::default(),
-    )
-    .map_err(|e| Failure::other(anyhow::anyhow!("chain: {e:?}")))?;
-    let (goal, reference) = vcc_rt::cycle::goal(&cfg, &chain)
-        .map_err(|e| Failure::other(anyhow::anyhow!("goal: {e:?}")))?;
+    if let Some(rig) = &args.rig {
+        cfg.rig = RigName(setup::rig_spec(Path::new("."), rig));
+    }
+    let first = setup::resolve(&cfg, &dir).map_err(|e| usage("configuration", &e))?;
+    // The one configuration of the three processes; the demo measures with what they read.
+    let config_path = tmp.join("rt.toml");
+    let effective = setup::effective_toml(&text, &first).map_err(|e| usage("configuration", &e))?;
+    std::fs::write(
+        &config_path,
+        format!(
+            "# The effective configuration of this vcc demo (from {}): the rig as an absolute \
+             path and the robot base resolved,\n# {}\n{effective}",
+            args.config
+                .as_ref()
+                .map_or("the built-in configs/rt-demo.toml".to_owned(), |p| p
+                    .display()
+                    .to_string()),
+            first.base_summary()
+        ),
+    )?;
+    let cfg = Config::load(&config_path).map_err(|e| usage("effective configuration", &e))?;
+    let setup = setup::resolve(&cfg, &tmp).map_err(|e| usage("effective configuration", &e))?;
+    let chain = setup.chain;
+    let (goal, reference) = (setup.goal, setup.reference);
+    let scene = Ur5Scene {
+        truth: setup.rig.setup,
+        estimated: setup.rig.setup,
+        mount: setup.mount,
+        start: setup.start,
+        base: setup.base,
+        q0: Vec6::from(Q_START),
+    };
 
     let vcc = std::env::current_exe()?;
     // The loop runs as `vcc rt` (this executable) unless --rt-exe names a vcc-rt binary, so that
@@ -201,15 +235,23 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
     };
     let summary_path = tmp.join("summary.json");
     let _ = std::fs::remove_file(&summary_path);
-    let rig = cfg.rig.0.clone();
     let drop_p = args.drop.to_string();
+    let config_str = config_path.display().to_string();
     writeln!(
         out,
-        "demo: domain `{domain_name}`, rig `{rig}`, controller {}, {} Hz; logs in {}",
+        "demo: domain `{domain_name}`, rig `{}` ({}), controller {}, {} Hz; logs in {}\n\
+         demo: {}\n\
+         demo: configuration of sim-robot, sim-camera and vcc rt: {config_str}",
+        setup.rig.name,
+        setup.rig_spec,
         cfg.controller.kind.name(),
         cfg.loop_.rate_hz,
-        tmp.display()
+        tmp.display(),
+        first.base_summary(),
     )?;
+    for w in first.warnings(&cfg) {
+        writeln!(out, "demo: warning: {w}")?;
+    }
     out.flush()?;
     let mut robot = Proc::spawn(
         "sim-robot",
@@ -218,8 +260,8 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
             "sim-robot",
             "--domain",
             &domain_name,
-            "--rig",
-            &rig,
+            "--config",
+            &config_str,
             "--quiet",
         ],
         &tmp.join("sim-robot.log"),
@@ -231,8 +273,8 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
             "sim-camera",
             "--domain",
             &domain_name,
-            "--rig",
-            &rig,
+            "--config",
+            &config_str,
             "--source",
             "robot",
             "--drop",
@@ -241,7 +283,6 @@ pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
         ],
         &tmp.join("sim-camera.log"),
     )?;
-    let config_str = config_path.display().to_string();
     let summary_str = summary_path.display().to_string();
     let rt_args: Vec<&str> = rt_prefix
         .iter()

@@ -125,6 +125,47 @@ impl RigArg {
     }
 }
 
+/// The rig and the robot placement of the simulators: `--rig` alone (the vcc-rt defaults for
+/// everything else: the automatic base for the default goal), or `--config`, a vcc-rt
+/// configuration file whose rig, `[robot]` and `[goal]` are used exactly as vcc-rt uses them
+/// ([`vcc_rt::setup::resolve`]), so that the simulators and vcc-rt place the robot identically.
+/// The two conflict.
+#[derive(Debug, Clone, Args)]
+pub struct SetupArg {
+    #[command(flatten)]
+    rig: RigArg,
+    /// vcc-rt configuration file (TOML, see configs/rt-demo.toml): its `rig`, `[robot]` (base
+    /// `auto` or `explicit`) and `[goal]`, as vcc-rt reads them. Conflicts with --rig.
+    #[arg(long, value_name = "FILE", conflicts_with = "rig")]
+    config: Option<std::path::PathBuf>,
+}
+
+impl SetupArg {
+    /// The configuration (`--config`, or the defaults with `rig = --rig`) and its resolved set-up;
+    /// a failure is a usage error (exit code 2) naming the option.
+    pub fn resolve(&self) -> Result<(vcc_rt::config::Config, vcc_rt::setup::Setup), Failure> {
+        let (cfg, dir, what) = match &self.config {
+            Some(p) => (
+                vcc_rt::config::Config::load(p)
+                    .map_err(|e| Failure::usage(anyhow::anyhow!("--config: {e}")))?,
+                vcc_rt::setup::config_dir(p).to_path_buf(),
+                "--config",
+            ),
+            None => (
+                vcc_rt::config::Config {
+                    rig: vcc_rt::config::RigName(self.rig.rig.clone()),
+                    ..Default::default()
+                },
+                std::path::PathBuf::from("."),
+                "--rig",
+            ),
+        };
+        let setup = vcc_rt::setup::resolve(&cfg, &dir)
+            .map_err(|e| Failure::usage(anyhow::anyhow!("{what}: {e}")))?;
+        Ok((cfg, setup))
+    }
+}
+
 /// A failed command: the error to print and the process exit code.
 #[derive(Debug)]
 pub struct Failure {

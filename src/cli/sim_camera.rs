@@ -11,17 +11,16 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use vcc_core::marker::{CORNERS, SquareMarker};
-use vcc_core::rigs::RigSetup;
+use vcc_core::pose::Pose;
 use vcc_core::so3::exp;
 use vcc_core::{Mat3, Vec3};
 use vcc_ipc::Message;
 use vcc_ipc::clock::monotonic_ns;
 use vcc_ipc::msgs::{MarkerPose, StereoFeatures};
 use vcc_ipc::validate::{MarkerPoseRules, Validator};
-use vcc_sim::ur5::{facing_pose, workspace_centre};
 
 use super::ipc_common::{self, DomainArg, deadline, ipc, period_of, sleep_until};
-use super::{Failure, RigArg};
+use super::{Failure, SetupArg};
 
 /// Long help of `vcc sim-camera`.
 pub const LONG_ABOUT: &str = "\
@@ -36,9 +35,13 @@ The frame is published --latency-ms after its capture on <domain>/camera/stereo_
 (StereoFeatures: t_capture_ns, t_publish_ns on CLOCK_MONOTONIC, seq, frame_id, 4 points).
 
 Marker pose: the true pose from vcc sim-robot (<domain>/sim/marker_pose) when it is being \
-published and fresh (--source auto, the default, or robot); otherwise a scripted smooth path: \
-the marker faces both cameras at the rig's workspace centre and moves by up to 5 cm and 15-25 \
-deg (periods 10-25 s).
+published and fresh (--source auto, the default, or robot); otherwise a scripted smooth path \
+about the marker's start pose (the one vcc sim-robot starts with for the same --config or \
+--rig: facing both cameras) that moves by up to 5 cm and 15-25 deg (periods 10-25 s).
+
+The rig and the start: --config, a vcc-rt configuration (its rig and [robot] base, `auto` or \
+`explicit`, as vcc-rt reads them: one file for vcc-rt, sim-robot and sim-camera), or --rig with \
+the automatic base for that rig and the default goal. --config and --rig conflict.
 
 Stops on SIGINT/SIGTERM, after --duration or after --count published frames, removing its \
 iceoryx2 resources; on start it removes the stale resources of dead nodes of its domain. Prints \
@@ -61,7 +64,7 @@ pub struct SimCameraArgs {
     #[command(flatten)]
     domain: DomainArg,
     #[command(flatten)]
-    rig: RigArg,
+    setup: SetupArg,
     /// Frame rate, Hz.
     #[arg(long, default_value_t = 30.0, value_name = "HZ")]
     rate: f64,
@@ -97,8 +100,7 @@ pub struct SimCameraArgs {
 /// The node name of `vcc sim-camera`.
 pub const NODE_NAME: &str = "vcc-sim-camera";
 
-/// The scripted marker path: a smooth motion about the pose facing the cameras at the rig's
-/// workspace centre.
+/// The scripted marker path: a smooth motion about the marker's start pose (facing the cameras).
 #[derive(Debug, Clone, Copy)]
 struct ScriptedPath {
     centre: Vec3,
@@ -106,14 +108,11 @@ struct ScriptedPath {
 }
 
 impl ScriptedPath {
-    fn new(name: &str, setup: &RigSetup) -> Result<Self, Failure> {
-        let centre = workspace_centre(name, setup);
-        let start = facing_pose(setup, &centre)
-            .map_err(|e| Failure::other(anyhow::anyhow!("scripted path: {e:?}")))?;
-        Ok(Self {
-            centre,
+    fn new(start: &Pose) -> Self {
+        Self {
+            centre: start.t,
             r0: start.r,
-        })
+        }
     }
 
     fn pose(&self, t: f64) -> (Vec3, Mat3) {
@@ -136,7 +135,8 @@ impl ScriptedPath {
 /// Runs `vcc sim-camera`.
 pub fn run(args: &SimCameraArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let domain = args.domain.resolve()?;
-    let doc = args.rig.load()?;
+    let (_, setup) = args.setup.resolve()?;
+    let doc = &setup.rig;
     let period = period_of(args.rate, "--rate")?;
     if !(args.noise >= 0.0 && args.noise.is_finite()) {
         return Err(Failure::usage(anyhow::anyhow!(
@@ -159,7 +159,7 @@ pub fn run(args: &SimCameraArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let latency = Duration::from_secs_f64(args.latency_ms / 1e3);
     let rig = doc.setup.rig;
     let marker = SquareMarker::default();
-    let path = ScriptedPath::new(&doc.name, &doc.setup)?;
+    let path = ScriptedPath::new(&setup.start);
     let noise = Normal::new(0.0, args.noise.max(f64::MIN_POSITIVE))
         .map_err(|e| Failure::usage(anyhow::anyhow!("--noise: {e}")))?;
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
@@ -181,14 +181,17 @@ pub fn run(args: &SimCameraArgs, out: &mut dyn Write) -> Result<(), Failure> {
     writeln!(
         out,
         "sim-camera: {} Hz, rig `{}`, noise {} px, latency {} ms, drop {}, occluded corner {}, \
-         publishing {}",
+         publishing {}\n\
+         sim-camera: scripted path about {:?} m ({})",
         args.rate,
         doc.name,
         args.noise,
         args.latency_ms,
         args.drop,
         args.occlude.map_or("none".to_owned(), |c| c.to_string()),
-        domain.service_name_string(StereoFeatures::SERVICE)
+        domain.service_name_string(StereoFeatures::SERVICE),
+        path.centre.as_slice(),
+        setup.base_summary(),
     )?;
     out.flush()?;
 

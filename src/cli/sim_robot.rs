@@ -13,11 +13,11 @@ use vcc_ipc::Message;
 use vcc_ipc::clock::monotonic_ns;
 use vcc_ipc::msgs::{CommandMode, JOINTS, JointCommand, JointState, MarkerPose};
 use vcc_ipc::validate::{JointCommandRules, Validator};
-use vcc_sim::ur5::{ARMATURE, PlantParams, Ur5Plant, VelocityLoop, VelocityServo};
+use vcc_sim::ur5::{ARMATURE, PlantParams, Q_START, Ur5Plant, VelocityLoop, VelocityServo};
 use vcc_sim::ur5_scenario::Ur5Scene;
 
 use super::ipc_common::{self, DomainArg, Ticker, deadline, ipc, period_of};
-use super::{Failure, RigArg};
+use super::{Failure, SetupArg};
 
 /// Long help of `vcc sim-robot`.
 pub const LONG_ABOUT: &str = "\
@@ -25,8 +25,11 @@ The simulated UR5 robot driver as a process (iceoryx2).
 
 Runs the true UR5 plant (vcc_sim::ur5: rigid-body dynamics with armature, 20 % heavier links, a \
 1 kg payload and joint friction, RK4 at the tick rate, default 1 kHz). The arm starts at rest at \
-Q_START with its base placed so that the flange marker faces the rig's cameras at the rig's \
-workspace centre.
+Q_START on the base of --config (a vcc-rt configuration: its rig and [robot] base, `auto` or \
+`explicit`, exactly as vcc-rt places it, so that one file serves vcc-rt, sim-robot and \
+sim-camera) or, with --rig only, on the automatic base for that rig and the default goal: the \
+flange marker faces the rig's cameras at the rig's workspace centre (the built-in rigs) or \
+wherever the marker is in both images at the start and at the goal. --config and --rig conflict.
 
 Subscribes to <domain>/robot/joint_command (JointCommand) and validates every command (known \
 mode, finite values within the UR5 limits, seq increasing, not older than 50 ms). Modes: \
@@ -57,7 +60,7 @@ pub struct SimRobotArgs {
     #[command(flatten)]
     domain: DomainArg,
     #[command(flatten)]
-    rig: RigArg,
+    setup: SetupArg,
     /// Tick rate, Hz (plant step, command intake and publication).
     #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
     rate: f64,
@@ -85,7 +88,8 @@ fn core_err(what: &str, e: vcc_core::Error) -> Failure {
 /// Runs `vcc sim-robot`.
 pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let domain = args.domain.resolve()?;
-    let doc = args.rig.load()?;
+    let (_, setup) = args.setup.resolve()?;
+    let doc = &setup.rig;
     let period = period_of(args.rate, "--rate")?;
     if !(args.command_timeout_ms > 0.0) {
         return Err(Failure::usage(anyhow::anyhow!(
@@ -96,7 +100,14 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let timeout_ns = (args.command_timeout_ms * 1e6) as u64;
     let dt = period.as_secs_f64();
 
-    let scene = Ur5Scene::new(&doc.name, doc.setup, doc.setup).map_err(|e| core_err("scene", e))?;
+    let scene = Ur5Scene {
+        truth: doc.setup,
+        estimated: doc.setup,
+        mount: setup.mount,
+        start: setup.start,
+        base: setup.base,
+        q0: Vec6::from(Q_START),
+    };
     let nominal = Chain::ur5();
     let params = PlantParams::default();
     let truth = params
@@ -135,12 +146,17 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let mut next_status = Duration::from_secs(1);
     writeln!(
         out,
-        "sim-robot: {} Hz, rig `{}`, publishing {} and {}, commands on {}",
+        "sim-robot: {} Hz, rig `{}`, publishing {} and {}, commands on {}\n\
+         sim-robot: {}\n\
+         sim-robot: base at {:?} m, marker start at {:?} m",
         args.rate,
         doc.name,
         domain.service_name_string(JointState::SERVICE),
         domain.service_name_string(MarkerPose::SERVICE),
-        domain.service_name_string(JointCommand::SERVICE)
+        domain.service_name_string(JointCommand::SERVICE),
+        setup.base_summary(),
+        scene.base.t.as_slice(),
+        scene.start.t.as_slice(),
     )?;
     out.flush()?;
 
