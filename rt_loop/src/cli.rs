@@ -5,8 +5,8 @@
 //! ```
 //!
 //! Loads and validates the configuration ([`crate::config`]), resolves the rig (a built-in
-//! name, a rig file or a calibration, relative to the configuration file; [`vcc_rig`]) and the
-//! robot base (`auto`: [`vcc_core::robot::placement`], the same placement the simulators use),
+//! name, a rig file or a calibration, relative to the configuration file; [`vcc_rig`]), the
+//! robot base and the goal ([`crate::setup::resolve`], the same as the simulators' `--config`),
 //! checks the rig over its workspace and at the goal ([`vcc_rig::tune::check_rig`], the report
 //! `vcc rig check` prints), builds the controller and runs [`crate::app::run`].
 //! `--check` stops after validation and prints the rig report and what would run.
@@ -27,22 +27,17 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use vcc_core::Vec3;
-use vcc_core::control::{ChainOptions, MarkerMount, VisualChain};
 use vcc_core::marker::SquareMarker;
-use vcc_core::pose::Pose;
-use vcc_core::robot::Chain;
-use vcc_core::robot::placement::{facing_pose, placement, workspace_centre};
 use vcc_core::robot::ur5::tuned_smc;
-use vcc_core::so3::{exp, log};
-use vcc_core::vcc::VccModel;
+use vcc_core::so3::log;
 use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
 use vcc_rig::tune::{CheckReport, Recommendation, WorkspaceSource, check_rig, workspace_of};
-use vcc_rig::{RigDocument, resolve_rig_document};
 
 use crate::app::{self, exit};
-use crate::config::{BaseMode, Config};
-use crate::controller::{self, goal_pose};
+use crate::config::{Config, ConfigError};
+use crate::controller;
 use crate::cycle::Cycle;
+use crate::setup::{self, Setup};
 use crate::target::TargetIntake;
 
 /// The real-time visual-servo loop.
@@ -82,101 +77,35 @@ fn config_error(msg: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(exit::CONFIG)
 }
 
-/// Resolves the rig relative to the configuration file's directory (for the pairs
-/// `ros:LEFT,RIGHT` and `opencv:INTRINSICS,EXTRINSICS`, each of the two files). A rig file's
-/// own `[calibration]` paths are relative to the rig file (vcc_rig resolves those).
-fn rig_path(config: &Path, rig: &str) -> String {
-    for prefix in ["ros:", "opencv:"] {
-        if let Some((a, b)) = rig.strip_prefix(prefix).and_then(|p| p.split_once(',')) {
-            return format!(
-                "{prefix}{},{}",
-                rig_path(config, a.trim()),
-                rig_path(config, b.trim())
-            );
-        }
-    }
-    if vcc_core::rigs::builtin(rig).is_some() || Path::new(rig).is_absolute() {
-        return rig.to_owned();
-    }
-    let candidate = config.parent().unwrap_or(Path::new(".")).join(rig);
-    if candidate.exists() {
-        candidate.display().to_string()
-    } else {
-        rig.to_owned()
-    }
-}
-
 struct Built {
     cycle: Cycle,
-    rig_name: String,
-    base: Pose,
-    goal: Pose,
+    setup: Setup,
 }
 
-/// The rig, the robot and the goal of a configuration, resolved.
-struct Prepared {
-    doc: RigDocument,
-    rig_source: String,
-    base: Pose,
-    chain: VisualChain,
-    goal: Pose,
+/// The rig, the robot and the goal of a configuration, resolved ([`setup::resolve`]).
+fn prepare(cfg: &Config, config_path: &Path) -> Result<Setup, ConfigError> {
+    setup::resolve(cfg, setup::config_dir(config_path))
 }
 
-fn prepare(cfg: &Config, config_path: &Path) -> Result<Prepared, String> {
-    let rig = rig_path(config_path, &cfg.rig.0);
-    let doc = resolve_rig_document(&rig).map_err(|e| format!("rig: {e}"))?;
-    let rig_source = if vcc_core::rigs::builtin(&rig).is_some() {
-        "built-in".to_owned()
-    } else {
-        rig
-    };
-    let setup = doc.setup;
-    let mount = MarkerMount::default();
-    let base = match cfg.robot.base {
-        BaseMode::Auto => {
-            let centre = workspace_centre(&doc.name, &setup);
-            facing_pose(&setup, &centre)
-                .and_then(|start| placement(&start, &mount))
-                .map_err(|e| {
-                    format!(
-                        "robot.base: no automatic placement for rig `{}`: {e:?}",
-                        doc.name
-                    )
-                })?
-        }
-        BaseMode::Explicit => {
-            let rv = Vec3::from(cfg.robot.base_rotvec_deg).map(f64::to_radians);
-            Pose::new(exp(&rv), Vec3::from(cfg.robot.base_position))
-                .map_err(|e| format!("robot.base_position: {e:?}"))?
-        }
-    };
-    let model = VccModel::from_setup(&setup).map_err(|e| format!("rig: {e:?}"))?;
-    let chain = VisualChain::new(model, Chain::ur5(), base, mount, ChainOptions::default())
-        .map_err(|e| format!("robot: {e:?}"))?;
-    let goal = goal_pose(cfg, &chain).map_err(|e| format!("goal: {e}"))?;
-    Ok(Prepared {
-        doc,
-        rig_source,
-        base,
-        chain,
-        goal,
-    })
-}
-
-/// The rig check of a prepared configuration over `workspace` (default: the rig's own box); a
+/// The rig check of a resolved configuration over `workspace` (default: the rig's own box); a
 /// rig that does not pass is tuned to tell whether a tuned virtual camera would.
 fn report_of(
-    p: &Prepared,
+    p: &Setup,
     cfg: &Config,
     workspace: Option<vcc_core::rigs::WorkspaceBox>,
 ) -> Result<CheckReport, String> {
     let (b, src) = match workspace {
         Some(b) => (b, WorkspaceSource::Given),
-        None => workspace_of(&p.doc),
+        None => workspace_of(&p.rig),
+    };
+    let rig_source = if vcc_core::rigs::builtin(&p.rig_spec).is_some() {
+        "built-in".to_owned()
+    } else {
+        p.rig_spec.clone()
     };
     check_rig(
-        &p.doc,
-        &p.rig_source,
+        &p.rig,
+        &rig_source,
         &b,
         src,
         Some(&p.goal),
@@ -196,47 +125,35 @@ pub fn check_report(
 ) -> Result<CheckReport, String> {
     let cfg = Config::load(config).map_err(|e| e.to_string())?;
     cfg.validate().map_err(|e| e.to_string())?;
-    let p = prepare(&cfg, config)?;
+    let p = prepare(&cfg, config).map_err(|e| e.to_string())?;
     report_of(&p, &cfg, workspace)
 }
 
-fn build(cfg: &Config, p: Prepared) -> Result<Built, String> {
-    let Prepared {
-        doc, base, chain, ..
-    } = p;
-    let setup = doc.setup;
-    let goal =
-        controller::goal(cfg, &chain).map_err(|e| format!("goal: not reachable in view: {e:?}"))?;
-    let ctrl = controller::build(cfg, chain, tuned_smc(chain.chain()), &goal).map_err(|e| {
-        if goal.reference.is_none() {
-            format!(
-                "goal: not valid for the VCC model on rig `{}` ({e:?}): controller.kind = \"{}\" \
-                 needs it; use controller.kind = \"classical\" or another virtual camera",
-                doc.name,
-                cfg.controller.kind.name()
-            )
-        } else {
-            format!("controller: {e:?}")
-        }
+fn build(cfg: &Config, setup: Setup) -> Result<Built, ConfigError> {
+    let rig = &setup.rig.setup;
+    let ctrl = controller::build(
+        cfg,
+        setup.chain,
+        tuned_smc(setup.chain.chain()),
+        &setup.goal_view,
+    )
+    .map_err(|e| ConfigError::Setup {
+        field: "controller",
+        error: format!("{e:?}"),
     })?;
     let cycle = Cycle::new(
         cfg,
         ctrl,
-        &goal,
-        FeatureRules::for_rig(&setup.rig),
+        &setup.goal_view,
+        FeatureRules::for_rig(&rig.rig),
         JointStateRules::UR5,
         TargetIntake::new(
-            TargetRules::for_rig(&setup.rig),
-            setup.world,
+            TargetRules::for_rig(&rig.rig),
+            rig.world,
             SquareMarker::default(),
         ),
     );
-    Ok(Built {
-        cycle,
-        rig_name: doc.name,
-        base,
-        goal: goal.pose,
-    })
+    Ok(Built { cycle, setup })
 }
 
 /// Runs the process with the command line of this executable (the `vcc-rt` binary).
@@ -293,27 +210,34 @@ pub fn run(args: Args) -> ExitCode {
         Ok(b) => b,
         Err(e) => return config_error(e),
     };
+    let s = &built.setup;
+    for w in s.warnings(&cfg) {
+        log::warn!("{w}");
+    }
     if args.check {
         let v3 = |v: &Vec3| format!("{:.4},{:.4},{:.4}", v.x, v.y, v.z);
-        let rotvec_deg = log(&built.goal.r)
+        let rotvec_deg = log(&s.goal.r)
             .map(|w| v3(&w.map(f64::to_degrees)))
             .unwrap_or_else(|e| format!("({e:?})"));
         println!(
             "vcc-rt: configuration OK: {} Hz, controller {}, realtime {:?}, rig `{}`, domain `{}`, \
              base at {:?} m, goal at {:?} m\n\
+             {}\n\
              goal as `vcc target` takes it (frame 0): --position={} --rotvec-deg={}",
             cfg.loop_.rate_hz,
             cfg.controller.kind.name(),
             cfg.loop_.realtime,
-            built.rig_name,
+            s.rig.name,
             cfg.ipc.domain,
-            built.base.t.as_slice(),
-            built.goal.t.as_slice(),
-            v3(&built.goal.t),
+            s.base.t.as_slice(),
+            s.goal.t.as_slice(),
+            s.base_summary(),
+            v3(&s.goal.t),
             rotvec_deg,
         );
         return ExitCode::SUCCESS;
     }
+    log::info!("rig `{}`: {}", s.rig.name, s.base_summary());
     match app::run(&cfg, built.cycle) {
         Ok(summary) => {
             print!("{}", summary.text());
@@ -329,36 +253,5 @@ pub fn run(args: Args) -> ExitCode {
             eprintln!("vcc-rt: {e}");
             ExitCode::from(e.code())
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::rig_path;
-    use std::path::Path;
-
-    #[test]
-    fn rig_paths_are_relative_to_the_configuration_file() {
-        let dir = std::env::temp_dir().join(format!("vcc-rt-rig-path-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        for f in ["rig.toml", "i.yml", "e.xml", "l.yaml", "r.yaml"] {
-            std::fs::write(dir.join(f), "").unwrap();
-        }
-        let config = dir.join("rt.toml");
-        let d = dir.display();
-        assert_eq!(rig_path(&config, "o"), "o");
-        assert_eq!(rig_path(&config, "rig.toml"), format!("{d}/rig.toml"));
-        assert_eq!(
-            rig_path(&config, "opencv:i.yml, e.xml"),
-            format!("opencv:{d}/i.yml,{d}/e.xml")
-        );
-        assert_eq!(
-            rig_path(&config, "ros:l.yaml,r.yaml"),
-            format!("ros:{d}/l.yaml,{d}/r.yaml")
-        );
-        // a file that is not next to the configuration is left as given (the current directory)
-        assert_eq!(rig_path(&config, "missing.yml"), "missing.yml");
-        assert_eq!(rig_path(Path::new("rt.toml"), "/abs/x.yml"), "/abs/x.yml");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -7,6 +7,8 @@
 //! * [`cli`]: the process entry (arguments, `--check`, exit codes), also run by `vcc rt`;
 //! * [`config`]: the TOML configuration, validated at load with errors naming the field;
 //! * [`controller`]: the configured controller (from the one registry of `vcc-core`) and goal;
+//! * [`setup`]: the rig, the robot base (`auto` or explicit) and the goal of a configuration,
+//!   resolved the same way for vcc-rt and the simulators;
 //! * [`cycle`]: one cycle over pre-allocated state (intake, control law, safety, shaping, the
 //!   command); [`ports`]: its iceoryx2 ports; [`stats`]: timing histograms; [`target`]: targets
 //!   set at run time;
@@ -29,6 +31,7 @@ pub mod cycle;
 pub mod os;
 pub mod ports;
 pub mod safety;
+pub mod setup;
 pub mod shaping;
 pub mod stats;
 pub mod target;
