@@ -81,6 +81,7 @@ fn roundtrip_commands_to_sim_robot_and_joint_states_back() {
         let mut c = JointCommand {
             t_ns: monotonic_ns(),
             seq,
+            session: 0x5e55_1011,
             cycle: seq,
             mode: mode as u32,
             ..JointCommand::default()

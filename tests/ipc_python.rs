@@ -3,7 +3,8 @@
 //! (`ipc_bridge/python/feature_producer.py`) and checks that a Rust subscriber receives every
 //! sample, in order, with content identical to the producer's formula; then runs the example
 //! listener (`ipc_bridge/python/listener.py`) against a Rust `JointCommand` publisher and checks
-//! every field it prints, to the last bit.
+//! every field it prints, to the last bit; and checks that the Python helpers refuse a squatted
+//! service and an empty management segment as the Rust side does.
 
 mod ipc_support;
 
@@ -184,6 +185,7 @@ fn command(seq: u64) -> JointCommand {
     JointCommand {
         t_ns: 1_000_000_000 + seq,
         seq,
+        session: 0x8000_0000_0000_0001 ^ seq,
         cycle: 10 * seq,
         state_seq: seq + 7,
         mode: (seq % 3) as u32,
@@ -249,6 +251,7 @@ fn python_listener_prints_every_command_exactly() {
             "{got}"
         );
         assert_eq!((u("mode"), u("reserved")), (sent.mode as u64, 0), "{got}");
+        assert_eq!(u("session"), sent.session, "{got}");
         let values: Vec<f64> = got["values"]
             .as_array()
             .expect("values")
@@ -273,4 +276,90 @@ fn python_listener_prints_every_command_exactly() {
         std::thread::sleep(Duration::from_millis(10));
     };
     assert!(status.success(), "listener failed: {status:?}");
+}
+
+/// Runs the Python producer in `d` and returns its exit status and standard error (bounded).
+fn run_producer(python: &str, d: &TestDomain) -> (std::process::ExitStatus, String) {
+    let mut child = Command::new(python)
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg(format!("{PY_DIR}/feature_producer.py"))
+        .args(["--domain", &d.name, "--count", "10"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start the Python producer");
+    let t0 = std::time::Instant::now();
+    let status = loop {
+        if let Ok(Some(s)) = child.try_wait() {
+            break s;
+        }
+        if t0.elapsed() > LONG {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the Python producer hangs");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut err = String::new();
+    use std::io::Read;
+    let _ = child
+        .stderr
+        .take()
+        .expect("stderr")
+        .read_to_string(&mut err);
+    (status, err)
+}
+
+/// The Python helpers refuse what the Rust side refuses: a feature service created first with
+/// other settings (`max_publishers = 4`), naming the service and the setting, and an empty file
+/// under the domain's management-segment name, naming the file, instead of hanging.
+#[test]
+fn python_producer_refuses_a_squatted_service_and_an_empty_segment() {
+    let python = venv_python();
+    let d = TestDomain::new("pysquat");
+    let domain = d.domain();
+    let (node, _) = vcc_ipc::create_node(&domain, "test-python-squatter").expect("node");
+    let q = vcc_ipc::Qos::of(vcc_ipc::ServiceKind::StereoFeatures);
+    let squat = node
+        .service_builder(
+            &domain
+                .service_name(vcc_ipc::ServiceKind::StereoFeatures)
+                .unwrap(),
+        )
+        .publish_subscribe::<StereoFeatures>()
+        .enable_safe_overflow(q.safe_overflow)
+        .history_size(q.history_size)
+        .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
+        .max_publishers(4)
+        .max_subscribers(q.max_subscribers)
+        .max_nodes(q.max_nodes)
+        .create()
+        .expect("squat");
+    let (status, err) = run_producer(&python, &d);
+    assert!(!status.success(), "{err}");
+    assert!(
+        err.contains("QosMismatch")
+            && err.contains("service camera/stereo_features has max_publishers = 4"),
+        "{err}"
+    );
+    drop(squat);
+    drop(node);
+
+    let e = TestDomain::new("pyempty");
+    let mgmt = std::fs::read_dir("/dev/shm")
+        .expect("/dev/shm")
+        .flatten()
+        .map(|f| f.file_name().to_string_lossy().into_owned())
+        .find(|n| n.starts_with(&d.prefix()) && n.ends_with(".global_mgmt"))
+        .expect("the first domain's management segment");
+    let path = format!("/dev/shm/{}{}", e.prefix(), &mgmt[d.prefix().len()..]);
+    std::fs::write(&path, b"").expect("create the empty file");
+    let (status, err) = run_producer(&python, &e);
+    let _ = std::fs::remove_file(&path);
+    assert!(!status.success(), "{err}");
+    assert!(
+        err.contains("UnusableFile") && err.contains(&path) && err.contains("empty"),
+        "{err}"
+    );
 }

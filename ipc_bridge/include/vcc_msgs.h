@@ -71,8 +71,8 @@
 
 /* ---- iceoryx2 type names ---- */
 #define VCC_STEREO_FEATURES_TYPE_NAME "vcc.StereoFeatures.v1"
-#define VCC_JOINT_STATE_TYPE_NAME "vcc.JointState.v1"
-#define VCC_JOINT_COMMAND_TYPE_NAME "vcc.JointCommand.v1"
+#define VCC_JOINT_STATE_TYPE_NAME "vcc.JointState.v2"
+#define VCC_JOINT_COMMAND_TYPE_NAME "vcc.JointCommand.v2"
 #define VCC_CONTROLLER_STATUS_TYPE_NAME "vcc.ControllerStatus.v1"
 #define VCC_TARGET_TYPE_NAME "vcc.Target.v1"
 #define VCC_MARKER_POSE_TYPE_NAME "vcc.MarkerPose.v1"
@@ -89,7 +89,10 @@
 /*
  * ---- QoS: open_or_create every service with exactly these values ----
  * (the creator defines the service; safe overflow must match exactly; publishers use
- * DiscardData backpressure and max_loaned_samples = LOANED)
+ * DiscardData backpressure and max_loaned_samples = LOANED). After opening, check the
+ * service's static configuration (iox2_port_factory_pub_sub_static_config in the C API): every
+ * value must be equal, not just at least these (iceoryx2 takes an opener's values as minimums;
+ * the Rust and Python sides refuse a service created with other values).
  */
 #define VCC_QOS_BASE_SAFE_OVERFLOW 1
 #define VCC_QOS_BASE_HISTORY 1
@@ -103,26 +106,34 @@
 #define VCC_QOS_STEREO_FEATURES_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
 #define VCC_QOS_STEREO_FEATURES_HISTORY VCC_QOS_BASE_HISTORY
 #define VCC_QOS_STEREO_FEATURES_BUFFER VCC_QOS_BASE_BUFFER
+#define VCC_QOS_STEREO_FEATURES_PUBLISHERS VCC_QOS_BASE_PUBLISHERS
 
 #define VCC_QOS_JOINT_STATE_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
 #define VCC_QOS_JOINT_STATE_HISTORY VCC_QOS_BASE_HISTORY
 #define VCC_QOS_JOINT_STATE_BUFFER VCC_QOS_BASE_BUFFER
+#define VCC_QOS_JOINT_STATE_PUBLISHERS VCC_QOS_BASE_PUBLISHERS
 
 #define VCC_QOS_JOINT_COMMAND_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
 #define VCC_QOS_JOINT_COMMAND_HISTORY 0
 #define VCC_QOS_JOINT_COMMAND_BUFFER 4
+/* Several publishers: a restarted controller can connect while another process holds a slot;
+ * the command lease (session ids) decides whose commands the robot applies. */
+#define VCC_QOS_JOINT_COMMAND_PUBLISHERS 4
 
 #define VCC_QOS_CONTROLLER_STATUS_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
 #define VCC_QOS_CONTROLLER_STATUS_HISTORY VCC_QOS_BASE_HISTORY
 #define VCC_QOS_CONTROLLER_STATUS_BUFFER 8
+#define VCC_QOS_CONTROLLER_STATUS_PUBLISHERS VCC_QOS_BASE_PUBLISHERS
 
 #define VCC_QOS_TARGET_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
 #define VCC_QOS_TARGET_HISTORY VCC_QOS_BASE_HISTORY
 #define VCC_QOS_TARGET_BUFFER 4
+#define VCC_QOS_TARGET_PUBLISHERS VCC_QOS_BASE_PUBLISHERS
 
 #define VCC_QOS_MARKER_POSE_SAFE_OVERFLOW VCC_QOS_BASE_SAFE_OVERFLOW
 #define VCC_QOS_MARKER_POSE_HISTORY VCC_QOS_BASE_HISTORY
 #define VCC_QOS_MARKER_POSE_BUFFER VCC_QOS_BASE_BUFFER
+#define VCC_QOS_MARKER_POSE_PUBLISHERS VCC_QOS_BASE_PUBLISHERS
 
 /* ---- messages ---- */
 
@@ -140,7 +151,7 @@ typedef struct vcc_StereoFeatures {
     double right[VCC_MAX_POINTS][2]; /* right (u, v), px */
 } vcc_StereoFeatures;
 
-/* Measured joint state (176 bytes). */
+/* Measured joint state (184 bytes; v2 added lease_session). */
 typedef struct vcc_JointState {
     VCC_TYPE_NAME_MEMBER(VCC_JOINT_STATE_TYPE_NAME)
     uint64_t t_ns;
@@ -149,15 +160,20 @@ typedef struct vcc_JointState {
     double qdot[VCC_JOINTS]; /* rad/s */
     double tau[VCC_JOINTS];  /* N m */
     uint64_t last_command_seq; /* seq of the last JointCommand applied, 0 = none */
+    uint64_t lease_session;    /* session of the controller holding the command lease, 0 = none */
     uint32_t mode;             /* VCC_MODE_* the driver is in */
     uint32_t reserved;         /* write 0 */
 } vcc_JointState;
 
-/* Joint command (88 bytes). */
+/* Joint command (96 bytes; v2 added session). A robot driver applies only the commands of the
+ * controller holding its lease: the first session (and publisher) it sees while free, until
+ * that one is silent for 200 ms or its publisher is gone; it echoes the holder in
+ * JointState.lease_session. See ipc_bridge/src/lease.rs. */
 typedef struct vcc_JointCommand {
     VCC_TYPE_NAME_MEMBER(VCC_JOINT_COMMAND_TYPE_NAME)
     uint64_t t_ns;
     uint64_t seq;
+    uint64_t session;   /* the controller instance's random non-zero session id */
     uint64_t cycle;     /* controller cycle this command answers */
     uint64_t state_seq; /* seq of the JointState that cycle used, 0 = none */
     uint32_t mode;      /* VCC_MODE_* */
@@ -219,12 +235,12 @@ typedef struct vcc_MarkerPose {
 } vcc_MarkerPose;
 
 VCC_STATIC_ASSERT(sizeof(vcc_StereoFeatures) == 296, "vcc_StereoFeatures size");
-VCC_STATIC_ASSERT(sizeof(vcc_JointState) == 176, "vcc_JointState size");
-VCC_STATIC_ASSERT(sizeof(vcc_JointCommand) == 88, "vcc_JointCommand size");
+VCC_STATIC_ASSERT(sizeof(vcc_JointState) == 184, "vcc_JointState size");
+VCC_STATIC_ASSERT(sizeof(vcc_JointCommand) == 96, "vcc_JointCommand size");
 VCC_STATIC_ASSERT(sizeof(vcc_ControllerStatus) == 168, "vcc_ControllerStatus size");
 VCC_STATIC_ASSERT(sizeof(vcc_Target) == 384, "vcc_Target size");
 VCC_STATIC_ASSERT(sizeof(vcc_MarkerPose) == 112, "vcc_MarkerPose size");
 VCC_STATIC_ASSERT(offsetof(vcc_StereoFeatures, left) == 40, "vcc_StereoFeatures.left");
-VCC_STATIC_ASSERT(offsetof(vcc_JointCommand, values) == 40, "vcc_JointCommand.values");
+VCC_STATIC_ASSERT(offsetof(vcc_JointCommand, values) == 48, "vcc_JointCommand.values");
 
 #endif /* VCC_MSGS_H */

@@ -7,7 +7,12 @@ the Rust definitions. Change all three together.
 
 Importing this module needs only the standard library; the iceoryx2 helpers at the bottom
 import ``iceoryx2`` (pinned: ``iceoryx2==0.9.3``, the version of the Rust side; 0.9 and 0.10
-do not interoperate) when they are called.
+do not interoperate) when they are called. Like the Rust side, they refuse a domain with a
+broken or foreign iceoryx2 file (``check_domain_files``, ``UnusableFile``) and a service created
+by another process with other QoS settings (``verify_service``, ``QosMismatch``). A Python
+controller must put its own random non-zero session id in every JointCommand (for example
+``int.from_bytes(os.urandom(8), "little") | 1``): the robot applies only the commands of the
+session holding its lease and names it in ``JointState.lease_session``.
 
 Times are CLOCK_MONOTONIC in ns (``time.monotonic_ns()``); ``seq`` increases by one per
 published sample. Pixels are px, joint angles rad, speeds rad/s, torques N m, positions m,
@@ -108,7 +113,8 @@ class StereoFeatures(ctypes.Structure):
 
 
 class JointState(ctypes.Structure):
-    """Measured joint state (176 bytes)."""
+    """Measured joint state (184 bytes; v2 added ``lease_session``: the session of the
+    controller holding the robot's command lease, 0 = none)."""
 
     _fields_ = [
         ("t_ns", _u64),
@@ -117,21 +123,25 @@ class JointState(ctypes.Structure):
         ("qdot", _Joints),
         ("tau", _Joints),
         ("last_command_seq", _u64),
+        ("lease_session", _u64),
         ("mode", _u32),
         ("reserved", _u32),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "vcc.JointState.v1"
+        return "vcc.JointState.v2"
 
 
 class JointCommand(ctypes.Structure):
-    """Joint command (88 bytes)."""
+    """Joint command (96 bytes; v2 added ``session``: the controller instance's random non-zero
+    session id. A robot driver applies only the commands of the session and publisher holding
+    its lease, see ipc_bridge/src/lease.rs)."""
 
     _fields_ = [
         ("t_ns", _u64),
         ("seq", _u64),
+        ("session", _u64),
         ("cycle", _u64),
         ("state_seq", _u64),
         ("mode", _u32),
@@ -141,7 +151,7 @@ class JointCommand(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "vcc.JointCommand.v1"
+        return "vcc.JointCommand.v2"
 
 
 class ControllerStatus(ctypes.Structure):
@@ -240,7 +250,7 @@ _BASE_QOS = {
 QOS = {
     "stereo_features": dict(_BASE_QOS),
     "joint_state": dict(_BASE_QOS),
-    "joint_command": dict(_BASE_QOS, history=0, buffer=4),
+    "joint_command": dict(_BASE_QOS, history=0, buffer=4, publishers=4),
     "controller_status": dict(_BASE_QOS, buffer=8),
     "target": dict(_BASE_QOS, buffer=4),
     "marker_pose": dict(_BASE_QOS),
@@ -325,9 +335,104 @@ def iceoryx2_config(iox2, domain: str):
     return config
 
 
+SHM_DIR = "/dev/shm"
+ICEORYX2_ROOT = "/tmp/iceoryx2"
+FILE_GRACE_S = 0.7
+
+
+class UnusableFile(RuntimeError):
+    """A file of the domain that iceoryx2 would wait on (forever, for an empty segment) or that
+    belongs to another user; the message names the file (vcc_ipc::IpcError::UnusableFile)."""
+
+
+class QosMismatch(RuntimeError):
+    """An opened service whose static configuration differs from QOS; the message names the
+    service and the setting (vcc_ipc::IpcError::QosMismatch)."""
+
+
+def _file_problem(path: str, place: str):
+    """(what is wrong, whether a peer creating the file now could leave it so) or None."""
+    import os
+    import stat
+
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if stat.S_ISLNK(st.st_mode) or stat.S_ISBLK(st.st_mode) or stat.S_ISCHR(st.st_mode):
+        return ("it is a link or a device, not a regular file", False)
+    if st.st_uid != os.geteuid():
+        return (
+            f"it belongs to uid {st.st_uid}, not to this user (uid {os.geteuid()}): that user "
+            "could read and change this process's shared memory",
+            False,
+        )
+    if not stat.S_ISREG(st.st_mode):
+        return None  # sockets (event services)
+    mode = st.st_mode & 0o777
+    half = f"mode {mode:04o} is not the final one (a half-created file iceoryx2 would wait on)"
+    if place in ("shm", "service") and st.st_size == 0:
+        return ("it is empty (iceoryx2 would wait for it forever)", True)
+    if place == "shm" and mode & 0o600 != 0o600:
+        return (half, True)
+    if place == "service" and (mode & 0o400 == 0 or mode & 0o200):
+        return (half, True)
+    return None
+
+
+def _domain_files(prefix: str):
+    import os
+
+    out = []
+    try:
+        names = [f for f in os.listdir(SHM_DIR) if f.startswith(prefix)]
+        out += [(os.path.join(SHM_DIR, f), "shm") for f in names]
+    except OSError:
+        pass
+    for top, dirs, files in os.walk(ICEORYX2_ROOT):
+        if top.count(os.sep) - ICEORYX2_ROOT.count(os.sep) > 2:
+            continue
+        place = "service" if os.path.basename(top) == "services" else "other"
+        for f in files:
+            if f.startswith(prefix):
+                p = "service" if place == "service" and f.endswith(".service") else "other"
+                out.append((os.path.join(top, f), p))
+    return out
+
+
+def check_domain_files(domain: str, grace_s: float = FILE_GRACE_S):
+    """Raises UnusableFile naming the first file of the domain's iceoryx2 prefix (in /dev/shm
+    and below /tmp/iceoryx2) that is empty where iceoryx2's files never are, not in its final
+    mode, a symbolic link or device, or owned by another user. Transitional states (a peer creating the
+    file now) get ``grace_s`` to settle; a foreign owner is reported at once. Same rules as
+    vcc_ipc::files (ipc_bridge/src/files.rs): iceoryx2 0.9.3 waits forever on an empty
+    shared-memory segment, e.g. an empty file under the management segment's name."""
+    prefix = file_prefix(domain) or "iox2_"
+    t0 = time.monotonic()
+    while True:
+        found = []
+        for path, place in _domain_files(prefix):
+            problem = _file_problem(path, place)
+            if problem is not None:
+                found.append((path, problem[0], problem[1]))
+        if not found:
+            return
+        lasting = [f for f in found if not f[2]]
+        if lasting or time.monotonic() - t0 >= grace_s:
+            path, why, _ = (lasting or found)[0]
+            raise UnusableFile(
+                f"unusable iceoryx2 file {path}: {why}; remove it if no process of this domain "
+                "runs (or use another domain)"
+            )
+        time.sleep(0.01)
+
+
 def create_node(iox2, domain: str, name: str):
-    """A node in ``domain`` after removing the stale resources of dead nodes; SIGINT/SIGTERM
-    are left to Python (KeyboardInterrupt / the caller's handler)."""
+    """A node in ``domain`` after checking the domain's files (check_domain_files: a broken or
+    foreign file raises UnusableFile naming it instead of hanging) and removing the stale
+    resources of dead nodes; SIGINT/SIGTERM are left to Python (KeyboardInterrupt / the
+    caller's handler)."""
+    check_domain_files(domain)
     config = iceoryx2_config(iox2, domain)
     iox2.Node.try_cleanup_dead_nodes(iox2.ServiceType.Ipc, config)
     return (
@@ -339,11 +444,55 @@ def create_node(iox2, domain: str, name: str):
     )
 
 
+_SETTINGS = [
+    ("max_publishers", "publishers"),
+    ("max_subscribers", "subscribers"),
+    ("max_nodes", "nodes"),
+    ("history_size", "history"),
+    ("subscriber_max_buffer_size", "buffer"),
+    ("subscriber_max_borrowed_samples", "borrowed"),
+    ("has_safe_overflow", "overflow"),
+]
+
+
+def verify_service(service, key: str):
+    """Raises QosMismatch if the opened service's static configuration differs from QOS[key]
+    in any service setting (iceoryx2 takes an opener's values as minimums, so a service created
+    first by another process with, say, max_publishers = 4 would be accepted). The payload type
+    is checked when the iceoryx2 Python API shows it (0.9.3 prints it in the TypeDetail's repr
+    only; iceoryx2 itself refuses another type name or size on open)."""
+    import re
+
+    suffix, cls = SERVICES[key]
+    sc = service.static_config
+    for attr, qkey in _SETTINGS:
+        found = int(getattr(sc, attr))
+        if found != QOS[key][qkey]:
+            field = "safe_overflow" if attr == "has_safe_overflow" else attr
+            raise QosMismatch(
+                f"service {suffix} has {field} = {found}, the QoS definition says "
+                f"{QOS[key][qkey]}: it was created by another process with other settings "
+                "(stop that process; the service goes when its last user does)"
+            )
+    m = re.search(
+        r'data: "([^"]*)" \}, size: (\d+), alignment: (\d+)',
+        repr(sc.message_type_details.payload),
+    )
+    if m:
+        name, size, align = m.group(1), int(m.group(2)), int(m.group(3))
+        want = (cls.type_name(), ctypes.sizeof(cls), ctypes.alignment(cls))
+        for field, f, w in zip(("payload_type_name", "payload_size", "payload_alignment"),
+                               (name, size, align), want):
+            if f != w:
+                raise QosMismatch(f"service {suffix} has {field} = {f}, expected {w}")
+
+
 def open_service(iox2, node, domain: str, key: str):
-    """Opens (or creates) a service with the shared QoS."""
+    """Opens (or creates) a service with the shared QoS and verifies it (verify_service)."""
+    check_domain_files(domain)
     suffix, cls = SERVICES[key]
     q = QOS[key]
-    return (
+    service = (
         node.service_builder(iox2.ServiceName.new(f"{domain}/{suffix}"))
         .publish_subscribe(cls)
         .enable_safe_overflow(bool(q["overflow"]))
@@ -355,6 +504,8 @@ def open_service(iox2, node, domain: str, key: str):
         .max_nodes(q["nodes"])
         .open_or_create()
     )
+    verify_service(service, key)
+    return service
 
 
 def create_subscriber(service):

@@ -68,6 +68,67 @@ pub enum IpcError {
         /// iceoryx2's reason.
         cause: PublishSubscribeOpenOrCreateError,
     },
+    /// An opened service's static configuration differs from the one QoS definition
+    /// ([`crate::qos::Qos::of`]): a process created it first with other settings (iceoryx2 takes
+    /// an opener's settings as minimums, so it would otherwise be accepted). `field` is the
+    /// iceoryx2 setting (`max_publishers`, `history_size`, `payload_size`, ...).
+    #[error(
+        "service {service} has {field} = {found}, the QoS definition says {expected}: it was \
+         created by another process with other settings (stop that process; the service goes \
+         when its last user does)"
+    )]
+    QosMismatch {
+        /// The service.
+        service: ServiceKind,
+        /// The setting that differs.
+        field: &'static str,
+        /// Its value in the QoS definition (booleans as 0/1).
+        expected: u64,
+        /// Its value in the opened service.
+        found: u64,
+    },
+    /// An opened service carries another payload type name than this side's.
+    #[error("service {service} carries payload type `{found}`, expected `{expected}`")]
+    PayloadTypeMismatch {
+        /// The service.
+        service: ServiceKind,
+        /// This side's type name.
+        expected: &'static str,
+        /// The service's type name.
+        found: &'static str,
+    },
+    /// A file of the domain would make iceoryx2 wait (forever, for an empty segment) or belongs
+    /// to another user ([`crate::files`]). Nothing of the domain is opened.
+    #[error(
+        "unusable iceoryx2 file {path}: {problem}; remove it if no process of this domain runs \
+         (or run with another --domain)"
+    )]
+    UnusableFile {
+        /// The file.
+        path: &'static str,
+        /// What is wrong with it.
+        problem: FileProblem,
+    },
+    /// A start-up step did not finish within its time limit (and no broken file explains it).
+    #[error("{step} did not finish within {timeout_ms} ms")]
+    StartupTimeout {
+        /// What was being done.
+        step: StartupStep,
+        /// The limit, ms.
+        timeout_ms: u64,
+    },
+    /// A [`crate::msgs::JointCommand`] was refused by the robot's command lease
+    /// ([`crate::lease`]): another controller holds the robot, or the command carries no
+    /// session.
+    #[error("command of session {session:#018x} refused: {reason} (lease holder {holder:#018x})")]
+    LeaseDenied {
+        /// The command's session id.
+        session: u64,
+        /// The lease holder's session id (0 = none).
+        holder: u64,
+        /// Why.
+        reason: LeaseDenial,
+    },
     /// A publisher could not be created (for example because the service's single publisher
     /// slot is taken by another live producer).
     #[error("cannot create a publisher on {service}: {cause:?}")]
@@ -244,6 +305,11 @@ impl IpcError {
             Self::OutOfRange { .. } => "OutOfRange",
             Self::NotARotation { .. } => "NotARotation",
             Self::PointMissing { .. } => "PointMissing",
+            Self::QosMismatch { .. } => "QosMismatch",
+            Self::PayloadTypeMismatch { .. } => "PayloadTypeMismatch",
+            Self::UnusableFile { .. } => "UnusableFile",
+            Self::StartupTimeout { .. } => "StartupTimeout",
+            Self::LeaseDenied { .. } => "LeaseDenied",
         }
     }
 
@@ -264,6 +330,122 @@ impl IpcError {
                 | Self::OutOfRange { .. }
                 | Self::NotARotation { .. }
                 | Self::PointMissing { .. }
+                | Self::LeaseDenied { .. }
         )
     }
+}
+
+/// What is wrong with a file of a domain ([`IpcError::UnusableFile`], [`crate::files`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FileProblem {
+    /// Empty where iceoryx2's files never are (a shared-memory segment, a static service
+    /// configuration): iceoryx2 would wait on it forever.
+    Empty,
+    /// Not in the mode iceoryx2 gives the file once it is complete (`mode`, the permission
+    /// bits found): left behind half-created, iceoryx2 would wait on it at every open.
+    NotInitialised {
+        /// The permission bits.
+        mode: u32,
+    },
+    /// Owned by another user: whoever owns it can read and change what this process shares.
+    ForeignOwner {
+        /// The file's owner (uid).
+        owner: u32,
+        /// This process's effective uid.
+        user: u32,
+    },
+    /// A symbolic link or a device under an iceoryx2 file name.
+    NotARegularFile,
+}
+
+impl FileProblem {
+    /// Whether a peer creating the file right now could leave it so for a moment.
+    pub const fn may_be_transient(self) -> bool {
+        matches!(self, Self::Empty | Self::NotInitialised { .. })
+    }
+}
+
+impl core::fmt::Display for FileProblem {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Empty => f.write_str("it is empty (iceoryx2 would wait for it forever)"),
+            Self::NotInitialised { mode } => write!(
+                f,
+                "mode {mode:04o} is not the final one (a half-created file iceoryx2 would wait on)"
+            ),
+            Self::ForeignOwner { owner, user } => write!(
+                f,
+                "it belongs to uid {owner}, not to this user (uid {user}): that user could read \
+                 and change this process's shared memory"
+            ),
+            Self::NotARegularFile => f.write_str("it is a link or a device, not a regular file"),
+        }
+    }
+}
+
+/// A start-up step with a time limit ([`IpcError::StartupTimeout`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum StartupStep {
+    /// Removing dead nodes and creating the process's node.
+    NodeCreation,
+    /// Opening (or creating) a service.
+    ServiceOpen(ServiceKind),
+}
+
+impl core::fmt::Display for StartupStep {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NodeCreation => f.write_str("creating the iceoryx2 node"),
+            Self::ServiceOpen(k) => write!(f, "opening service {k}"),
+        }
+    }
+}
+
+/// Why the command lease refused a command ([`IpcError::LeaseDenied`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum LeaseDenial {
+    /// The command's session is 0 (every controller draws a non-zero one).
+    NoSession,
+    /// Another session holds the lease.
+    HeldByOther,
+    /// The holder's session id from another publisher (a copied session id).
+    OtherPublisher,
+    /// The publisher sent commands while another controller held the robot; it is never
+    /// granted the lease.
+    Banned,
+}
+
+impl core::fmt::Display for LeaseDenial {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::NoSession => "no session id",
+            Self::HeldByOther => "another controller holds the robot",
+            Self::OtherPublisher => "the holder's session id from another publisher",
+            Self::Banned => {
+                "this publisher commanded while another controller held the robot and is banned"
+            }
+        })
+    }
+}
+
+/// Most distinct strings [`intern`] keeps (each leaked once); later ones share one placeholder.
+const INTERN_MAX: usize = 64;
+
+/// A `'static` copy of `s` for an error variant (which must stay `Copy` and heap-free): each
+/// distinct string is leaked once, at most [`INTERN_MAX`] of them. Only start-up errors (file
+/// paths, type names) use it.
+pub(crate) fn intern(s: &str) -> &'static str {
+    static TABLE: std::sync::Mutex<Vec<&'static str>> = std::sync::Mutex::new(Vec::new());
+    let Ok(mut t) = TABLE.lock() else {
+        return "(name not kept)";
+    };
+    if let Some(k) = t.iter().find(|k| **k == s) {
+        return k;
+    }
+    if t.len() >= INTERN_MAX {
+        return "(name not kept: too many distinct names)";
+    }
+    let k: &'static str = Box::leak(s.to_owned().into_boxed_str());
+    t.push(k);
+    k
 }

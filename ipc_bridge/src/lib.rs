@@ -13,6 +13,13 @@
 //! * [`validate`]: every received message is checked and turned into a typed [`IpcError`],
 //!   never a panic; [`reject`] groups the errors into causes and counts them per input.
 //! * [`clock`]: `CLOCK_MONOTONIC` nanoseconds, the time base of every message.
+//! * [`files`]: the domain's iceoryx2 files, checked before node creation and service opening
+//!   (empty, half-created or foreign files are reported by name, never waited on).
+//! * [`lease`]: one controller per robot: session ids and the command lease a robot driver
+//!   checks for every `JointCommand`.
+//!
+//! Every service a process opens is verified against the one QoS definition
+//! ([`ports::Topic::open`]); node creation is bounded in time ([`node::create_node`]).
 //!
 //! Units and frames follow docs/method.md §1 (m, rad, s, px; frame 0 unless stated).
 //!
@@ -29,6 +36,8 @@
 
 pub mod clock;
 pub mod error;
+pub mod files;
+pub mod lease;
 pub mod msgs;
 pub mod node;
 pub mod ports;

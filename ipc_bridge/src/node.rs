@@ -5,8 +5,11 @@
 //! its stale resources. Every vcc process does that on start ([`create_node`]); a running
 //! subscriber gets no notice that its publisher died, so freshness comes from `seq` and
 //! timestamps ([`crate::validate`]).
+//!
+//! Node creation is bounded in time and refuses broken or foreign files of the domain
+//! ([`create_node`], [`crate::files`]).
 
-use crate::error::{IpcError, Result};
+use crate::error::{IpcError, Result, StartupStep};
 use crate::services::Domain;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::{
@@ -35,11 +38,11 @@ pub fn cleanup_dead_nodes(domain: &Domain) -> CleanupReport {
     }
 }
 
-/// Creates the process's node `name` in `domain` after removing the stale resources of dead
-/// nodes. SIGINT and SIGTERM are caught (iceoryx2's handler is installed here, not lazily):
-/// [`wait`] then returns [`IpcError::TerminationRequested`], and the caller exits normally, so
-/// dropping its ports and node removes its resources.
-pub fn create_node(domain: &Domain, name: &str) -> Result<(IpcNode, CleanupReport)> {
+/// The time limit of the dead-node clean-up plus node creation in [`create_node`]: normally a
+/// few ms; generous for a loaded machine.
+pub const NODE_TIMEOUT: Duration = Duration::from_secs(5);
+
+fn create_node_now(domain: &Domain, name: &str) -> Result<(IpcNode, CleanupReport)> {
     let report = cleanup_dead_nodes(domain);
     let node_name = NodeName::new(name).map_err(IpcError::InvalidName)?;
     let node = NodeBuilder::new()
@@ -48,6 +51,44 @@ pub fn create_node(domain: &Domain, name: &str) -> Result<(IpcNode, CleanupRepor
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
         .map_err(IpcError::NodeCreate)?;
+    Ok((node, report))
+}
+
+/// Creates the process's node `name` in `domain` after removing the stale resources of dead
+/// nodes. SIGINT and SIGTERM are caught (iceoryx2's handler is installed here, not lazily):
+/// [`wait`] then returns [`IpcError::TerminationRequested`], and the caller exits normally, so
+/// dropping its ports and node removes its resources.
+///
+/// **Bounded in time.** The domain's files are checked first
+/// ([`crate::files::check_domain_files`]: an empty, half-created or foreign file is reported by
+/// name as [`IpcError::UnusableFile`]; iceoryx2 would wait on some of them forever). The
+/// clean-up and the creation then run on a helper thread; if they take longer than
+/// [`NODE_TIMEOUT`], the files are checked again (a file that broke meanwhile is named) or
+/// [`IpcError::StartupTimeout`] is returned. The helper thread of a timed-out creation stays
+/// blocked in iceoryx2; the caller is expected to exit.
+pub fn create_node(domain: &Domain, name: &str) -> Result<(IpcNode, CleanupReport)> {
+    crate::files::check_domain_files(domain)?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let (d, n) = (domain.clone(), name.to_owned());
+    let spawned = std::thread::Builder::new()
+        .name("vcc-ipc-node".into())
+        .spawn(move || {
+            let _ = tx.send(create_node_now(&d, &n));
+        });
+    let (node, report) = match spawned {
+        Ok(_) => match rx.recv_timeout(NODE_TIMEOUT) {
+            Ok(r) => r?,
+            Err(_) => {
+                crate::files::check_domain_files(domain)?;
+                return Err(IpcError::StartupTimeout {
+                    step: StartupStep::NodeCreation,
+                    timeout_ms: NODE_TIMEOUT.as_millis() as u64,
+                });
+            }
+        },
+        // No thread to spare: create it here (the file check above still ran).
+        Err(_) => create_node_now(domain, name)?,
+    };
     // The first query installs iceoryx2's SIGINT/SIGTERM handler.
     wait(&node, Duration::ZERO)?;
     Ok((node, report))

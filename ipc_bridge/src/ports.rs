@@ -9,9 +9,10 @@
 use crate::error::{IpcError, Result};
 use crate::msgs::Message;
 use crate::node::IpcNode;
+use crate::qos::Qos;
 use crate::services::{Domain, ServiceKind};
 use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::{BackpressureStrategy, PortFactory, ipc};
+use iceoryx2::prelude::{BackpressureStrategy, CallbackProgression, PortFactory, ipc};
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
@@ -20,9 +21,10 @@ use std::time::Duration;
 type Factory<M> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, M, ()>;
 
-/// How often [`Topic::open`] retries a transient failure (a peer creating or removing the
-/// service at the same moment), 10 ms apart.
-const OPEN_RETRIES: u32 = 50;
+/// How long [`Topic::open`] retries a transient failure (a peer creating or removing the
+/// service at the same moment), 10 ms apart. One attempt on a service that looks half-created
+/// can itself wait iceoryx2's `creation_timeout` (500 ms).
+pub const OPEN_BUDGET: Duration = Duration::from_secs(2);
 
 /// A publish-subscribe service carrying `M`, opened (or created) with the shared QoS.
 pub struct Topic<M: Message> {
@@ -55,14 +57,77 @@ fn transient(e: &PublishSubscribeOpenOrCreateError) -> bool {
     )
 }
 
+/// Checks an opened service's static configuration against the QoS definition and `M`.
+fn verify<M: Message>(factory: &Factory<M>) -> Result<()> {
+    let service = M::SERVICE;
+    let q = service.qos();
+    let sc = factory.static_config();
+    let found = Qos {
+        safe_overflow: sc.has_safe_overflow(),
+        history_size: sc.history_size(),
+        subscriber_max_buffer_size: sc.subscriber_max_buffer_size(),
+        subscriber_max_borrowed_samples: sc.subscriber_max_borrowed_samples(),
+        max_publishers: sc.max_publishers(),
+        max_subscribers: sc.max_subscribers(),
+        max_nodes: sc.max_nodes(),
+        publisher_max_loaned_samples: q.publisher_max_loaned_samples,
+    };
+    if let Some((field, expected, found)) = q.first_difference(&found) {
+        return Err(IpcError::QosMismatch {
+            service,
+            field,
+            expected,
+            found,
+        });
+    }
+    let payload = &sc.message_type_details().payload;
+    let name = payload.type_name().as_bytes_const();
+    if name != M::TYPE_NAME.as_bytes() {
+        return Err(IpcError::PayloadTypeMismatch {
+            service,
+            expected: M::TYPE_NAME,
+            found: crate::error::intern(&String::from_utf8_lossy(name)),
+        });
+    }
+    for (field, expected, found) in [
+        ("payload_size", core::mem::size_of::<M>(), payload.size()),
+        (
+            "payload_alignment",
+            core::mem::align_of::<M>(),
+            payload.alignment(),
+        ),
+    ] {
+        if expected != found {
+            return Err(IpcError::QosMismatch {
+                service,
+                field,
+                expected: expected as u64,
+                found: found as u64,
+            });
+        }
+    }
+    Ok(())
+}
+
 impl<M: Message> Topic<M> {
     /// Opens `M`'s service in `domain`, creating it with [`crate::qos::Qos::of`] if it does not
-    /// exist. Transient failures (a peer creating or removing it at the same moment) are retried
-    /// for up to 0.5 s; `IncompatibleTypes` (another message version) and QoS mismatches are not.
+    /// exist, and verifies it (below).
+    ///
+    /// * The domain's files are checked first ([`crate::files::check_domain_files`]): a broken
+    ///   or foreign file is reported by name ([`IpcError::UnusableFile`]), never waited on.
+    /// * Transient failures (a peer creating or removing the service at the same moment) are
+    ///   retried for up to [`OPEN_BUDGET`]; `IncompatibleTypes` (another message version) is
+    ///   not. If they persist, the files are checked again so that a file that broke meanwhile
+    ///   is named; otherwise iceoryx2's reason is returned.
+    /// * The opened service's static configuration must equal the QoS definition in every
+    ///   service setting and carry `M` (type name, size, alignment): a service created first by
+    ///   a process with other settings is refused with [`IpcError::QosMismatch`] (or
+    ///   [`IpcError::PayloadTypeMismatch`]), naming the service and the setting.
     pub fn open(node: &IpcNode, domain: &Domain) -> Result<Self> {
+        crate::files::check_domain_files(domain)?;
         let name = domain.service_name(M::SERVICE)?;
         let q = M::SERVICE.qos();
-        let mut attempt = 0;
+        let t0 = std::time::Instant::now();
         loop {
             let r = node
                 .service_builder(&name)
@@ -76,12 +141,17 @@ impl<M: Message> Topic<M> {
                 .max_nodes(q.max_nodes)
                 .open_or_create();
             match r {
-                Ok(factory) => return Ok(Self { factory }),
-                Err(e) if transient(&e) && attempt < OPEN_RETRIES => {
-                    attempt += 1;
+                Ok(factory) => {
+                    verify(&factory)?;
+                    return Ok(Self { factory });
+                }
+                Err(e) if transient(&e) && t0.elapsed() < OPEN_BUDGET => {
                     std::thread::sleep(Duration::from_millis(10));
                 }
                 Err(cause) => {
+                    if transient(&cause) {
+                        crate::files::check_domain_files(domain)?;
+                    }
                     return Err(IpcError::ServiceOpen {
                         service: M::SERVICE,
                         cause,
@@ -125,6 +195,21 @@ impl<M: Message> Topic<M> {
     /// Publishers currently registered (a dead producer's stays until its node is cleaned up).
     pub fn number_of_publishers(&self) -> usize {
         self.factory.dynamic_config().number_of_publishers()
+    }
+
+    /// Whether the publisher `id` is registered on the service (a dead producer's stays until
+    /// its node is cleaned up). Reads the service's publisher list; no allocation.
+    pub fn has_publisher(&self, id: PublisherId) -> bool {
+        let mut found = false;
+        self.factory.dynamic_config().list_publishers(|p| {
+            if p.publisher_id.value() == id.0 {
+                found = true;
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        found
     }
 
     /// Subscribers currently registered.

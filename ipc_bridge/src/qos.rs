@@ -13,9 +13,20 @@
 //! * **History 1** for state-like streams (a late joiner gets the last sample at once; its age
 //!   is checked like any other), **0 for joint commands** (a robot driver that starts must not
 //!   act on a command computed for an earlier run).
-//! * **One publisher per service**: a second live producer of the same input is a configuration
-//!   error and fails at start-up ([`crate::IpcError::PublisherCreate`]). A dead producer's slot
-//!   is freed by the dead-node clean-up every process runs on start.
+//! * **One publisher per input service**: a second live producer of the same input is a
+//!   configuration error and fails at start-up ([`crate::IpcError::PublisherCreate`]). A dead
+//!   producer's slot is freed by the dead-node clean-up every process runs on start.
+//! * **Four publishers for joint commands**: a restarted controller must be able to connect
+//!   while another process holds a slot (a crashed controller's until the clean-up, a second
+//!   controller, a rogue producer); which publisher's commands the robot applies is decided by
+//!   the command lease ([`crate::lease`]), not by the slot count.
+//!
+//! **Verified on open.** iceoryx2 takes an opener's settings as minimums, so a process that
+//! created a service first with, say, `max_publishers = 4` would be accepted by everyone.
+//! [`crate::ports::Topic::open`] therefore compares the opened service's static configuration
+//! with [`Qos::of`] (every setting of [`Qos::service_settings`], plus the payload type name,
+//! size and alignment) and refuses a service that differs
+//! ([`crate::IpcError::QosMismatch`], naming the service and the setting).
 //! * Buffers: a consumer that drains every cycle needs 1; the maxima leave room for a
 //!   subscriber that polls slowly (a printing listener, a test) without loss.
 
@@ -66,6 +77,7 @@ impl Qos {
             ServiceKind::JointCommand => Qos {
                 history_size: 0,
                 subscriber_max_buffer_size: 4,
+                max_publishers: 4,
                 ..Self::BASE
             },
             ServiceKind::ControllerStatus => Qos {
@@ -76,6 +88,120 @@ impl Qos {
                 subscriber_max_buffer_size: 4,
                 ..Self::BASE
             },
+        }
+    }
+
+    /// The settings that define a service (all but the per-publisher loan count), as
+    /// (iceoryx2 setting name, value) in the order they are verified; `safe_overflow` as 0/1.
+    pub const fn service_settings(&self) -> [(&'static str, u64); 7] {
+        [
+            ("max_publishers", self.max_publishers as u64),
+            ("max_subscribers", self.max_subscribers as u64),
+            ("max_nodes", self.max_nodes as u64),
+            ("history_size", self.history_size as u64),
+            (
+                "subscriber_max_buffer_size",
+                self.subscriber_max_buffer_size as u64,
+            ),
+            (
+                "subscriber_max_borrowed_samples",
+                self.subscriber_max_borrowed_samples as u64,
+            ),
+            ("safe_overflow", self.safe_overflow as u64),
+        ]
+    }
+
+    /// The first service setting in which `found` differs from `self`: (name, expected, found).
+    pub fn first_difference(&self, found: &Qos) -> Option<(&'static str, u64, u64)> {
+        self.service_settings()
+            .into_iter()
+            .zip(found.service_settings())
+            .find(|((_, a), (_, b))| a != b)
+            .map(|((name, a), (_, b))| (name, a, b))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_service_setting_is_compared() {
+        let q = Qos::of(ServiceKind::StereoFeatures);
+        assert_eq!(q.first_difference(&q), None);
+        let cases = [
+            (
+                "max_publishers",
+                Qos {
+                    max_publishers: 4,
+                    ..q
+                },
+                1,
+                4,
+            ),
+            (
+                "max_subscribers",
+                Qos {
+                    max_subscribers: 9,
+                    ..q
+                },
+                8,
+                9,
+            ),
+            ("max_nodes", Qos { max_nodes: 20, ..q }, 16, 20),
+            (
+                "history_size",
+                Qos {
+                    history_size: 0,
+                    ..q
+                },
+                1,
+                0,
+            ),
+            (
+                "subscriber_max_buffer_size",
+                Qos {
+                    subscriber_max_buffer_size: 2,
+                    ..q
+                },
+                16,
+                2,
+            ),
+            (
+                "subscriber_max_borrowed_samples",
+                Qos {
+                    subscriber_max_borrowed_samples: 3,
+                    ..q
+                },
+                2,
+                3,
+            ),
+            (
+                "safe_overflow",
+                Qos {
+                    safe_overflow: false,
+                    ..q
+                },
+                1,
+                0,
+            ),
+        ];
+        for (name, found, a, b) in cases {
+            assert_eq!(q.first_difference(&found), Some((name, a, b)), "{name}");
+        }
+        // The loan count is a publisher setting, not the service's.
+        let loans = Qos {
+            publisher_max_loaned_samples: 5,
+            ..q
+        };
+        assert_eq!(q.first_difference(&loans), None);
+    }
+
+    #[test]
+    fn only_joint_commands_allow_several_publishers() {
+        for k in ServiceKind::ALL {
+            let want = if k == ServiceKind::JointCommand { 4 } else { 1 };
+            assert_eq!(Qos::of(k).max_publishers, want, "{k}");
         }
     }
 }

@@ -1,5 +1,7 @@
 //! Services, ports and domains within one process: round trip, history for late joiners, one
-//! publisher per service, version mismatch, domain isolation and validation of names.
+//! publisher per input service (four for joint commands), verification of a service created
+//! with other settings, an empty management segment, version mismatch, domain isolation and
+//! validation of names.
 
 mod common;
 
@@ -84,10 +86,114 @@ fn a_second_publisher_is_refused() {
     let d_s = Scratch::new("onepub");
     let d = &d_s.domain;
     let (node, _) = vcc_ipc::create_node(d, "ut-onepub").expect("node");
-    let t = Topic::<JointCommand>::open(&node, d).expect("service");
+    let t = Topic::<StereoFeatures>::open(&node, d).expect("service");
     let _p = t.publisher().expect("first publisher");
     let e = t.publisher().expect_err("second publisher");
     assert_eq!(e.kind(), "PublisherCreate", "{e}");
+}
+
+/// Joint commands take four publishers (a restarted controller connects while another holds a
+/// slot; the lease decides whose commands count), and no fifth.
+#[test]
+fn joint_commands_take_four_publishers() {
+    let d_s = Scratch::new("fourpub");
+    let d = &d_s.domain;
+    let (node, _) = vcc_ipc::create_node(d, "ut-fourpub").expect("node");
+    let t = Topic::<JointCommand>::open(&node, d).expect("service");
+    let ps: Vec<_> = (0..4).map(|_| t.publisher().expect("publisher")).collect();
+    assert_eq!(t.number_of_publishers(), 4);
+    let e = t.publisher().expect_err("fifth publisher");
+    assert_eq!(e.kind(), "PublisherCreate", "{e}");
+    drop(ps);
+}
+
+/// A service that another process created first with other settings is refused, naming the
+/// service and the setting: here `max_publishers = 4` on the feature service, which iceoryx2
+/// alone accepts (an opener's settings are minimums).
+#[test]
+fn a_service_created_with_other_settings_is_refused() {
+    let d_s = Scratch::new("squat");
+    let d = &d_s.domain;
+    let (node, _) = vcc_ipc::create_node(d, "ut-squat").expect("node");
+    let q = vcc_ipc::Qos::of(vcc_ipc::ServiceKind::StereoFeatures);
+    let squat = |name: &str, pubs: usize, history: usize| {
+        node.service_builder(
+            &d.service_name(vcc_ipc::ServiceKind::StereoFeatures)
+                .unwrap(),
+        )
+        .publish_subscribe::<StereoFeatures>()
+        .enable_safe_overflow(q.safe_overflow)
+        .history_size(history)
+        .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
+        .max_publishers(pubs)
+        .max_subscribers(q.max_subscribers)
+        .max_nodes(q.max_nodes)
+        .create()
+        .unwrap_or_else(|e| panic!("{name}: {e:?}"))
+    };
+    let s = squat("publishers", 4, q.history_size);
+    let e = Topic::<StereoFeatures>::open(&node, d).expect_err("a squatted service");
+    assert_eq!(
+        e,
+        IpcError::QosMismatch {
+            service: vcc_ipc::ServiceKind::StereoFeatures,
+            field: "max_publishers",
+            expected: 1,
+            found: 4
+        }
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("camera/stereo_features") && text.contains("max_publishers = 4"),
+        "{text}"
+    );
+    drop(s);
+    let s = squat("history", 1, 3);
+    let e = Topic::<StereoFeatures>::open(&node, d).expect_err("a squatted service");
+    assert!(
+        matches!(
+            e,
+            IpcError::QosMismatch {
+                field: "history_size",
+                expected: 1,
+                found: 3,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    drop(s);
+    // Created with the definition's settings, it opens.
+    Topic::<StereoFeatures>::open(&node, d).expect("the service as defined");
+}
+
+/// An empty file under the domain's management-segment name (iceoryx2 would wait on it forever)
+/// makes node creation fail at once, naming the file.
+#[test]
+fn an_empty_management_segment_is_reported_not_waited_on() {
+    let d_s = Scratch::new("emptymgmt");
+    let d = &d_s.domain;
+    let prefix = Domain::file_prefix_of(d.name()).expect("prefix");
+    let path =
+        format!("/dev/shm/{prefix}9204dd183d1c4d8e1ff592a30766ffa6765aa8b5_node.0_9_3.global_mgmt");
+    std::fs::write(&path, b"").expect("create the empty file");
+    let t0 = std::time::Instant::now();
+    let e = vcc_ipc::create_node(d, "ut-emptymgmt").expect_err("an empty segment");
+    let took = t0.elapsed();
+    let _ = std::fs::remove_file(&path);
+    assert!(
+        matches!(
+            e,
+            IpcError::UnusableFile {
+                problem: vcc_ipc::error::FileProblem::Empty,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains(&path), "{e}");
+    println!("reported after {took:?}");
 }
 
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]

@@ -20,9 +20,17 @@
 //! the hold deceleration, sends a final hold command, the threads end, ports and nodes are
 //! dropped (removing their iceoryx2 resources).
 //!
+//! **One controller per robot.** At start the process draws a random session id
+//! ([`vcc_ipc::lease::new_session_id`]) that every command carries; the robot driver applies
+//! only the commands of the session holding its lease and names the holder in every joint
+//! state. While the robot names another session the loop does not servo; if that lasts
+//! `ipc.lease_wait_ms` the process stops with exit code 73 (another controller holds the
+//! robot). A controller restarted after a crash waits the old lease out (the driver ends it
+//! after its lease timeout, or at once when the dead controller's publisher is removed).
+//!
 //! **Exit codes** ([`exit`]): 0 clean stop, 64 configuration error, 70 real-time set-up
-//! required (`loop.realtime = "require"`) but refused, 71 a fault was latched, 1 other failures
-//! (IPC set-up).
+//! required (`loop.realtime = "require"`) but refused, 71 a fault was latched, 73 the robot is
+//! held by another controller, 1 other failures (IPC set-up).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
@@ -56,6 +64,8 @@ pub mod exit {
     pub const RT_SETUP: u8 = 70;
     /// A fault was latched.
     pub const FAULT: u8 = 71;
+    /// The robot's command lease is held by another controller.
+    pub const LEASE: u8 = 73;
 }
 
 /// The loop thread's node name.
@@ -73,6 +83,16 @@ pub enum AppError {
     RtSetup(String),
     /// IPC set-up failed.
     Ipc(IpcError),
+    /// The robot named another controller's session as its lease holder for
+    /// `ipc.lease_wait_ms`: this one stopped without servoing.
+    LeaseHeldElsewhere {
+        /// This process's session id.
+        own: u64,
+        /// The holder's session id.
+        holder: u64,
+        /// How long the robot named the holder, ms.
+        waited_ms: u64,
+    },
     /// A thread panicked.
     Panic,
 }
@@ -82,6 +102,7 @@ impl AppError {
     pub fn code(&self) -> u8 {
         match self {
             Self::RtSetup(_) => exit::RT_SETUP,
+            Self::LeaseHeldElsewhere { .. } => exit::LEASE,
             Self::Ipc(_) | Self::Panic => exit::OTHER,
         }
     }
@@ -92,6 +113,16 @@ impl std::fmt::Display for AppError {
         match self {
             Self::RtSetup(m) => write!(f, "real-time set-up required but refused: {m}"),
             Self::Ipc(e) => write!(f, "IPC: {e}"),
+            Self::LeaseHeldElsewhere {
+                own,
+                holder,
+                waited_ms,
+            } => write!(
+                f,
+                "the robot is held by another controller (session {holder:#018x}; this one is \
+                 {own:#018x}) for {waited_ms} ms: not servoing. Only one controller per robot: \
+                 stop the other one first"
+            ),
             Self::Panic => write!(f, "a thread panicked"),
         }
     }
@@ -119,6 +150,11 @@ enum Event {
     Wait {
         cycle: u64,
         event: WaitEvent,
+    },
+    Lease {
+        cycle: u64,
+        holder: u64,
+        own: u64,
     },
 }
 
@@ -463,11 +499,14 @@ fn rt_thread(
     }
     let mut stats = LoopStats::new();
     log::info!(
-        "armed: {} Hz, controller {}, domain `{}`",
+        "armed: {} Hz, controller {}, domain `{}`, session {:#018x}",
         cfg.loop_.rate_hz,
         cfg.controller.kind.name(),
-        domain.name()
+        domain.name(),
+        cycle.session()
     );
+    let lease_wait_ns = u64::from(cfg.ipc.lease_wait_ms) * 1_000_000;
+    let mut lease_refused = None;
 
     let period = cfg.period_ns();
     let period_i = period as i64;
@@ -536,6 +575,22 @@ fn rt_thread(
                 dropped += 1;
             }
         }
+        if let Some(holder) = cycle.lease_change() {
+            let ev = Event::Lease {
+                cycle: cycle.counters.cycles,
+                holder,
+                own: cycle.session(),
+            };
+            if tx.enqueue(ev).is_err() {
+                dropped += 1;
+            }
+        }
+        if let Some((holder, ns)) = cycle.lease_foreign(now_ns)
+            && ns >= lease_wait_ns
+        {
+            lease_refused = Some((holder, ns));
+            break;
+        }
         if let Some(t) = events.transition {
             let ev = Event::Transition {
                 cycle: cycle.counters.cycles,
@@ -568,9 +623,14 @@ fn rt_thread(
         }
     }
 
-    // Shutdown: ramp down at the hold deceleration, then a final hold command.
+    // Shutdown: ramp down at the hold deceleration, then a final hold command (not when another
+    // controller holds the robot: it refuses them, and this one never moved it).
     cycle.begin_ramp();
-    let ramp_limit = 20 * u64::from(cfg.loop_.rate_hz);
+    let ramp_limit = if lease_refused.is_some() {
+        0
+    } else {
+        20 * u64::from(cfg.loop_.rate_hz)
+    };
     for _ in 0..ramp_limit {
         let _ = os::sleep_until(&next);
         next = os::add_ns(&next, period_i);
@@ -581,8 +641,10 @@ fn rt_thread(
             break;
         }
     }
-    let hold = cycle.hold_command(vcc_ipc::clock::monotonic_ns());
-    ports.publish(&hold, &mut cycle.counters);
+    if lease_refused.is_none() {
+        let hold = cycle.hold_command(vcc_ipc::clock::monotonic_ns());
+        ports.publish(&hold, &mut cycle.counters);
+    }
     if !send_status(&cycle, &stats, &mut tx) {
         dropped += 1;
     }
@@ -596,6 +658,13 @@ fn rt_thread(
     let summary = Summary::new(cfg, rt, &stats, &cycle, dropped, signalled);
     drop(ports);
     drop(node);
+    if let Some((holder, ns)) = lease_refused {
+        return Err(AppError::LeaseHeldElsewhere {
+            own: cycle.session(),
+            holder,
+            waited_ms: ns / 1_000_000,
+        });
+    }
     Ok((summary, cycle))
 }
 
@@ -620,6 +689,18 @@ fn log_event(ev: &Event, rate_hz: u32) {
             other => other.name().to_owned(),
         };
         log::info!("waiting at cycle {cycle}: {} ({why})", reason.name());
+    }
+    if let Event::Lease { cycle, holder, own } = ev {
+        match *holder {
+            0 => log::info!("cycle {cycle}: the robot's command lease is free"),
+            h if h == *own => log::info!(
+                "cycle {cycle}: this controller holds the robot (lease session {h:#018x})"
+            ),
+            h => log::warn!(
+                "cycle {cycle}: the robot is held by another controller (session {h:#018x}): \
+                 not servoing"
+            ),
+        }
     }
     if let Event::ResetIgnored { state } = ev {
         log::info!(
@@ -683,7 +764,15 @@ fn status_thread(
 ) -> Result<(), AppError> {
     let (node, _) = vcc_ipc::create_node(domain, STATUS_NODE_NAME).map_err(AppError::Ipc)?;
     let topic = Topic::<ControllerStatus>::open(&node, domain).map_err(AppError::Ipc)?;
-    let publisher = topic.publisher().map_err(AppError::Ipc)?;
+    // Without a status publisher (another controller of the domain has the slot) the thread
+    // still logs and watches for signals.
+    let publisher = match topic.publisher() {
+        Ok(p) => Some(p),
+        Err(e) => {
+            log::warn!("not publishing ControllerStatus: {e}");
+            None
+        }
+    };
     loop {
         match vcc_ipc::node::wait(&node, Duration::from_millis(5)) {
             Ok(()) => {}
@@ -697,7 +786,7 @@ fn status_thread(
         let finished = rt_done.load(Ordering::Acquire);
         while let Some(ev) = rx.dequeue() {
             log_event(&ev, rate_hz);
-            if let Event::Status(s) = ev {
+            if let (Event::Status(s), Some(publisher)) = (ev, &publisher) {
                 match publisher.publish(&s) {
                     Ok(_) => {
                         published.fetch_add(1, Ordering::Relaxed);
@@ -716,8 +805,9 @@ fn status_thread(
 
 /// Runs the process until SIGINT/SIGTERM (or `loop.duration_s`): returns the summary, or the
 /// failure. The cycle is built by the caller (it owns the rig and the robot model).
-pub fn run(cfg: &Config, cycle: Cycle) -> Result<Summary, AppError> {
+pub fn run(cfg: &Config, mut cycle: Cycle) -> Result<Summary, AppError> {
     let domain = Domain::new(&cfg.ipc.domain).map_err(AppError::Ipc)?;
+    cycle.set_session(vcc_ipc::lease::new_session_id());
     let stop = AtomicBool::new(false);
     let rt_done = AtomicBool::new(false);
     let published = AtomicU64::new(0);

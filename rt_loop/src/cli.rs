@@ -12,8 +12,10 @@
 //!
 //! Exit codes: 0 clean stop (or a valid `--check`), 2 bad arguments, 64 configuration error
 //! (the message names the field and its allowed range), 70 real-time set-up required
-//! (`loop.realtime = "require"`) but refused, 71 a fault was latched during the run, 1 other
-//! failures (IPC set-up).
+//! (`loop.realtime = "require"`) but refused, 71 a fault was latched during the run, 73 the
+//! robot is held by another controller (its command lease names another session for
+//! `ipc.lease_wait_ms`), 1 other failures (IPC set-up: also a service created by another process
+//! with other QoS settings, or a broken or foreign iceoryx2 file, each named in the message).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

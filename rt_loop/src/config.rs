@@ -26,6 +26,7 @@
 //! status_every = 100        # cycles between snapshots to the status thread
 //! [ipc]
 //! domain = "vcc"
+//! lease_wait_ms = 1000      # exit (73) if the robot names another controller this long
 //! [robot]
 //! base = "auto"             # or "explicit" with base_position / base_rotvec_deg
 //! q_ref = [0.0, -1.5, 1.55, -0.05, 1.5707963, 0.0]
@@ -206,12 +207,18 @@ impl Default for LoopConfig {
 pub struct IpcConfig {
     /// The vcc-ipc domain (service prefix).
     pub domain: String,
+    /// How long the robot may name another controller's session as its command-lease holder
+    /// (`JointState.lease_session`, [`vcc_ipc::lease`]) before this one gives up and exits
+    /// with code 73, ms. Longer than the robot's lease timeout (sim-robot: 200 ms), so that a
+    /// controller restarted after a crash waits the old lease out. 100..=60000.
+    pub lease_wait_ms: u32,
 }
 
 impl Default for IpcConfig {
     fn default() -> Self {
         Self {
             domain: "vcc".to_owned(),
+            lease_wait_ms: 1000,
         }
     }
 }
@@ -538,6 +545,12 @@ impl Config {
                 &self.ipc.domain,
             ));
         }
+        check_int(
+            "ipc.lease_wait_ms",
+            u64::from(self.ipc.lease_wait_ms),
+            100,
+            60_000,
+        )?;
         if self.rig.0.is_empty() {
             return Err(invalid(
                 "rig",
@@ -710,6 +723,10 @@ mod tests {
                 "controller.k_p[5]",
             ),
             ("[ipc]\ndomain = \"a_b\"\n", "ipc.domain"),
+            (
+                "[ipc]\nlease_wait_ms = 50\n",
+                "ipc.lease_wait_ms: must be in 100..=60000, got 50",
+            ),
             (
                 "[goal]\noffset_m = [0.0, 0.0, 0.9]\n",
                 "goal.offset_m[2]: must be in [-0.5, 0.5], got 0.9",

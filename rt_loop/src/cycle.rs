@@ -122,6 +122,14 @@ pub struct Cycle {
     dt: f64,
     cmd_seq: u64,
     conditioning: f64,
+    /// This controller instance's session id (in every command; `crate::app` draws it).
+    session: u64,
+    /// The lease holder the newest accepted joint state named (0 = none).
+    lease_holder: u64,
+    /// The holder reported last ([`Cycle::lease_change`]).
+    lease_reported: u64,
+    /// Since when (ns) the joint states have named another session as the holder.
+    lease_foreign_since: Option<u64>,
     /// The counters.
     pub counters: Counters,
     /// Age (now - capture) of the newest accepted features, ns.
@@ -185,10 +193,47 @@ impl Cycle {
             dt,
             cmd_seq: 0,
             conditioning: f64::NAN,
+            session: 0,
+            lease_holder: 0,
+            lease_reported: 0,
+            lease_foreign_since: None,
             counters: Counters::default(),
             feature_age_ns: 0,
             feature_age_max_ns: 0,
         }
+    }
+
+    /// Sets this controller instance's session id, carried by every command from now on
+    /// (random and non-zero: [`vcc_ipc::lease::new_session_id`]).
+    pub fn set_session(&mut self, session: u64) {
+        self.session = session;
+    }
+
+    /// This controller instance's session id.
+    pub fn session(&self) -> u64 {
+        self.session
+    }
+
+    /// The lease holder the newest accepted joint state named (0 = none, or a driver without a
+    /// lease).
+    pub fn lease_holder(&self) -> u64 {
+        self.lease_holder
+    }
+
+    /// If the robot names another session as its lease holder: that session and for how long
+    /// (ns, up to `now_ns`) it has done so without a break. While this is `Some` the cycle does
+    /// not servo (it sends the ramp to standstill, which the robot refuses anyway).
+    pub fn lease_foreign(&self, now_ns: u64) -> Option<(u64, u64)> {
+        self.lease_foreign_since
+            .map(|t| (self.lease_holder, now_ns.saturating_sub(t)))
+    }
+
+    /// The lease holder if it changed since it was last reported (for the log).
+    pub fn lease_change(&mut self) -> Option<u64> {
+        (self.lease_holder != self.lease_reported).then(|| {
+            self.lease_reported = self.lease_holder;
+            self.lease_holder
+        })
     }
 
     /// The state machine.
@@ -312,6 +357,13 @@ impl Cycle {
                 self.counters.joints_accepted += 1;
                 self.last_joint = Some(r.msg);
                 self.since_joint = 0;
+                let holder = r.msg.lease_session;
+                if holder != 0 && holder != self.session {
+                    self.lease_foreign_since.get_or_insert(now_ns);
+                } else {
+                    self.lease_foreign_since = None;
+                }
+                self.lease_holder = holder;
                 None
             }
             Err(e) => {
@@ -411,7 +463,11 @@ impl Cycle {
 
         let was = self.supervisor.state();
         let request = self.evaluate(cycle);
-        let shaped = request.map(|r| self.shaper.shape(&r));
+        // Another controller holds the robot: the law's request is neither shaped nor sent (the
+        // command is the ramp to standstill, which the robot refuses anyway).
+        let shaped = request
+            .filter(|_| self.lease_foreign_since.is_none())
+            .map(|r| self.shaper.shape(&r));
         let non_finite = matches!(shaped, Some(Shaped::NonFinite(_)));
         if non_finite {
             self.counters.non_finite += 1;
@@ -544,6 +600,7 @@ impl Cycle {
         JointCommand {
             t_ns: now_ns,
             seq: self.cmd_seq,
+            session: self.session,
             cycle,
             state_seq: self.last_joint.as_ref().map_or(0, |j| j.seq),
             mode: mode as u32,

@@ -166,15 +166,17 @@ impl Describe for JointState {
     fn describe(&self, _now: u64) -> (String, Value) {
         (
             format!(
-                "q=[{}] qdot=[{}] tau=[{}] mode={} last_command={}",
+                "q=[{}] qdot=[{}] tau=[{}] mode={} last_command={} lease={:#018x}",
                 fmt6(&self.q),
                 fmt6(&self.qdot),
                 fmt6(&self.tau),
                 mode_name(self.mode),
-                self.last_command_seq
+                self.last_command_seq,
+                self.lease_session
             ),
             json!({"t_ns": self.t_ns, "q": self.q, "qdot": self.qdot, "tau": self.tau,
-                   "mode": self.mode, "last_command_seq": self.last_command_seq}),
+                   "mode": self.mode, "last_command_seq": self.last_command_seq,
+                   "lease_session": self.lease_session}),
         )
     }
 }
@@ -183,14 +185,15 @@ impl Describe for JointCommand {
     fn describe(&self, _now: u64) -> (String, Value) {
         (
             format!(
-                "mode={} values=[{}] cycle={} state_seq={}",
+                "mode={} values=[{}] cycle={} state_seq={} session={:#018x}",
                 mode_name(self.mode),
                 fmt6(&self.values),
                 self.cycle,
-                self.state_seq
+                self.state_seq,
+                self.session
             ),
             json!({"t_ns": self.t_ns, "mode": self.mode, "values": self.values,
-                   "cycle": self.cycle, "state_seq": self.state_seq}),
+                   "cycle": self.cycle, "state_seq": self.state_seq, "session": self.session}),
         )
     }
 }

@@ -11,6 +11,7 @@ use vcc_core::robot::Chain;
 use vcc_core::{Vec3, Vec6};
 use vcc_ipc::Message;
 use vcc_ipc::clock::monotonic_ns;
+use vcc_ipc::lease::{CommandLease, LeaseConfig, LeaseEnd};
 use vcc_ipc::msgs::{CommandMode, JOINTS, JointCommand, JointState, MarkerPose};
 use vcc_ipc::validate::{JointCommandRules, Validator};
 use vcc_sim::ur5::{ARMATURE, PlantParams, Ur5Plant, VelocityLoop, VelocityServo};
@@ -28,8 +29,14 @@ Runs the true UR5 plant (vcc_sim::ur5: rigid-body dynamics with armature, 20 % h
 Q_START with its base placed so that the flange marker faces the rig's cameras at the rig's \
 workspace centre.
 
-Subscribes to <domain>/robot/joint_command (JointCommand) and validates every command (known \
-mode, finite values within the UR5 limits, seq increasing, not older than 50 ms). Modes: \
+Subscribes to <domain>/robot/joint_command (JointCommand) and applies only the commands of the \
+controller that holds the robot's command lease (vcc_ipc::lease): the first valid command's \
+session id and publisher take the lease while it is free; the lease ends after \
+--lease-timeout-ms without a command from the holder, or as soon as its publisher is gone. \
+Commands of any other session or publisher are refused and counted; a publisher that sent \
+commands while the holder was active is banned (never granted the lease). The holder's session \
+is echoed in every JointState (lease_session, 0 = free). Every applied command is validated \
+(known mode, finite values within the UR5 limits, seq increasing, not older than 50 ms). Modes: \
 torque (N m, held over the tick, clamped to the torque limits), velocity (rad/s, through the \
 arm's inner joint-velocity PI loop, or ideal tracking with --velocity-loop ideal), hold (the \
 velocity loop with zero command). Without a valid command for --command-timeout-ms the arm \
@@ -64,6 +71,10 @@ pub struct SimRobotArgs {
     /// Fall back to hold after this long without a valid command, ms.
     #[arg(long, default_value_t = 50.0, value_name = "MS")]
     command_timeout_ms: f64,
+    /// The command lease ends after this long without a command from its holder, ms (then the
+    /// next controller's first valid command takes it).
+    #[arg(long, default_value_t = 200.0, value_name = "MS")]
+    lease_timeout_ms: f64,
     /// Inner velocity loop.
     #[arg(long, value_enum, default_value_t = LoopArg::Pi)]
     velocity_loop: LoopArg,
@@ -93,7 +104,18 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             args.command_timeout_ms
         )));
     }
+    if !(args.lease_timeout_ms >= args.command_timeout_ms) {
+        return Err(Failure::usage(anyhow::anyhow!(
+            "--lease-timeout-ms: must be >= --command-timeout-ms ({}), got {}",
+            args.command_timeout_ms,
+            args.lease_timeout_ms
+        )));
+    }
     let timeout_ns = (args.command_timeout_ms * 1e6) as u64;
+    let mut lease = CommandLease::new(LeaseConfig {
+        timeout_ns: (args.lease_timeout_ms * 1e6) as u64,
+        active_ns: timeout_ns,
+    });
     let dt = period.as_secs_f64();
 
     let scene = Ur5Scene::new(&doc.name, doc.setup, doc.setup).map_err(|e| core_err("scene", e))?;
@@ -146,9 +168,33 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
 
     loop {
         let now = monotonic_ns();
+        if let Some(end) = lease.expire(now, |p| cmd_topic.has_publisher(p)) {
+            // Nobody holds the robot: hold until the next controller takes the lease.
+            active = CommandMode::Hold;
+            let (h, why) = match end {
+                LeaseEnd::Silent(h) => (h, "silent"),
+                LeaseEnd::PublisherGone(h) => (h, "its publisher is gone"),
+            };
+            eprintln!(
+                "sim-robot: lease of session {:#018x} ended after {:.3} s ({why}): holding",
+                h.session,
+                now.saturating_sub(h.since_ns) as f64 * 1e-9
+            );
+        }
         while let Some(r) = cmd_sub.receive().map_err(ipc)? {
-            match validator.accept(&r, now) {
+            // The lease first: other controllers' commands never reach the validator's
+            // sequence check.
+            let checked = lease
+                .admit(r.msg.session, r.origin, now)
+                .and_then(|()| validator.accept(&r, now));
+            match checked {
                 Ok(_) => {
+                    if let Some(h) = lease.commit(r.msg.session, r.origin, now) {
+                        eprintln!(
+                            "sim-robot: lease granted to session {:#018x} (publisher {:#x})",
+                            h.session, h.origin.0
+                        );
+                    }
                     active = r.msg.command_mode().unwrap_or(CommandMode::Hold);
                     values = Vec6::from(r.msg.values);
                     last_cmd_ns = now;
@@ -191,6 +237,7 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             t_ns,
             seq,
             last_command_seq: last_cmd_seq,
+            lease_session: lease.session(),
             mode: active as u32,
             ..JointState::default()
         };
@@ -219,7 +266,7 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             writeln!(
                 out,
                 "sim-robot: t={:.0} s seq={} mode={} q=[{}] commands={} rejected={} timeouts={} \
-                 missed_ticks={}",
+                 missed_ticks={} lease={:#018x} lease_denied={}",
                 ticker.elapsed().as_secs_f64(),
                 seq,
                 active.name(),
@@ -232,7 +279,9 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
                 s.accepted,
                 s.rejected,
                 timeouts,
-                ticker.missed
+                ticker.missed,
+                lease.session(),
+                lease.stats().denied()
             )?;
             out.flush()?;
         }
@@ -241,11 +290,28 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
         }
     }
     let s = validator.stats();
+    let l = lease.stats();
     writeln!(
         out,
         "sim-robot: stopped after {seq} ticks; commands accepted {} rejected {}; {timeouts} \
          command timeouts; {} missed ticks",
-        s.accepted, s.rejected, ticker.missed
+        s.accepted,
+        s.rejected + l.denied(),
+        ticker.missed
+    )?;
+    writeln!(
+        out,
+        "sim-robot: lease: granted {} expired {} released {}; denied {} (other session {}, \
+         other publisher {}, banned {}, no session {}); {} publisher(s) banned",
+        l.granted,
+        l.expired,
+        l.released,
+        l.denied(),
+        l.denied_other_session,
+        l.denied_other_publisher,
+        l.denied_banned,
+        l.denied_no_session,
+        l.banned
     )?;
     Ok(())
 }

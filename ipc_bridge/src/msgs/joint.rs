@@ -35,10 +35,12 @@ impl CommandMode {
     }
 }
 
-/// Measured joint state (`vcc.JointState.v1`, 176 bytes, align 8).
+/// Measured joint state (`vcc.JointState.v2`, 184 bytes, align 8).
+///
+/// v2 (issue 12) added `lease_session`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vcc.JointState.v1")]
+#[type_name("vcc.JointState.v2")]
 pub struct JointState {
     /// Sample time, ns, `CLOCK_MONOTONIC`.
     pub t_ns: u64,
@@ -52,6 +54,10 @@ pub struct JointState {
     pub tau: [f64; JOINTS],
     /// `seq` of the last [`JointCommand`] the driver applied (0 = none yet).
     pub last_command_seq: u64,
+    /// The session id of the controller that holds the robot's command lease (0 = none, or a
+    /// driver without a lease; [`crate::lease`]). A controller that sees another session here
+    /// does not hold the robot.
+    pub lease_session: u64,
     /// The [`CommandMode`] the driver is in (wire value).
     pub mode: u32,
     /// Reserved, write 0.
@@ -60,7 +66,7 @@ pub struct JointState {
 
 impl Message for JointState {
     const SERVICE: ServiceKind = ServiceKind::JointState;
-    const TYPE_NAME: &'static str = "vcc.JointState.v1";
+    const TYPE_NAME: &'static str = "vcc.JointState.v2";
     fn seq(&self) -> u64 {
         self.seq
     }
@@ -69,15 +75,21 @@ impl Message for JointState {
     }
 }
 
-/// A joint command (`vcc.JointCommand.v1`, 88 bytes, align 8).
+/// A joint command (`vcc.JointCommand.v2`, 96 bytes, align 8).
+///
+/// v2 (issue 12) added `session`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("vcc.JointCommand.v1")]
+#[type_name("vcc.JointCommand.v2")]
 pub struct JointCommand {
     /// Time the command was computed, ns, `CLOCK_MONOTONIC`.
     pub t_ns: u64,
     /// Sequence number, +1 per command.
     pub seq: u64,
+    /// The controller instance's session id: random, non-zero, drawn once at its start
+    /// ([`crate::lease::new_session_id`]). A robot driver applies only the commands of the
+    /// session (and publisher) that holds its lease ([`crate::lease::CommandLease`]).
+    pub session: u64,
     /// The controller cycle this command answers (the controller's cycle counter).
     pub cycle: u64,
     /// `seq` of the [`JointState`] that cycle used (0 = none).
@@ -99,7 +111,7 @@ impl JointCommand {
 
 impl Message for JointCommand {
     const SERVICE: ServiceKind = ServiceKind::JointCommand;
-    const TYPE_NAME: &'static str = "vcc.JointCommand.v1";
+    const TYPE_NAME: &'static str = "vcc.JointCommand.v2";
     fn seq(&self) -> u64 {
         self.seq
     }

@@ -81,11 +81,21 @@ pub fn structs() -> Vec<StructLayout> {
         ),
         layout!(
             JointState,
-            [t_ns, seq, q, qdot, tau, last_command_seq, mode, reserved]
+            [
+                t_ns,
+                seq,
+                q,
+                qdot,
+                tau,
+                last_command_seq,
+                lease_session,
+                mode,
+                reserved
+            ]
         ),
         layout!(
             JointCommand,
-            [t_ns, seq, cycle, state_seq, mode, reserved, values]
+            [t_ns, seq, session, cycle, state_seq, mode, reserved, values]
         ),
         layout!(
             ControllerStatus,
@@ -231,8 +241,8 @@ mod tests {
             sizes,
             [
                 ("StereoFeatures", 296),
-                ("JointState", 176),
-                ("JointCommand", 88),
+                ("JointState", 184),
+                ("JointCommand", 96),
                 ("ControllerStatus", 168),
                 ("Target", 384),
                 ("MarkerPose", 112),
@@ -259,7 +269,13 @@ mod tests {
         let consts: Vec<&str> = structs().iter().map(|s| s.type_name).collect();
         assert_eq!(names.to_vec(), consts);
         for n in names {
-            assert!(n.starts_with("vcc.") && n.ends_with(".v1"), "{n}");
+            // v2: the joint messages carry the command lease's session ids (issue 12).
+            let v = if n.starts_with("vcc.Joint") {
+                ".v2"
+            } else {
+                ".v1"
+            };
+            assert!(n.starts_with("vcc.") && n.ends_with(v), "{n}");
         }
     }
 }

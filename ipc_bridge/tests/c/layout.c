@@ -20,7 +20,7 @@
     printf("qos %s overflow=%d history=%d buffer=%d borrowed=%d publishers=%d subscribers=%d "  \
            "nodes=%d loaned=%d\n",                                                               \
            key, P##_SAFE_OVERFLOW, P##_HISTORY, P##_BUFFER, VCC_QOS_BASE_BORROWED,               \
-           VCC_QOS_BASE_PUBLISHERS, VCC_QOS_BASE_SUBSCRIBERS, VCC_QOS_BASE_NODES,                \
+           P##_PUBLISHERS, VCC_QOS_BASE_SUBSCRIBERS, VCC_QOS_BASE_NODES,                         \
            VCC_QOS_BASE_LOANED)
 
 int main(void) {
@@ -41,12 +41,14 @@ int main(void) {
     FIELD(JointState, qdot);
     FIELD(JointState, tau);
     FIELD(JointState, last_command_seq);
+    FIELD(JointState, lease_session);
     FIELD(JointState, mode);
     FIELD(JointState, reserved);
 
     STRUCT(JointCommand, VCC_JOINT_COMMAND_TYPE_NAME);
     FIELD(JointCommand, t_ns);
     FIELD(JointCommand, seq);
+    FIELD(JointCommand, session);
     FIELD(JointCommand, cycle);
     FIELD(JointCommand, state_seq);
     FIELD(JointCommand, mode);
