@@ -926,7 +926,7 @@ mod tests {
         let doc = parallel();
         assert_eq!(doc.setup.r_vl, default_virtual_rotation());
         let (b, src) = workspace_of(&doc);
-        assert_eq!(src, WorkspaceSource::Default);
+        assert_eq!(src, WorkspaceSource::Declared);
         let t = tune(&doc.setup.rig, &doc.setup.r_vl, &b, DEFAULT_MARGIN).unwrap();
         assert!(!t.kept_current);
         assert!(t.after.all_valid(), "{:?}", t.after);
