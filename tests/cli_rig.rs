@@ -192,9 +192,10 @@ fn check_recommends_tuning_the_parallel_rig_and_vcc_once_tuned() {
 fn vcc_rt_check_refuses_the_ill_conditioned_goal_of_the_untuned_rig() {
     let dir = scratch("rt");
     let tuned = tuned_parallel(&dir);
+    let far = far_base(PARALLEL);
     let cfg = |name: &str, rig: &Path| {
         let p = dir.join(name);
-        std::fs::write(&p, format!("rig = \"{}\"\n", rig.display())).unwrap();
+        std::fs::write(&p, format!("rig = \"{}\"\n{far}", rig.display())).unwrap();
         p
     };
     let untuned_cfg = cfg("untuned.toml", Path::new(PARALLEL));
@@ -226,4 +227,22 @@ fn vcc_rt_check_refuses_the_ill_conditioned_goal_of_the_untuned_rig() {
         text(&out.stdout)
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A `[robot]` table with an explicit base that puts the marker, at the start configuration,
+/// 1.5 m in front of the parallel rig's left camera facing the cameras (where its default virtual
+/// camera is ill-conditioned at the configured goal; the automatic placement would avoid it).
+fn far_base(rig: &str) -> String {
+    use vcc_core::control::MarkerMount;
+    use vcc_core::robot::placement::{facing_pose, placement};
+    let setup = vcc_rig::resolve_rig(rig).expect("rig");
+    let start = facing_pose(&setup, &vcc_core::Vec3::new(0.0, 0.0, 1.5)).expect("facing");
+    let base = placement(&start, &MarkerMount::default()).expect("placement");
+    let rv = vcc_core::so3::log(&base.r)
+        .expect("log")
+        .map(f64::to_degrees);
+    format!(
+        "[robot]\nbase = \"explicit\"\nbase_position = [{:?}, {:?}, {:?}]\nbase_rotvec_deg = [{:?}, {:?}, {:?}]\n",
+        base.t.x, base.t.y, base.t.z, rv.x, rv.y, rv.z
+    )
 }

@@ -117,7 +117,8 @@ fn an_ill_conditioned_goal_exits_64_and_an_auto_tuned_rig_passes() {
             .output()
             .unwrap()
     };
-    let out = run(parallel, "");
+    let far = far_base(parallel);
+    let out = run(parallel, &far);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(64), "{err}");
     assert!(err.contains("configuration error: goal at"), "{err}");
@@ -130,7 +131,7 @@ fn an_ill_conditioned_goal_exits_64_and_an_auto_tuned_rig_passes() {
     // A higher limit lets the same goal through: the refusal is the limit's, not the rig's.
     let out = run(
         parallel,
-        "[safety]\ncond_enter = 5000.0\ncond_exit = 3000.0\n",
+        &format!("{far}[safety]\ncond_enter = 5000.0\ncond_exit = 3000.0\n"),
     );
     assert_eq!(
         out.status.code(),
@@ -150,4 +151,22 @@ fn an_ill_conditioned_goal_exits_64_and_an_auto_tuned_rig_passes() {
     assert!(so.contains("recommendation: VCC"), "{so}");
     assert!(so.contains("configuration OK"), "{so}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A `[robot]` table with an explicit base that puts the marker, at the start configuration,
+/// 1.5 m in front of the parallel rig's left camera facing the cameras (where its default virtual
+/// camera is ill-conditioned at the configured goal; the automatic placement would avoid it).
+fn far_base(rig: &str) -> String {
+    use vcc_core::control::MarkerMount;
+    use vcc_core::robot::placement::{facing_pose, placement};
+    let setup = vcc_rig::resolve_rig(rig).expect("rig");
+    let start = facing_pose(&setup, &vcc_core::Vec3::new(0.0, 0.0, 1.5)).expect("facing");
+    let base = placement(&start, &MarkerMount::default()).expect("placement");
+    let rv = vcc_core::so3::log(&base.r)
+        .expect("log")
+        .map(f64::to_degrees);
+    format!(
+        "[robot]\nbase = \"explicit\"\nbase_position = [{:?}, {:?}, {:?}]\nbase_rotvec_deg = [{:?}, {:?}, {:?}]\n",
+        base.t.x, base.t.y, base.t.z, rv.x, rv.y, rv.z
+    )
 }
