@@ -343,7 +343,15 @@ fn sigterm_stops_a_process_cleanly_and_removes_its_resources() {
 }
 
 /// A valid feature sample at `now`, four points.
+/// A valid frame: the marker facing rig O's cameras at the rig's workspace centre, as
+/// `vcc listen --rig o` (the default) expects it, stereo-consistent with the rig.
 fn valid_features(seq: u64, now: u64) -> StereoFeatures {
+    use vcc_core::marker::{SquareMarker, StereoObservation};
+    use vcc_core::robot::placement::{facing_pose, workspace_centre};
+    let setup = vcc_core::rigs::rig_o().expect("rig O");
+    let pose = facing_pose(&setup, &workspace_centre("o", &setup)).expect("facing pose");
+    let obs = StereoObservation::project(&setup.rig, &SquareMarker::default(), &pose.t, &pose.r)
+        .expect("in view");
     let mut f = StereoFeatures {
         t_capture_ns: now - 2_000_000,
         t_publish_ns: now,
@@ -351,10 +359,7 @@ fn valid_features(seq: u64, now: u64) -> StereoFeatures {
         frame_id: seq,
         ..StereoFeatures::default()
     };
-    for i in 0..4 {
-        let x = 100.0 + 20.0 * i as f64;
-        f.set_point(i, Some(([x, 200.0], [x + 50.0, 210.0])));
-    }
+    f.set_observation(&obs);
     f
 }
 
@@ -395,7 +400,7 @@ fn malformed_features_are_rejected_by_the_listener_with_the_right_error() {
     let mut f = valid_features(5, now);
     f.right[2] = [700.0, 10.0];
     cases.push((f, "PixelOutsideImage"));
-    cases.push((valid_features(1, now), "SequenceNotIncreasing"));
+    cases.push((valid_features(1, now), "DuplicateSequence"));
     let mut f = valid_features(7, now);
     f.t_publish_ns = now + 5_000_000_000;
     cases.push((f, "TimestampInFuture"));
@@ -437,7 +442,10 @@ fn write_recording(path: &std::path::Path) -> (Vec<StereoFeatures>, Vec<JointSta
     let mut feats = Vec::new();
     for k in 0..10u64 {
         let mut f = valid_features(k + 1, base + k * 10_000_000 + 3_000_000);
-        f.left[1] = [123.456789, 234.5 + k as f64 / 3.0];
+        // Values with many digits (the recording must keep every bit), within a pixel of the
+        // consistent view (the listener checks the stereo geometry).
+        f.left[1][0] += 0.123456789;
+        f.left[1][1] += k as f64 / 30.0;
         if k == 4 {
             f.set_point(2, None);
         }

@@ -5,8 +5,10 @@
 //! counts violations).
 //!
 //! The run also goes through the state machine on the way: Waiting -> Servoing, a NaN frame
-//! (rejected, Holding, recovery), a camera silence (stale, Holding, recovery), a frame and a
-//! joint state read after their age limits (rejected as stale, Holding, recovery); the clock is
+//! (rejected, Holding, recovery), a frame with left and right swapped (rejected by the stereo
+//! consistency check, Holding, recovery), a duplicated frame (rejected, no hold), a camera
+//! silence (stale, Holding, recovery), a frame and a joint state read after their age limits
+//! (rejected as stale, Holding, recovery); the clock is
 //! synthetic (1 ms per cycle), so the test asserts counts and order, never wall-clock times.
 
 mod ipc_support;
@@ -20,7 +22,7 @@ use vcc_ipc::msgs::{
     CommandMode, JointCommand, JointState, StereoFeatures, Target, TargetFrame, TargetKind,
 };
 use vcc_ipc::reject::RejectCause;
-use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
+use vcc_ipc::validate::TargetRules;
 use vcc_rt::config::Config;
 use vcc_rt::controller::{build, goal};
 use vcc_rt::cycle::Cycle;
@@ -54,8 +56,8 @@ fn run(kind: &str, hold: &str) {
         &cfg,
         ctrl,
         &g,
-        FeatureRules::for_rig(&rig.rig),
-        JointStateRules::UR5,
+        cfg.feature_rules(&rig.rig),
+        cfg.joint_state_rules(),
         TargetIntake::new(
             TargetRules::for_rig(&rig.rig),
             rig.world,
@@ -94,6 +96,11 @@ fn run(kind: &str, hold: &str) {
     let mut nan_frame = StereoFeatures::default();
     nan_frame.set_observation(&obs);
     nan_frame.left[1] = [f64::NAN, 10.0];
+    let swapped_frame = StereoFeatures {
+        left: frame.right,
+        right: frame.left,
+        ..frame
+    };
 
     // Targets during the run: at 6000 a pose 1 cm beside the goal, at 6300 one with a NaN
     // position (rejected), at 6600 the same goal as desired pixels (accepted).
@@ -139,11 +146,18 @@ fn run(kind: &str, hold: &str) {
                 ..JointState::default()
             })
             .unwrap();
-        // 30 Hz frames, 33 ms latency; a NaN frame at 3003; silence from 5000 to 5500; a frame
-        // captured 300 ms before it arrives (limit 200 ms) at 7029.
+        // 30 Hz frames, 33 ms latency; a NaN frame at 3003; a swapped one at 4026; the frame of
+        // 4488 again (same seq) at 4521; silence from 5000 to 5500; a frame captured 300 ms
+        // before it arrives (limit 200 ms) at 7029.
         if k.is_multiple_of(33) && !(5000..5500).contains(&k) {
-            fseq += 1;
-            let mut f = if k == 3003 { nan_frame } else { frame };
+            if k != 4521 {
+                fseq += 1;
+            }
+            let mut f = match k {
+                3003 => nan_frame,
+                4026 => swapped_frame,
+                _ => frame,
+            };
             f.seq = fseq;
             f.frame_id = fseq;
             f.t_capture_ns = now - if k == 7029 { 300_000_000 } else { 33_000_000 };
@@ -203,14 +217,24 @@ fn run(kind: &str, hold: &str) {
         _ => assert!(!torque_seen),
     }
     assert_eq!(non_finite, 0);
-    assert_eq!(c.features_rejected, 2, "the NaN frame and the late one");
+    assert_eq!(
+        c.features_rejected, 4,
+        "the NaN frame, the swapped one, the duplicate and the late one"
+    );
     assert_eq!(c.feature_rejects.get(RejectCause::NonFinite), 1);
+    assert_eq!(c.feature_rejects.get(RejectCause::StereoMismatch), 1);
+    assert_eq!(c.feature_rejects.get(RejectCause::Duplicate), 1);
     assert_eq!(c.feature_rejects.get(RejectCause::Stale), 1);
     assert_eq!(c.feature_rejects.total(), c.features_rejected);
     assert_eq!(c.joints_rejected, 1, "the late joint state");
     assert_eq!(c.joint_rejects.get(RejectCause::Stale), 1);
     assert_eq!(s.count(State::Waiting, State::Servoing), 1);
     assert_eq!(s.reason_count(Reason::FeaturesInvalid), 1, "the NaN frame");
+    assert_eq!(
+        s.reason_count(Reason::StereoMismatch),
+        1,
+        "the swapped frame"
+    );
     assert_eq!(
         s.reason_count(Reason::FeaturesStale),
         2,
@@ -222,7 +246,8 @@ fn run(kind: &str, hold: &str) {
         "the late joint state"
     );
     assert_eq!(s.reason_count(Reason::JointStateInvalid), 0);
-    assert_eq!(s.reason_count(Reason::Recovered), 4);
+    // The duplicate held nothing: five holds, five recoveries.
+    assert_eq!(s.reason_count(Reason::Recovered), 5);
     assert_eq!(s.state(), State::Servoing);
     assert_eq!(s.fault(), None);
     let t = cycle.target_counters();

@@ -137,13 +137,64 @@ pub enum IpcError {
         /// Vertical pixel coordinate, px.
         v: f64,
     },
-    /// `seq` did not increase (a replayed, duplicated or reordered sample, or a second producer).
+    /// `seq` went back: lower than the last accepted `seq` of the same publisher (a replayed
+    /// sample, or a producer that restarted its counter without a new publisher; see
+    /// [`crate::validate`] for when the new sequence is taken).
     #[error("sequence number {got} does not follow {last}")]
     SequenceNotIncreasing {
         /// The last accepted sequence number.
         last: u64,
         /// The one received.
         got: u64,
+    },
+    /// The same `seq` again from the same publisher: a duplicated sample.
+    #[error("sequence number {seq} was already accepted (duplicate)")]
+    DuplicateSequence {
+        /// The repeated sequence number.
+        seq: u64,
+    },
+    /// A point pair violates the rig's epipolar constraint: its Sampson distance (the
+    /// first-order distance, in px, of the pair of undistorted pixels from the nearest pair that
+    /// satisfies `x_r^T F x_l = 0`) exceeds the limit. Swapped or duplicated cameras, a wrong
+    /// calibration, or a corner matched to another corner.
+    #[error(
+        "point {index} is off the epipolar geometry of the rig by {distance_px} px (limit {limit_px} px)"
+    )]
+    EpipolarMismatch {
+        /// The point index.
+        index: u8,
+        /// The Sampson distance, px (NaN if undefined).
+        distance_px: f64,
+        /// The limit, px.
+        limit_px: f64,
+    },
+    /// A point pair triangulates to a depth outside `(0, max_depth_m]` in one camera: behind the
+    /// camera (left and right swapped on a parallel rig), or at infinity (the same image twice).
+    #[error(
+        "point {index} triangulates to depth {depth_m} m in the {image} camera (allowed (0, {max_depth_m}] m)"
+    )]
+    DepthImplausible {
+        /// The point index.
+        index: u8,
+        /// The camera whose depth is wrong.
+        image: Image,
+        /// The depth along that camera's optical axis, m (infinite or NaN for parallel rays).
+        depth_m: f64,
+        /// The largest accepted depth, m.
+        max_depth_m: f64,
+    },
+    /// The left and right pixels of every valid point are identical: the same camera's
+    /// detections in both slots.
+    #[error("the left and right images are identical (the same camera twice)")]
+    IdenticalImages,
+    /// A valid pixel could not be undistorted with the camera's calibration (the inverse
+    /// distortion did not converge).
+    #[error("{image} point {index} cannot be undistorted")]
+    NotUndistortable {
+        /// Which image.
+        image: Image,
+        /// The point index.
+        index: u8,
     },
     /// A timestamp lies in the future by more than the allowed clock tolerance.
     #[error("timestamp {t_ns} ns is in the future (now {now_ns} ns)")]
@@ -193,7 +244,8 @@ pub enum IpcError {
         index: u8,
         /// The value.
         value: f64,
-        /// The limit on its magnitude.
+        /// The limit crossed: the limit on its magnitude, or for a range (joint positions) the
+        /// lower or upper bound.
         limit: f64,
     },
     /// A 3x3 matrix that must be a rotation is not (`|R R^T - I|_max` or `|det R - 1|` above
@@ -236,6 +288,11 @@ impl IpcError {
             Self::ValidityMaskOutOfRange { .. } => "ValidityMaskOutOfRange",
             Self::PixelOutsideImage { .. } => "PixelOutsideImage",
             Self::SequenceNotIncreasing { .. } => "SequenceNotIncreasing",
+            Self::DuplicateSequence { .. } => "DuplicateSequence",
+            Self::EpipolarMismatch { .. } => "EpipolarMismatch",
+            Self::DepthImplausible { .. } => "DepthImplausible",
+            Self::IdenticalImages => "IdenticalImages",
+            Self::NotUndistortable { .. } => "NotUndistortable",
             Self::TimestampInFuture { .. } => "TimestampInFuture",
             Self::Stale { .. } => "Stale",
             Self::PublishedBeforeCapture { .. } => "PublishedBeforeCapture",
@@ -256,6 +313,11 @@ impl IpcError {
                 | Self::ValidityMaskOutOfRange { .. }
                 | Self::PixelOutsideImage { .. }
                 | Self::SequenceNotIncreasing { .. }
+                | Self::DuplicateSequence { .. }
+                | Self::EpipolarMismatch { .. }
+                | Self::DepthImplausible { .. }
+                | Self::IdenticalImages
+                | Self::NotUndistortable { .. }
                 | Self::TimestampInFuture { .. }
                 | Self::Stale { .. }
                 | Self::PublishedBeforeCapture { .. }

@@ -22,15 +22,27 @@ pub enum RejectCause {
     /// Timestamps that cannot be true ([`IpcError::TimestampInFuture`],
     /// [`IpcError::PublishedBeforeCapture`]).
     Timestamp,
-    /// `seq` did not increase ([`IpcError::SequenceNotIncreasing`]).
+    /// `seq` went back within one publisher ([`IpcError::SequenceNotIncreasing`]). Carries
+    /// nothing new: a consumer treats it as a missing sample, not as a bad one
+    /// ([`RejectCause::is_repeat`]).
     Sequence,
+    /// The same `seq` again from the same publisher ([`IpcError::DuplicateSequence`]): a
+    /// duplicated sample, treated as a missing one ([`RejectCause::is_repeat`]).
+    Duplicate,
+    /// The two images of a stereo frame do not fit the rig's geometry: off the epipolar
+    /// constraint, triangulating behind a camera or at infinity, or identical
+    /// ([`IpcError::EpipolarMismatch`], [`IpcError::DepthImplausible`],
+    /// [`IpcError::IdenticalImages`]). Left and right swapped, the same image twice, the wrong
+    /// rig, or corners matched to the wrong corners.
+    StereoMismatch,
     /// A malformed message: counts, masks, enumeration values or fault bits that mean nothing
     /// ([`IpcError::PointCountExceedsCapacity`], [`IpcError::ValidityMaskOutOfRange`],
     /// [`IpcError::UnknownValue`], [`IpcError::UnknownFaultBits`]).
     Malformed,
     /// A valid message the consumer cannot use: a needed point is missing
-    /// ([`IpcError::PointMissing`]) or, reported by the consumer itself, the model rejected it
-    /// (e.g. a marker corner behind a camera or beyond the virtual focal plane).
+    /// ([`IpcError::PointMissing`]), a pixel cannot be undistorted
+    /// ([`IpcError::NotUndistortable`]) or, reported by the consumer itself, the model rejected
+    /// it (e.g. a marker corner behind a camera or beyond the virtual focal plane).
     Unusable,
     /// Any other error (transport errors do not reach validation; counted for completeness).
     Other,
@@ -38,12 +50,14 @@ pub enum RejectCause {
 
 impl RejectCause {
     /// All causes, index order.
-    pub const ALL: [RejectCause; 8] = [
+    pub const ALL: [RejectCause; 10] = [
         RejectCause::NonFinite,
         RejectCause::OutOfRange,
         RejectCause::Stale,
         RejectCause::Timestamp,
         RejectCause::Sequence,
+        RejectCause::Duplicate,
+        RejectCause::StereoMismatch,
         RejectCause::Malformed,
         RejectCause::Unusable,
         RejectCause::Other,
@@ -61,13 +75,24 @@ impl RejectCause {
                 Self::Timestamp
             }
             IpcError::SequenceNotIncreasing { .. } => Self::Sequence,
+            IpcError::DuplicateSequence { .. } => Self::Duplicate,
+            IpcError::EpipolarMismatch { .. }
+            | IpcError::DepthImplausible { .. }
+            | IpcError::IdenticalImages => Self::StereoMismatch,
             IpcError::PointCountExceedsCapacity { .. }
             | IpcError::ValidityMaskOutOfRange { .. }
             | IpcError::UnknownValue { .. }
             | IpcError::UnknownFaultBits { .. } => Self::Malformed,
-            IpcError::PointMissing { .. } => Self::Unusable,
+            IpcError::PointMissing { .. } | IpcError::NotUndistortable { .. } => Self::Unusable,
             _ => Self::Other,
         }
+    }
+
+    /// Whether the sample only repeats what the stream already delivered (a duplicate, or a
+    /// sequence number that went back): it carries nothing new, so it is not a bad input for
+    /// the safety machine. Only the absence of new valid samples (staleness) counts.
+    pub const fn is_repeat(self) -> bool {
+        matches!(self, Self::Sequence | Self::Duplicate)
     }
 
     /// Index into [`RejectCause::ALL`].
@@ -83,6 +108,8 @@ impl RejectCause {
             Self::Stale => "stale",
             Self::Timestamp => "timestamp",
             Self::Sequence => "sequence",
+            Self::Duplicate => "duplicate",
+            Self::StereoMismatch => "stereo_mismatch",
             Self::Malformed => "malformed",
             Self::Unusable => "unusable",
             Self::Other => "other",
@@ -135,6 +162,10 @@ mod tests {
     fn indices_follow_all() {
         for (i, c) in RejectCause::ALL.iter().enumerate() {
             assert_eq!(c.index(), i);
+            // Names are unique (the summaries print them).
+            for d in &RejectCause::ALL[..i] {
+                assert_ne!(c.name(), d.name());
+            }
         }
     }
 
@@ -163,6 +194,29 @@ mod tests {
             RejectCause::of(&IpcError::SequenceNotIncreasing { last: 3, got: 3 }),
             RejectCause::Sequence
         );
+        assert_eq!(
+            RejectCause::of(&IpcError::DuplicateSequence { seq: 3 }),
+            RejectCause::Duplicate
+        );
+        assert_eq!(
+            RejectCause::of(&IpcError::EpipolarMismatch {
+                index: 0,
+                distance_px: 40.0,
+                limit_px: 3.0
+            }),
+            RejectCause::StereoMismatch
+        );
+        assert_eq!(
+            RejectCause::of(&IpcError::DepthImplausible {
+                index: 1,
+                image: crate::Image::Right,
+                depth_m: -1.0,
+                max_depth_m: 10.0
+            }),
+            RejectCause::StereoMismatch
+        );
+        assert!(RejectCause::Duplicate.is_repeat() && RejectCause::Sequence.is_repeat());
+        assert!(!RejectCause::StereoMismatch.is_repeat() && !RejectCause::Stale.is_repeat());
         assert_eq!(
             RejectCause::of(&IpcError::PointMissing { index: 2 }),
             RejectCause::Unusable

@@ -4,10 +4,36 @@
 //! Two layers:
 //! * [`Validate::check`]: stateless content checks of one message against its rules and the
 //!   receiver's clock: finite values, counts within capacity, pixels inside the image, known
-//!   enumeration values, physical plausibility, timestamps neither in the future nor too old.
-//! * [`Validator`]: adds the stream check, `seq` strictly increasing per producer, and counts
-//!   accepted, rejected and missed samples. A sample from a different publisher (with one
-//!   publisher per service: the producer restarted) restarts the sequence.
+//!   enumeration values, physical plausibility, timestamps neither in the future nor too old,
+//!   and for stereo features built for a rig ([`FeatureRules::for_rig`]) the consistency of the
+//!   two images with the rig's geometry ([`StereoConsistency`]).
+//! * [`Validator`]: adds the stream check (the sequence policy below) and counts accepted,
+//!   rejected and missed samples.
+//!
+//! # Sequence policy
+//!
+//! `seq` is checked **per publisher** (iceoryx2's [`PublisherId`] of the sample; up to
+//! [`PUBLISHER_SLOTS`] publishers are remembered, the least recently seen is forgotten first),
+//! so interleaved publishers neither reset nor disturb each other's check:
+//! * the first sample of a publisher not seen before is accepted and starts its sequence. A
+//!   restarted producer (a new process, or a producer that re-creates its publisher: a new
+//!   session) has a new publisher id, so its lower `seq` is accepted at once
+//!   ([`Accepted::new_publisher`], counted in [`ValidatorStats::publisher_changes`]);
+//! * from a known publisher, `seq` must be newer than its last accepted one in serial-number
+//!   arithmetic: `0 < seq - last < 2^63` (wrapping), so a 64-bit counter that wraps to 0 goes
+//!   on; the samples in between are counted as missed;
+//! * the same `seq` again is a duplicate: rejected ([`IpcError::DuplicateSequence`], cause
+//!   `duplicate`);
+//! * a lower `seq` is rejected ([`IpcError::SequenceNotIncreasing`], cause `sequence`). If the
+//!   next sample of that publisher is again lower than its last accepted `seq` but higher than
+//!   the rejected one, the producer restarted (or wrapped a narrower) counter without a new
+//!   publisher: that second sample is accepted and the sequence continues from it
+//!   ([`Accepted::restarted`], counted in [`ValidatorStats::restarts`]). Such a producer loses
+//!   one sample, and the stream never stays rejected.
+//!
+//! Duplicates and lower sequence numbers carry nothing new
+//! ([`crate::reject::RejectCause::is_repeat`]): a consumer should treat them as missing
+//! samples (its staleness watchdog decides), not as bad ones.
 //!
 //! Always validate the copy returned by [`crate::ports::Subscriber::receive`], never the shared
 //! memory itself (a producer could change it between check and use).
@@ -21,6 +47,8 @@ use crate::msgs::{
 };
 use crate::ports::{PublisherId, Received};
 use core::f64::consts::PI;
+use vcc_core::camera::{Camera, StereoRig};
+use vcc_core::{Mat3, Vec2, Vec3};
 
 /// Tolerance of the rotation check: `max |R R^T - I|` and `|det R - 1|`.
 pub const ROTATION_TOLERANCE: f64 = 1e-6;
@@ -93,6 +121,163 @@ impl ImageBounds {
     }
 }
 
+/// The stereo consistency check of [`StereoFeatures`] against a calibrated rig.
+///
+/// * **identical images**: the valid pixels of the left and right slots must not all be equal
+///   (the same camera's detections in both slots: a duplicated stream);
+///
+/// then for every valid point pair, with both pixels first undistorted with their camera's
+/// calibration (`x_l`, `x_r`: ideal pixels, homogeneous):
+/// * **epipolar constraint**: the Sampson distance
+///   `|x_r^T F x_l| / sqrt((F x_l)_1^2 + (F x_l)_2^2 + (F^T x_r)_1^2 + (F^T x_r)_2^2)` must not
+///   exceed `epipolar_px`. `F = K_r^-T [t]x R K_l^-1` is the rig's fundamental matrix
+///   (`p_r = R p_l + t` in camera coordinates, [`StereoRig::to_opencv`]); the Sampson distance
+///   is the first-order distance (px) of the pair from the nearest pair that satisfies the
+///   constraint, so pixel noise of `sigma` px per coordinate in both images gives distances of
+///   about `sigma |N(0, 1)|` on every rig;
+/// * **depth**: the point triangulated from the two rays (least squares,
+///   `z_r n_r = z_l R n_l + t` for the normalised coordinates `n`) must lie in front of both
+///   cameras and no farther than `max_depth_m`: `0 < z_l, z_r <= max_depth_m`.
+///
+/// The epipolar constraint rejects left and right swapped on converging rigs (on the built-in
+/// rigs by 7 px or more, `ipc_bridge/tests/validate.rs`). On an exactly parallel rig it only
+/// checks `v_l = v_r`, which a swap keeps; there the depth test decides: a swap reverses the
+/// sign of the disparity, so the point triangulates behind both cameras. The same image in both
+/// slots is caught exactly by the first test; the geometric tests catch it too when it is not
+/// bit-identical (zero disparity on a parallel rig: infinite depth), except on a converging,
+/// nearly symmetric rig viewing a marker at the point both cameras look at (rig `o`: 3.3 px
+/// at least, just above the default limit), where a duplicated image is almost a consistent
+/// view.
+///
+/// A noise-free projection of any point in front of both cameras passes with distance 0 (to
+/// rounding). Nothing here allocates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StereoConsistency {
+    left: Camera,
+    right: Camera,
+    /// Fundamental matrix on ideal pixels (`x_r^T F x_l = 0`).
+    f: Mat3,
+    /// `R`: left camera coordinates to right camera coordinates.
+    r: Mat3,
+    /// `t`, m: `p_r = R p_l + t`.
+    t: Vec3,
+    /// Largest accepted Sampson distance, px.
+    pub epipolar_px: f64,
+    /// Largest accepted triangulated depth in either camera, m.
+    pub max_depth_m: f64,
+}
+
+impl StereoConsistency {
+    /// Default `epipolar_px`: 3 px (six standard deviations of the simulator's default 0.5 px
+    /// noise; a calibration error of a pixel or two still passes).
+    pub const DEFAULT_EPIPOLAR_PX: f64 = 3.0;
+    /// Default `max_depth_m`: 10 m (a marker held by an arm is within a few metres of the
+    /// cameras).
+    pub const DEFAULT_MAX_DEPTH_M: f64 = 10.0;
+
+    /// The check for `rig` with the default limits.
+    pub fn for_rig(rig: &StereoRig) -> Self {
+        let (r, t) = rig.to_opencv();
+        let tx = Mat3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0);
+        let e = tx * r;
+        let kl_inv = rig.left.intrinsics.inverse_matrix();
+        let kr_inv = rig.right.intrinsics.inverse_matrix();
+        Self {
+            left: rig.left,
+            right: rig.right,
+            f: kr_inv.transpose() * e * kl_inv,
+            r,
+            t,
+            epipolar_px: Self::DEFAULT_EPIPOLAR_PX,
+            max_depth_m: Self::DEFAULT_MAX_DEPTH_M,
+        }
+    }
+
+    /// The same check with other limits (px, m).
+    pub fn with_limits(self, epipolar_px: f64, max_depth_m: f64) -> Self {
+        Self {
+            epipolar_px,
+            max_depth_m,
+            ..self
+        }
+    }
+
+    /// The epipolar distance and the depths of a pair of ideal (undistorted) pixels.
+    pub fn measure(&self, left_ideal: &Vec2, right_ideal: &Vec2) -> PairGeometry {
+        let xl = Vec3::new(left_ideal.x, left_ideal.y, 1.0);
+        let xr = Vec3::new(right_ideal.x, right_ideal.y, 1.0);
+        let line_r = self.f * xl;
+        let line_l = self.f.transpose() * xr;
+        let den =
+            line_r.x * line_r.x + line_r.y * line_r.y + line_l.x * line_l.x + line_l.y * line_l.y;
+        let distance_px = xr.dot(&line_r).abs() / den.sqrt();
+        let nl = self.left.intrinsics.to_normalized(left_ideal);
+        let nr = self.right.intrinsics.to_normalized(right_ideal);
+        let a = self.r * Vec3::new(nl.x, nl.y, 1.0);
+        let b = Vec3::new(nr.x, nr.y, 1.0);
+        let (aa, bb, ab) = (a.dot(&a), b.dot(&b), a.dot(&b));
+        let (at, bt) = (a.dot(&self.t), b.dot(&self.t));
+        let det = aa * bb - ab * ab;
+        let depth_left = (ab * bt - at * bb) / det;
+        let depth_right = (aa * bt - ab * at) / det;
+        PairGeometry {
+            distance_px,
+            depth_left,
+            depth_right,
+        }
+    }
+
+    /// Checks a frame (see the type's docs): the images must not be identical, and every valid
+    /// point pair must fit the epipolar constraint and triangulate in front of both cameras.
+    pub fn check(&self, f: &StereoFeatures) -> Result<()> {
+        let valid = || (0..MAX_POINTS).filter_map(|i| f.point(i));
+        if valid().next().is_some() && valid().all(|(l, r)| l == r) {
+            return Err(IpcError::IdenticalImages);
+        }
+        for i in 0..MAX_POINTS {
+            let Some((l, r)) = f.point(i) else { continue };
+            let index = u8::try_from(i).unwrap_or(u8::MAX);
+            let ideal = |cam: &Camera, p: [f64; 2], image: Image| {
+                cam.undistort_pixel(&Vec2::new(p[0], p[1]))
+                    .map_err(|_| IpcError::NotUndistortable { image, index })
+            };
+            let pl = ideal(&self.left, l, Image::Left)?;
+            let pr = ideal(&self.right, r, Image::Right)?;
+            let g = self.measure(&pl, &pr);
+            if !(g.distance_px <= self.epipolar_px) {
+                return Err(IpcError::EpipolarMismatch {
+                    index,
+                    distance_px: g.distance_px,
+                    limit_px: self.epipolar_px,
+                });
+            }
+            for (image, depth_m) in [(Image::Left, g.depth_left), (Image::Right, g.depth_right)] {
+                if !(depth_m > 0.0 && depth_m <= self.max_depth_m) {
+                    return Err(IpcError::DepthImplausible {
+                        index,
+                        image,
+                        depth_m,
+                        max_depth_m: self.max_depth_m,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What [`StereoConsistency::measure`] finds for one pair of ideal pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairGeometry {
+    /// The Sampson distance from the epipolar constraint, px.
+    pub distance_px: f64,
+    /// Depth of the triangulated point along the left optical axis, m (infinite or NaN for
+    /// parallel rays).
+    pub depth_left: f64,
+    /// Depth along the right optical axis, m.
+    pub depth_right: f64,
+}
+
 /// Rules for [`StereoFeatures`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FeatureRules {
@@ -102,34 +287,51 @@ pub struct FeatureRules {
     pub right: ImageBounds,
     /// Limits on the capture time (age) and publish time (lead).
     pub freshness: Freshness,
+    /// The consistency of the two images with the rig (`None`: not checked, e.g. for the
+    /// reference rules that know no rig).
+    pub stereo: Option<StereoConsistency>,
 }
 
 impl FeatureRules {
     /// Default age limit: 200 ms (six frames at 30 Hz).
     pub const DEFAULT_MAX_AGE_NS: u64 = 200_000_000;
 
-    /// The reference 640 x 480 cameras, 200 ms age limit.
+    /// The reference 640 x 480 cameras, 200 ms age limit, no stereo consistency check (no rig).
     pub const REFERENCE: FeatureRules = FeatureRules {
         left: ImageBounds::REFERENCE,
         right: ImageBounds::REFERENCE,
         freshness: Freshness::max_age(Self::DEFAULT_MAX_AGE_NS),
+        stereo: None,
     };
 
-    /// The image sizes of a rig, 200 ms age limit.
-    pub fn for_rig(rig: &vcc_core::camera::StereoRig) -> Self {
+    /// The image sizes of a rig, 200 ms age limit, and its stereo consistency check with the
+    /// default limits ([`StereoConsistency::DEFAULT_EPIPOLAR_PX`],
+    /// [`StereoConsistency::DEFAULT_MAX_DEPTH_M`]).
+    pub fn for_rig(rig: &StereoRig) -> Self {
         Self {
             left: ImageBounds::of(&rig.left),
             right: ImageBounds::of(&rig.right),
             freshness: Freshness::max_age(Self::DEFAULT_MAX_AGE_NS),
+            stereo: Some(StereoConsistency::for_rig(rig)),
+        }
+    }
+
+    /// The same rules with other stereo consistency limits (px, m; no effect without a rig).
+    pub fn with_stereo_limits(self, epipolar_px: f64, max_depth_m: f64) -> Self {
+        Self {
+            stereo: self.stereo.map(|s| s.with_limits(epipolar_px, max_depth_m)),
+            ..self
         }
     }
 }
 
-/// Rules for [`JointState`]: plausibility limits (they catch garbage, they do not enforce the
-/// robot's safety limits) and freshness.
+/// Rules for [`JointState`]: the arm's joint ranges, plausibility limits of speed and torque
+/// (they catch garbage, they do not enforce the robot's safety limits) and freshness.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointStateRules {
-    /// `|q_i| <=`, rad.
+    /// `q_i >=`, rad.
+    pub q_min: [f64; JOINTS],
+    /// `q_i <=`, rad.
     pub q_max: [f64; JOINTS],
     /// `|qdot_i| <=`, rad/s.
     pub qdot_max: [f64; JOINTS],
@@ -140,13 +342,16 @@ pub struct JointStateRules {
 }
 
 /// UR5 torque limits (docs/method.md §8), N m.
-const UR5_TORQUE: [f64; JOINTS] = [150.0, 150.0, 150.0, 28.0, 28.0, 28.0];
+const UR5_TORQUE: [f64; JOINTS] = vcc_core::robot::ur5::TORQUE_LIMIT;
 
 impl JointStateRules {
-    /// UR5 (docs/method.md §8): `|q| <= 2 pi + 0.1`, `|qdot| <= 1.5 pi`, `|tau| <=` twice the rated
-    /// torques; age up to 20 ms (twenty 1 kHz samples).
+    /// UR5 (docs/method.md §8): `q` within the joint ranges `[-2 pi, 2 pi]`
+    /// ([`vcc_core::robot::ur5::POSITION_MIN`], [`vcc_core::robot::ur5::POSITION_MAX`]),
+    /// `|qdot| <= 1.5 pi`, `|tau| <=` twice the rated torques; age up to 20 ms (twenty 1 kHz
+    /// samples).
     pub const UR5: JointStateRules = JointStateRules {
-        q_max: [2.0 * PI + 0.1; JOINTS],
+        q_min: vcc_core::robot::ur5::POSITION_MIN,
+        q_max: vcc_core::robot::ur5::POSITION_MAX,
         qdot_max: [1.5 * PI; JOINTS],
         tau_max: [
             2.0 * UR5_TORQUE[0],
@@ -158,6 +363,15 @@ impl JointStateRules {
         ],
         freshness: Freshness::max_age(20_000_000),
     };
+
+    /// The same rules with other joint position limits, rad.
+    pub fn with_positions(self, q_min: [f64; JOINTS], q_max: [f64; JOINTS]) -> Self {
+        Self {
+            q_min,
+            q_max,
+            ..self
+        }
+    }
 }
 
 /// Rules for [`JointCommand`] (checked by the robot driver).
@@ -271,6 +485,32 @@ fn bounded(field: &'static str, v: &[f64; JOINTS], limit: &[f64; JOINTS]) -> Res
     Ok(())
 }
 
+/// Checks `min_i <= v_i <= max_i` (finite values; NaN bounds reject everything).
+fn within(
+    field: &'static str,
+    v: &[f64; JOINTS],
+    min: &[f64; JOINTS],
+    max: &[f64; JOINTS],
+) -> Result<()> {
+    finite_all(field, v)?;
+    for (i, ((x, lo), hi)) in v.iter().zip(min.iter()).zip(max.iter()).enumerate() {
+        let limit = if !(x >= lo) {
+            *lo
+        } else if !(x <= hi) {
+            *hi
+        } else {
+            continue;
+        };
+        return Err(IpcError::OutOfRange {
+            field,
+            index: u8::try_from(i).unwrap_or(u8::MAX),
+            value: *x,
+            limit,
+        });
+    }
+    Ok(())
+}
+
 /// Checks `n_points`, `valid_mask` and the valid pixels of a point set.
 fn check_points(
     n_points: u32,
@@ -363,7 +603,11 @@ impl Validate for StereoFeatures {
             ..rules.freshness
         };
         lead.check(self.t_publish_ns, now_ns)?;
-        rules.freshness.check(self.t_capture_ns, now_ns)
+        rules.freshness.check(self.t_capture_ns, now_ns)?;
+        match &rules.stereo {
+            Some(s) => s.check(self),
+            None => Ok(()),
+        }
     }
 }
 
@@ -371,7 +615,7 @@ impl Validate for JointState {
     type Rules = JointStateRules;
 
     fn check(&self, rules: &JointStateRules, now_ns: u64) -> Result<()> {
-        bounded("q", &self.q, &rules.q_max)?;
+        within("q", &self.q, &rules.q_min, &rules.q_max)?;
         bounded("qdot", &self.qdot, &rules.qdot_max)?;
         bounded("tau", &self.tau, &rules.tau_max)?;
         if CommandMode::from_u32(self.mode).is_none() {
@@ -470,16 +714,23 @@ impl Validate for MarkerPose {
     }
 }
 
+/// Publishers a [`Validator`] remembers (see the sequence policy in the module docs).
+pub const PUBLISHER_SLOTS: usize = 8;
+
 /// What [`Validator::accept`] learnt about an accepted sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Accepted {
-    /// Samples skipped since the previous accepted one (`seq` gap - 1; 0 for the first).
+    /// Samples skipped since the previous accepted one of the same publisher (`seq` gap - 1;
+    /// 0 for the first of a publisher and after a restart).
     pub missed: u64,
     /// `now - t_ns()` (for features: since capture), ns.
     pub age_ns: u64,
-    /// The sample comes from a publisher other than the previous accepted sample's (the
-    /// sequence restarted).
+    /// The first sample of a publisher not seen before, after another publisher had been seen
+    /// (a restarted producer, or a second one).
     pub new_publisher: bool,
+    /// The publisher restarted its sequence (a second lower `seq` in a row, see the module
+    /// docs).
+    pub restarted: bool,
 }
 
 /// Counters of a [`Validator`].
@@ -491,15 +742,39 @@ pub struct ValidatorStats {
     pub rejected: u64,
     /// Sum of the `missed` of accepted samples.
     pub missed: u64,
-    /// Times the sequence restarted because the publisher changed.
+    /// Accepted samples that were the first of a new publisher ([`Accepted::new_publisher`]).
     pub publisher_changes: u64,
+    /// Sequence restarts within one publisher ([`Accepted::restarted`]).
+    pub restarts: u64,
+}
+
+/// The sequence state of one publisher.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Stream {
+    origin: Option<PublisherId>,
+    /// `seq` of its last accepted sample.
+    last: u64,
+    /// A rejected lower `seq` (a candidate restart of the counter).
+    pending: Option<u64>,
+    /// [`Validator`]'s sample counter when it was last seen (for replacing the oldest).
+    seen: u64,
+}
+
+/// Whether `seq` is newer than `last` in serial-number arithmetic (`0 < seq - last < 2^63`,
+/// wrapping).
+fn newer(seq: u64, last: u64) -> bool {
+    let d = seq.wrapping_sub(last);
+    d != 0 && d < 1 << 63
 }
 
 /// Stateful validation of one input stream (see the module docs).
 #[derive(Debug, Clone, Copy)]
 pub struct Validator<M: Validate> {
     rules: M::Rules,
-    last: Option<(Option<PublisherId>, u64)>,
+    streams: [Option<Stream>; PUBLISHER_SLOTS],
+    /// Samples that reached the sequence check (the clock of [`Stream::seen`]).
+    clock: u64,
+    last_seq: Option<u64>,
     stats: ValidatorStats,
 }
 
@@ -508,7 +783,9 @@ impl<M: Validate> Validator<M> {
     pub fn new(rules: M::Rules) -> Self {
         Self {
             rules,
-            last: None,
+            streams: [None; PUBLISHER_SLOTS],
+            clock: 0,
+            last_seq: None,
             stats: ValidatorStats::default(),
         }
     }
@@ -523,18 +800,19 @@ impl<M: Validate> Validator<M> {
         self.stats
     }
 
-    /// `seq` of the last accepted sample.
+    /// `seq` of the last accepted sample (of any publisher).
     pub fn last_seq(&self) -> Option<u64> {
-        self.last.map(|(_, s)| s)
+        self.last_seq
     }
 
-    /// Forgets the sequence history (counters are kept).
+    /// Forgets the sequence history of every publisher (counters are kept).
     pub fn reset(&mut self) {
-        self.last = None;
+        self.streams = [None; PUBLISHER_SLOTS];
+        self.last_seq = None;
     }
 
-    /// Validates a received sample: content ([`Validate::check`]) and `seq` strictly
-    /// increasing for the same publisher.
+    /// Validates a received sample: content ([`Validate::check`]) and the sequence policy of
+    /// its publisher (module docs).
     pub fn accept(&mut self, r: &Received<M>, now_ns: u64) -> Result<Accepted> {
         self.accept_from(&r.msg, Some(r.origin), now_ns)
     }
@@ -555,6 +833,10 @@ impl<M: Validate> Validator<M> {
                 if a.new_publisher {
                     self.stats.publisher_changes += 1;
                 }
+                if a.restarted {
+                    self.stats.restarts += 1;
+                }
+                self.last_seq = Some(msg.seq());
             }
             Err(_) => self.stats.rejected += 1,
         }
@@ -569,21 +851,57 @@ impl<M: Validate> Validator<M> {
     ) -> Result<Accepted> {
         msg.check(&self.rules, now_ns)?;
         let seq = msg.seq();
-        let (missed, new_publisher) = match self.last {
-            Some((o, last)) if o == origin => {
-                if seq <= last {
-                    return Err(IpcError::SequenceNotIncreasing { last, got: seq });
-                }
-                (seq - last - 1, false)
-            }
-            Some(_) => (0, true),
-            None => (0, false),
-        };
-        self.last = Some((origin, seq));
-        Ok(Accepted {
-            missed,
+        self.clock += 1;
+        let clock = self.clock;
+        let mut accepted = Accepted {
+            missed: 0,
             age_ns: now_ns.saturating_sub(msg.t_ns()),
-            new_publisher,
-        })
+            new_publisher: false,
+            restarted: false,
+        };
+        let known = self
+            .streams
+            .iter_mut()
+            .flatten()
+            .find(|s| s.origin == origin);
+        match known {
+            Some(s) => {
+                s.seen = clock;
+                if seq == s.last {
+                    return Err(IpcError::DuplicateSequence { seq });
+                }
+                if newer(seq, s.last) {
+                    accepted.missed = seq.wrapping_sub(s.last) - 1;
+                } else if s.pending.is_some_and(|p| newer(seq, p)) {
+                    accepted.restarted = true;
+                } else {
+                    s.pending = Some(seq);
+                    return Err(IpcError::SequenceNotIncreasing {
+                        last: s.last,
+                        got: seq,
+                    });
+                }
+                s.last = seq;
+                s.pending = None;
+            }
+            None => {
+                accepted.new_publisher = self.streams.iter().any(Option::is_some);
+                let stream = Stream {
+                    origin,
+                    last: seq,
+                    pending: None,
+                    seen: clock,
+                };
+                // A free slot, else the publisher seen least recently.
+                let slot = self
+                    .streams
+                    .iter_mut()
+                    .min_by_key(|s| s.map_or(0, |s| s.seen));
+                if let Some(slot) = slot {
+                    *slot = Some(stream);
+                }
+            }
+        }
+        Ok(accepted)
     }
 }

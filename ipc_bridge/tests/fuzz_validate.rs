@@ -110,6 +110,53 @@ proptest! {
         }
     }
 
+    /// The stereo consistency check on arbitrary pixels inside the images (rig O, and rig O
+    /// with strong lens distortion) never panics, and rejects only as a stereo mismatch or an
+    /// unusable (not undistortable) pixel.
+    #[test]
+    fn stereo_check_of_arbitrary_pixels(
+        px in proptest::collection::vec(0.0f64..1.0, 16),
+        n in 1u32..=8,
+        distorted in any::<bool>(),
+    ) {
+        use vcc_ipc::reject::RejectCause;
+        let mut rig = vcc_core::rigs::rig_o().unwrap().rig;
+        if distorted {
+            for cam in [&mut rig.left, &mut rig.right] {
+                cam.distortion = vcc_core::camera::Distortion {
+                    k1: -0.35,
+                    k2: 0.12,
+                    p1: 0.001,
+                    p2: -0.002,
+                    k3: -0.02,
+                };
+            }
+        }
+        let rules = FeatureRules::for_rig(&rig);
+        let mut f = StereoFeatures {
+            t_capture_ns: NOW - 1_000_000,
+            t_publish_ns: NOW,
+            seq: 1,
+            ..StereoFeatures::default()
+        };
+        for i in 0..n as usize {
+            let k = 4 * (i % 4);
+            let p = |j: usize, size: f64| px[(k + j + i) % 16] * size;
+            f.set_point(i, Some(([p(0, 640.0), p(1, 480.0)], [p(2, 640.0), p(3, 480.0)])));
+        }
+        match f.check(&rules, NOW) {
+            Ok(()) => {}
+            Err(e) => {
+                let c = RejectCause::of(&e);
+                prop_assert!(
+                    c == RejectCause::StereoMismatch || c == RejectCause::Unusable,
+                    "{e:?}"
+                );
+                prop_assert!(e.is_content_error());
+            }
+        }
+    }
+
     #[test]
     fn accepted_features_satisfy_every_invariant(f in features_strategy()) {
         let rules = FeatureRules::REFERENCE;
@@ -131,10 +178,10 @@ proptest! {
                 prop_assert!(f.t_publish_ns <= NOW + Freshness::DEFAULT_FUTURE_NS);
                 prop_assert!(NOW - f.t_capture_ns <= FeatureRules::DEFAULT_MAX_AGE_NS);
                 prop_assert_eq!(a.missed, 0);
-                // The same sample again is a replay.
+                // The same sample again is a duplicate.
                 prop_assert_eq!(
                     v.accept_from(&f, None, NOW).map_err(|e| e.kind()),
-                    Err("SequenceNotIncreasing")
+                    Err("DuplicateSequence")
                 );
             }
             Err(e) => prop_assert!(e.is_content_error(), "{e:?}"),

@@ -209,6 +209,11 @@ pub struct Summary {
     pub commands: [u64; 3],
     /// Controller errors.
     pub controller_errors: u64,
+    /// Feature stream: new publishers (restarted producers) / sequence restarts within a
+    /// publisher / samples missed (`seq` gaps) ([`vcc_ipc::validate::ValidatorStats`]).
+    pub feature_stream: [u64; 3],
+    /// The same for the joint-state stream.
+    pub joint_state_stream: [u64; 3],
     /// Events dropped because the status queue was full.
     pub dropped_events: u64,
     /// Stopped by SIGINT/SIGTERM.
@@ -268,6 +273,8 @@ impl Summary {
             target_seq: targets.seq,
             commands: [c.commands_sent, c.commands_failed, c.commands_clamped],
             controller_errors: c.controller_errors,
+            feature_stream: stream(&cycle.stream_stats().0),
+            joint_state_stream: stream(&cycle.stream_stats().1),
             dropped_events: dropped,
             signalled,
         }
@@ -354,6 +361,17 @@ impl Summary {
             t.pop();
             t.push('\n');
         }
+        for (what, [new, restarts, _]) in [
+            ("features", self.feature_stream),
+            ("joint states", self.joint_state_stream),
+        ] {
+            if new > 0 || restarts > 0 {
+                t.push_str(&format!(
+                    "{what} stream: {new} new publisher(s) (restarted producers), {restarts} \
+                     sequence restart(s) within a publisher\n"
+                ));
+            }
+        }
         t.push_str("transitions:");
         for tc in &self.transitions {
             t.push_str(&format!(" {}->{} x{}", tc.from, tc.to, tc.count));
@@ -384,6 +402,11 @@ impl log::Log for StderrLogger {
 }
 
 static LOGGER: StderrLogger = StderrLogger;
+
+/// New publishers, sequence restarts and missed samples of a stream.
+fn stream(s: &vcc_ipc::validate::ValidatorStats) -> [u64; 3] {
+    [s.publisher_changes, s.restarts, s.missed]
+}
 
 /// The causes seen in `c`, named.
 fn by_cause(c: &RejectCounts) -> Vec<(&'static str, u64)> {
@@ -608,6 +631,10 @@ fn log_event(ev: &Event, rate_hz: u32) {
             Reason::FeaturesInvalid => {
                 "the camera frames are rejected (see the rejection counts)".to_owned()
             }
+            Reason::StereoMismatch => "the left and right features do not fit the rig's stereo \
+                 geometry (cameras swapped? the same image twice? the wrong rig?): \
+                 safety.epipolar_px, safety.stereo_max_depth_m"
+                .to_owned(),
             Reason::JointStateStale => "no joint state yet (or too old)".to_owned(),
             Reason::JointStateInvalid => {
                 "the joint states are rejected (see the rejection counts)".to_owned()

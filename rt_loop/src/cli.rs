@@ -28,7 +28,7 @@ use vcc_core::robot::placement::{facing_pose, placement, workspace_centre};
 use vcc_core::robot::ur5::tuned_smc;
 use vcc_core::so3::{exp, log};
 use vcc_core::vcc::VccModel;
-use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
+use vcc_ipc::validate::TargetRules;
 use vcc_rig::resolve_rig_document;
 
 use crate::app::{self, exit};
@@ -138,8 +138,8 @@ fn build(cfg: &Config, config_path: &Path) -> Result<Built, String> {
         cfg,
         ctrl,
         &goal,
-        FeatureRules::for_rig(&setup.rig),
-        JointStateRules::UR5,
+        cfg.feature_rules(&setup.rig),
+        cfg.joint_state_rules(),
         TargetIntake::new(
             TargetRules::for_rig(&setup.rig),
             setup.world,
@@ -202,6 +202,29 @@ pub fn run(args: Args) -> ExitCode {
             built.goal.t.as_slice(),
             v3(&built.goal.t),
             rotvec_deg,
+        );
+        let s = &cfg.safety;
+        let l = &cfg.limits;
+        let rad = |v: &[f64; 6]| {
+            v.iter()
+                .map(|x| format!("{x:.4}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        println!(
+            "input checks: frames stereo-consistent with the rig (safety.epipolar_px {} px, \
+             safety.stereo_max_depth_m {} m); joint positions in [{}] .. [{}] rad \
+             (limits.position_min, limits.position_max); faults: joint jump beyond {} x \
+             limits.velocity x dt + {} rad (safety.joint_jump_margin), acceleration beyond {} x \
+             limits.acceleration, torque beyond {} x limits.torque",
+            s.epipolar_px,
+            s.stereo_max_depth_m,
+            rad(&l.position_min),
+            rad(&l.position_max),
+            s.overspeed_factor,
+            s.joint_jump_margin,
+            s.over_acceleration_factor,
+            s.over_torque_factor,
         );
         return ExitCode::SUCCESS;
     }

@@ -40,6 +40,8 @@
 //! acceleration = [...]      # rad/s^2 per joint
 //! torque = [...]            # N m per joint
 //! hold_deceleration = 2.0   # rad/s^2, the ramp to standstill
+//! position_min = [...]      # rad per joint, default the UR5's -2 pi
+//! position_max = [...]      # rad per joint, default the UR5's 2 pi
 //! [safety]
 //! frame_rate_hz = 30.0
 //! feature_stale_frames = 2
@@ -51,10 +53,16 @@
 //! overspeed_factor = 1.5
 //! torque_hold = "velocity"  # velocity | torque: how the torque controller holds
 //! hold_bandwidth = 100.0    # rad/s, the PI of torque_hold = "torque" (<= rate_hz / 5)
+//! epipolar_px = 3.0         # px, stereo consistency of every frame with the rig
+//! stereo_max_depth_m = 10.0 # m, farthest triangulated corner accepted
+//! joint_jump_margin = 0.01  # rad, continuity bound of consecutive joint states
+//! over_acceleration_factor = 10.0  # fault above this times limits.acceleration (measured)
+//! over_torque_factor = 1.5  # fault above this times limits.torque (measured)
 //! ```
 
 use serde::Deserialize;
 use std::fmt;
+use vcc_ipc::validate::{FeatureRules, JointStateRules};
 
 /// Joints of the arm.
 pub const JOINTS: usize = 6;
@@ -307,6 +315,13 @@ pub struct LimitsConfig {
     pub torque: [f64; JOINTS],
     /// Deceleration of the ramp to standstill (Holding, Fault, shutdown), rad/s^2, in (0, 100].
     pub hold_deceleration: f64,
+    /// Lower joint position limits, rad, each in `[-2 pi, 2 pi]` (the UR5's joint range,
+    /// [`vcc_core::robot::ur5::POSITION_MIN`], the default). A measured joint state beyond
+    /// them is rejected (`out_of_range`) and latches the fault `position_limit`.
+    pub position_min: [f64; JOINTS],
+    /// Upper joint position limits, rad, each in `(position_min, 2 pi]` (default
+    /// [`vcc_core::robot::ur5::POSITION_MAX`]).
+    pub position_max: [f64; JOINTS],
 }
 
 impl Default for LimitsConfig {
@@ -316,6 +331,8 @@ impl Default for LimitsConfig {
             acceleration: [4.0; JOINTS],
             torque: [150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
             hold_deceleration: 2.0,
+            position_min: vcc_core::robot::ur5::POSITION_MIN,
+            position_max: vcc_core::robot::ur5::POSITION_MAX,
         }
     }
 }
@@ -346,6 +363,27 @@ pub struct SafetyConfig {
     /// Bandwidth of the joint-velocity PI of `torque_hold = "torque"`, rad/s, in
     /// `[5, rate_hz / 5]` when that hold is used (100 needs 500 Hz or more).
     pub hold_bandwidth: f64,
+    /// Stereo consistency of every feature frame with the rig: the largest Sampson distance of a
+    /// point pair from the rig's epipolar constraint, px, in (0, 100] (default 3: six standard
+    /// deviations of 0.5 px pixel noise). A frame beyond it (or with a corner triangulating
+    /// behind a camera or beyond `stereo_max_depth_m`) is rejected as `stereo_mismatch` and
+    /// holds: left and right swapped, the same image twice ([`vcc_ipc::validate::StereoConsistency`]).
+    pub epipolar_px: f64,
+    /// The farthest triangulated corner accepted, m, in (0, 1000] (default 10). On a parallel
+    /// rig the same image in both slots triangulates at infinity, or with slightly different
+    /// intrinsics at tens of metres: this bound rejects it.
+    pub stereo_max_depth_m: f64,
+    /// The continuity bound of consecutive joint states: fault `joint_jump` when
+    /// `|q_k - q_(k-1)| > overspeed_factor * limits.velocity * (t_k - t_(k-1)) + joint_jump_margin`
+    /// (sample timestamps), rad, in [0, 1] (default 0.01: encoder noise and a late sample).
+    pub joint_jump_margin: f64,
+    /// Fault `over_acceleration` when a measured joint acceleration (the change of the measured
+    /// speed over at least 10 ms of sample time) exceeds this times `limits.acceleration`, in
+    /// [1, 1000] (default 10).
+    pub over_acceleration_factor: f64,
+    /// Fault `over_torque` when a measured joint torque exceeds this times `limits.torque`, in
+    /// [1, 10] (default 1.5).
+    pub over_torque_factor: f64,
 }
 
 /// How the torque-output controller stops in Holding, Fault and at shutdown (the ramp to
@@ -376,6 +414,11 @@ impl Default for SafetyConfig {
             overspeed_factor: 1.5,
             torque_hold: TorqueHold::Velocity,
             hold_bandwidth: 100.0,
+            epipolar_px: vcc_ipc::validate::StereoConsistency::DEFAULT_EPIPOLAR_PX,
+            stereo_max_depth_m: vcc_ipc::validate::StereoConsistency::DEFAULT_MAX_DEPTH_M,
+            joint_jump_margin: 0.01,
+            over_acceleration_factor: 10.0,
+            over_torque_factor: 1.5,
         }
     }
 }
@@ -511,6 +554,19 @@ impl Config {
         (frames / self.safety.frame_rate_hz * f64::from(self.loop_.rate_hz)).ceil() as u64
     }
 
+    /// The validation rules of the stereo features: the rig's image sizes and its stereo
+    /// consistency check with `safety.epipolar_px` and `safety.stereo_max_depth_m`.
+    pub fn feature_rules(&self, rig: &vcc_core::camera::StereoRig) -> FeatureRules {
+        FeatureRules::for_rig(rig)
+            .with_stereo_limits(self.safety.epipolar_px, self.safety.stereo_max_depth_m)
+    }
+
+    /// The validation rules of the joint states: the UR5's plausibility limits with the joint
+    /// positions limited to `[limits.position_min, limits.position_max]`.
+    pub fn joint_state_rules(&self) -> JointStateRules {
+        JointStateRules::UR5.with_positions(self.limits.position_min, self.limits.position_max)
+    }
+
     /// Checks every value; the first violation is returned.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let l = &self.loop_;
@@ -582,6 +638,31 @@ impl Config {
             100.0,
             true,
         )?;
+        let (arm_min, arm_max) = (
+            vcc_core::robot::ur5::POSITION_MIN,
+            vcc_core::robot::ur5::POSITION_MAX,
+        );
+        for j in 0..JOINTS {
+            check_range(
+                &format!("limits.position_min[{j}]"),
+                m.position_min[j],
+                arm_min[j],
+                arm_max[j],
+                false,
+            )?;
+            let field = format!("limits.position_max[{j}]");
+            check_range(&field, m.position_max[j], arm_min[j], arm_max[j], false)?;
+            if !(m.position_max[j] > m.position_min[j]) {
+                return Err(invalid(
+                    field,
+                    format!(
+                        "in (limits.position_min[{j}] = {}, {}]",
+                        m.position_min[j], arm_max[j]
+                    ),
+                    m.position_max[j],
+                ));
+            }
+        }
         let s = &self.safety;
         check_range("safety.frame_rate_hz", s.frame_rate_hz, 1.0, 1000.0, false)?;
         check_int(
@@ -620,6 +701,35 @@ impl Config {
         check_range(
             "safety.overspeed_factor",
             s.overspeed_factor,
+            1.0,
+            10.0,
+            false,
+        )?;
+        check_range("safety.epipolar_px", s.epipolar_px, 0.0, 100.0, true)?;
+        check_range(
+            "safety.stereo_max_depth_m",
+            s.stereo_max_depth_m,
+            0.0,
+            1000.0,
+            true,
+        )?;
+        check_range(
+            "safety.joint_jump_margin",
+            s.joint_jump_margin,
+            0.0,
+            1.0,
+            false,
+        )?;
+        check_range(
+            "safety.over_acceleration_factor",
+            s.over_acceleration_factor,
+            1.0,
+            1000.0,
+            false,
+        )?;
+        check_range(
+            "safety.over_torque_factor",
+            s.over_torque_factor,
             1.0,
             10.0,
             false,
@@ -672,6 +782,30 @@ mod tests {
     }
 
     #[test]
+    fn the_validation_rules_follow_the_configuration() {
+        let c = Config::from_toml(
+            "[limits]\nposition_min = [-1.0, -2.0, -3.0, -1.0, -1.0, -1.0]\n\
+             position_max = [1.0, 2.0, 3.0, 1.0, 1.0, 1.0]\n\
+             [safety]\nepipolar_px = 1.5\nstereo_max_depth_m = 4.0\n",
+        )
+        .unwrap();
+        let j = c.joint_state_rules();
+        assert_eq!(j.q_min, [-1.0, -2.0, -3.0, -1.0, -1.0, -1.0]);
+        assert_eq!(j.q_max, [1.0, 2.0, 3.0, 1.0, 1.0, 1.0]);
+        let rig = vcc_core::rigs::rig_o().unwrap().rig;
+        let s = c.feature_rules(&rig).stereo.expect("a stereo check");
+        assert_eq!((s.epipolar_px, s.max_depth_m), (1.5, 4.0));
+        // The defaults: the UR5's joint range, 3 px, 10 m.
+        let d = Config::default();
+        assert_eq!(
+            d.joint_state_rules().q_max,
+            vcc_core::robot::ur5::POSITION_MAX
+        );
+        let s = d.feature_rules(&rig).stereo.unwrap();
+        assert_eq!((s.epipolar_px, s.max_depth_m), (3.0, 10.0));
+    }
+
+    #[test]
     fn rates() {
         for r in RATES_HZ {
             let c = Config::from_toml(&format!("[loop]\nrate_hz = {r}\n")).unwrap();
@@ -710,6 +844,39 @@ mod tests {
                 "controller.k_p[5]",
             ),
             ("[ipc]\ndomain = \"a_b\"\n", "ipc.domain"),
+            (
+                "[safety]\nepipolar_px = 0.0\n",
+                "safety.epipolar_px: must be in (0, 100], got 0.0",
+            ),
+            (
+                "[safety]\nstereo_max_depth_m = -1.0\n",
+                "safety.stereo_max_depth_m: must be in (0, 1000]",
+            ),
+            (
+                "[safety]\njoint_jump_margin = nan\n",
+                "safety.joint_jump_margin: must be in [0, 1]",
+            ),
+            (
+                "[safety]\nover_acceleration_factor = 0.5\n",
+                "safety.over_acceleration_factor: must be in [1, 1000], got 0.5",
+            ),
+            (
+                "[safety]\nover_torque_factor = 11.0\n",
+                "safety.over_torque_factor: must be in [1, 10], got 11.0",
+            ),
+            (
+                "[limits]\nposition_max = [6.0, 6.0, 6.0, 6.0, 6.0, 7.0]\n",
+                "limits.position_max[5]: must be in [-6.283185307179586, 6.283185307179586], got 7.0",
+            ),
+            (
+                "[limits]\nposition_min = [-6.0, -6.0, -6.0, -6.0, -6.5, -6.0]\n",
+                "limits.position_min[4]: must be in [-6.283185307179586, 6.283185307179586], got -6.5",
+            ),
+            (
+                "[limits]\nposition_min = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]\n\
+                 position_max = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n",
+                "limits.position_max[2]: must be in (limits.position_min[2] = 1, 6.283185307179586], got 1.0",
+            ),
             (
                 "[goal]\noffset_m = [0.0, 0.0, 0.9]\n",
                 "goal.offset_m[2]: must be in [-0.5, 0.5], got 0.9",

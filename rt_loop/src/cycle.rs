@@ -1,7 +1,9 @@
 //! One control cycle over pre-allocated state.
 //!
 //! [`Cycle::step`] is the whole cycle without I/O: intake of the newest joint state and
-//! features (validated by vcc-ipc; a rejected sample is counted and never used), the control
+//! features (validated by vcc-ipc, including the stereo consistency of every frame with the rig;
+//! a rejected sample is counted and never used), the joint-state limit checks
+//! ([`JointStateChecks`]: position, continuity, speed, acceleration, torque), the control
 //! law (any kind of the registry, [`vcc_core::control::registry`]), the safety state machine
 //! ([`crate::safety`]), command shaping ([`crate::shaping`]) and the [`JointCommand`] to
 //! publish; [`Cycle::intake_target`] takes a new servo target ([`crate::target`]). The ports it
@@ -14,12 +16,12 @@ use vcc_core::Vec6;
 use vcc_core::control::{ControlInputs, Controller, JointVelocityPi, OutputMode, VisualReference};
 use vcc_core::marker::StereoObservation;
 use vcc_core::vcc::MarkerFeatures;
-use vcc_ipc::Received;
 use vcc_ipc::msgs::{
     CommandMode, ControllerStatus, FaultReasons, JointCommand, JointState, StereoFeatures, Target,
 };
 use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::validate::{FeatureRules, JointStateRules, Validator};
+use vcc_ipc::{IpcError, Received};
 
 use crate::config::{Config, JOINTS, TorqueHold};
 use crate::controller::Goal;
@@ -91,6 +93,124 @@ pub struct WaitEvent {
     pub conditioning: f64,
 }
 
+/// The shortest sample-time baseline of the measured joint acceleration, ns (10 ms): the
+/// change of the measured speed is taken over at least this long, so that sample-time jitter
+/// (a late sample followed by an early one) and speed noise do not look like accelerations.
+pub const ACCELERATION_WINDOW_NS: u64 = 10_000_000;
+
+/// The limit checks of accepted joint states (faults, [`crate::safety`]): continuity,
+/// speed, acceleration and torque. The position limits are part of the joint-state validation
+/// ([`Config::joint_state_rules`]); a state rejected for its position, speed or torque latches
+/// the same faults ([`JointStateChecks::fault_of_rejection`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointStateChecks {
+    /// Fault `limit_violated` above `overspeed_factor * limits.velocity`, rad/s.
+    pub overspeed: [f64; JOINTS],
+    /// The continuity margin, rad (`safety.joint_jump_margin`).
+    pub jump_margin: f64,
+    /// Fault `over_acceleration` above `over_acceleration_factor * limits.acceleration`,
+    /// rad/s^2.
+    pub acceleration: [f64; JOINTS],
+    /// Fault `over_torque` above `over_torque_factor * limits.torque`, N m.
+    pub torque: [f64; JOINTS],
+    /// The previous checked sample: time (ns) and positions (rad).
+    prev: Option<(u64, [f64; JOINTS])>,
+    /// The reference sample of the acceleration estimate: time (ns) and measured speeds.
+    accel_ref: Option<(u64, [f64; JOINTS])>,
+}
+
+impl JointStateChecks {
+    /// The limits of a configuration.
+    pub fn from_config(cfg: &Config) -> Self {
+        let s = &cfg.safety;
+        let l = &cfg.limits;
+        Self {
+            overspeed: l.velocity.map(|v| v * s.overspeed_factor),
+            jump_margin: s.joint_jump_margin,
+            acceleration: l.acceleration.map(|a| a * s.over_acceleration_factor),
+            torque: l.torque.map(|t| t * s.over_torque_factor),
+            prev: None,
+            accel_ref: None,
+        }
+    }
+
+    /// Forgets the previous samples (after a fault reset: what was measured before the
+    /// operator cleared the fault does not fault again).
+    pub fn reset(&mut self) {
+        self.prev = None;
+        self.accel_ref = None;
+    }
+
+    /// The fault of a joint state rejected by validation for a finite value beyond its limit:
+    /// a position (`position_limit`), a speed (`limit_violated`) or a torque (`over_torque`).
+    pub fn fault_of_rejection(e: &IpcError) -> Option<Reason> {
+        match e {
+            IpcError::OutOfRange { field: "q", .. } => Some(Reason::PositionLimit),
+            IpcError::OutOfRange { field: "qdot", .. } => Some(Reason::LimitViolated),
+            IpcError::OutOfRange { field: "tau", .. } => Some(Reason::OverTorque),
+            _ => None,
+        }
+    }
+
+    /// Checks an accepted joint state `j` against the previous checked ones: the first fault
+    /// found, in the order jump, speed, acceleration, torque. Sample times are the states'
+    /// `t_ns`; a time that goes back counts as no time.
+    pub fn check(&mut self, j: &JointState) -> Option<Reason> {
+        let mut fault = None;
+        let mut found = |r: Reason| {
+            if fault.is_none() {
+                fault = Some(r);
+            }
+        };
+        if let Some((t0, q0)) = self.prev {
+            let dt = j.t_ns.saturating_sub(t0) as f64 * 1e-9;
+            let jumped =
+                j.q.iter()
+                    .zip(&q0)
+                    .zip(&self.overspeed)
+                    .any(|((q, q0), v)| !((q - q0).abs() <= v * dt + self.jump_margin));
+            if jumped {
+                found(Reason::JointJump);
+            }
+        }
+        self.prev = Some((j.t_ns, j.q));
+        if j.qdot
+            .iter()
+            .zip(&self.overspeed)
+            .any(|(v, lim)| !(v.abs() <= *lim))
+        {
+            found(Reason::LimitViolated);
+        }
+        match self.accel_ref {
+            Some((t0, v0)) if j.t_ns >= t0 => {
+                let dt_ns = j.t_ns - t0;
+                if dt_ns >= ACCELERATION_WINDOW_NS {
+                    let dt = dt_ns as f64 * 1e-9;
+                    let over = j
+                        .qdot
+                        .iter()
+                        .zip(&v0)
+                        .zip(&self.acceleration)
+                        .any(|((v, v0), a)| !((v - v0).abs() <= a * dt));
+                    if over {
+                        found(Reason::OverAcceleration);
+                    }
+                    self.accel_ref = Some((j.t_ns, j.qdot));
+                }
+            }
+            _ => self.accel_ref = Some((j.t_ns, j.qdot)),
+        }
+        if j.tau
+            .iter()
+            .zip(&self.torque)
+            .any(|(t, lim)| !(t.abs() <= *lim))
+        {
+            found(Reason::OverTorque);
+        }
+        fault
+    }
+}
+
 /// The pre-allocated state of the cycle.
 #[derive(Debug, Clone)]
 pub struct Cycle {
@@ -118,7 +238,7 @@ pub struct Cycle {
     torque_active: bool,
     /// The last hold torque (resent while no new joint state arrives), N m.
     hold_tau: [f64; JOINTS],
-    overspeed: [f64; JOINTS],
+    joint_checks: JointStateChecks,
     dt: f64,
     cmd_seq: u64,
     conditioning: f64,
@@ -136,7 +256,8 @@ fn vec6(a: &[f64; JOINTS]) -> Vec6 {
 
 impl Cycle {
     /// A cycle for `cfg` with the given controller, initial goal (the configuration's `[goal]`),
-    /// validation rules and target intake.
+    /// validation rules (the binary passes [`Config::feature_rules`] and
+    /// [`Config::joint_state_rules`]) and target intake.
     pub fn new(
         cfg: &Config,
         ctrl: Controller,
@@ -181,7 +302,7 @@ impl Cycle {
             since_joint: u64::MAX,
             supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
             shaper: Shaper::new(&cfg.limits, dt),
-            overspeed: cfg.limits.velocity.map(|v| v * cfg.safety.overspeed_factor),
+            joint_checks: JointStateChecks::from_config(cfg),
             dt,
             cmd_seq: 0,
             conditioning: f64::NAN,
@@ -227,9 +348,25 @@ impl Cycle {
     }
 
     /// Clears a latched fault (the operator's explicit action): Fault -> Waiting, from where
-    /// fresh valid inputs lead back to Servoing as at start-up. `None` if there was no fault.
+    /// fresh valid inputs lead back to Servoing as at start-up; the joint-state checks start
+    /// afresh. `None` if there was no fault.
     pub fn reset_fault(&mut self) -> Option<Transition> {
-        self.supervisor.reset_fault()
+        let t = self.supervisor.reset_fault();
+        if t.is_some() {
+            self.joint_checks.reset();
+        }
+        t
+    }
+
+    /// The stream counters of the feature and joint-state validators (new publishers,
+    /// sequence restarts, missed samples; [`vcc_ipc::validate::ValidatorStats`]).
+    pub fn stream_stats(
+        &self,
+    ) -> (
+        vcc_ipc::validate::ValidatorStats,
+        vcc_ipc::validate::ValidatorStats,
+    ) {
+        (self.features.stats(), self.joints.stats())
     }
 
     /// The target intake's counters.
@@ -301,24 +438,27 @@ impl Cycle {
         }
     }
 
+    /// Takes the newest joint state: the rejection cause (if rejected) and the joint-state
+    /// limit fault (if any, [`JointStateChecks`]).
     fn intake_joint(
         &mut self,
         r: Option<Received<JointState>>,
         now_ns: u64,
-    ) -> Option<RejectCause> {
-        let r = r?;
+    ) -> (Option<RejectCause>, Option<Reason>) {
+        let Some(r) = r else { return (None, None) };
         match self.joints.accept(&r, now_ns) {
             Ok(_) => {
+                let fault = self.joint_checks.check(&r.msg);
                 self.counters.joints_accepted += 1;
                 self.last_joint = Some(r.msg);
                 self.since_joint = 0;
-                None
+                (None, fault)
             }
             Err(e) => {
                 let cause = RejectCause::of(&e);
                 self.counters.joints_rejected += 1;
                 self.counters.joint_rejects.add(cause);
-                Some(cause)
+                (Some(cause), JointStateChecks::fault_of_rejection(&e))
             }
         }
     }
@@ -400,14 +540,7 @@ impl Cycle {
         self.since_features = self.since_features.saturating_add(1);
         self.since_joint = self.since_joint.saturating_add(1);
         let (features_new, features_rejected) = self.intake_features(features, now_ns);
-        let joint_rejected = self.intake_joint(joint, now_ns);
-        let limit_violated = self.last_joint.as_ref().is_some_and(|j| {
-            self.since_joint == 0
-                && j.qdot
-                    .iter()
-                    .zip(&self.overspeed)
-                    .any(|(v, lim)| !(v.abs() <= *lim))
-        });
+        let (joint_rejected, joint_fault) = self.intake_joint(joint, now_ns);
 
         let was = self.supervisor.state();
         let request = self.evaluate(cycle);
@@ -427,7 +560,7 @@ impl Cycle {
             cycles_since_joint: self.since_joint,
             conditioning: (!self.conditioning.is_nan()).then_some(self.conditioning),
             consecutive_overruns,
-            limit_violated,
+            joint_fault,
             non_finite_output: non_finite,
         };
         let transition = self.supervisor.step(&obs);
@@ -573,5 +706,144 @@ impl Cycle {
         s.feature_age_max_ns = self.feature_age_max_ns;
         s.last_features_seq = self.features.last_seq().unwrap_or(0);
         s.last_joint_state_seq = self.joints.last_seq().unwrap_or(0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const T0: u64 = 1_000_000_000_000;
+
+    fn state(t_ns: u64, q: [f64; JOINTS], qdot: [f64; JOINTS]) -> JointState {
+        JointState {
+            t_ns,
+            q,
+            qdot,
+            ..JointState::default()
+        }
+    }
+
+    fn checks() -> JointStateChecks {
+        // limits.velocity 1 rad/s x 1.5, acceleration 4 x 10, torque 150/28 x 1.5, margin 0.01.
+        JointStateChecks::from_config(&Config::default())
+    }
+
+    /// The fault of `b` checked right after `a`.
+    fn after(a: &JointState, b: &JointState) -> Option<Reason> {
+        let mut c = checks();
+        assert_eq!(c.check(a), None);
+        c.check(b)
+    }
+
+    #[test]
+    fn continuity_follows_the_speed_limit_and_the_sample_times() {
+        let a = state(T0, [0.0; JOINTS], [0.0; JOINTS]);
+        // 1 ms later: 1.5 rad/s x 1 ms + 0.01 rad = 0.0115 rad allowed.
+        let mut b = state(T0 + 1_000_000, [0.0; JOINTS], [0.0; JOINTS]);
+        b.q[2] = 0.0114;
+        assert_eq!(after(&a, &b), None);
+        b.q[2] = 0.0116;
+        assert_eq!(after(&a, &b), Some(Reason::JointJump));
+        // The 0.5 rad jump of issue 12; allowed only after (0.5 - 0.01) / 1.5 = 327 ms without
+        // a sample.
+        b.q[2] = 0.5;
+        assert_eq!(after(&a, &b), Some(Reason::JointJump));
+        b.t_ns = T0 + 320_000_000;
+        assert_eq!(after(&a, &b), Some(Reason::JointJump));
+        b.t_ns = T0 + 330_000_000;
+        assert_eq!(after(&a, &b), None);
+        // A sample time that goes back counts as no time: only the margin.
+        let mut back = state(T0 - 5_000_000, [0.0; JOINTS], [0.0; JOINTS]);
+        back.q[0] = -0.02;
+        assert_eq!(after(&a, &back), Some(Reason::JointJump));
+        back.q[0] = f64::NAN;
+        assert_eq!(after(&a, &back), Some(Reason::JointJump));
+        // Each sample is checked against the one before it: a slow drift is no jump, and after
+        // a reset the first sample is checked against nothing.
+        let mut c = checks();
+        for k in 0..100u64 {
+            let mut s = state(T0 + k * 1_000_000, [0.0; JOINTS], [0.0; JOINTS]);
+            s.q[3] = 0.001 * k as f64;
+            assert_eq!(c.check(&s), None, "{k}");
+        }
+        c.reset();
+        assert_eq!(c.check(&b), None);
+    }
+
+    #[test]
+    fn speed_acceleration_and_torque_faults() {
+        let mut c = checks();
+        let mut v = [0.0; JOINTS];
+        let s0 = state(T0, [0.0; JOINTS], v);
+        assert_eq!(c.check(&s0), None);
+        v[1] = 1.6;
+        let fast = state(T0 + 1_000_000, [0.0; JOINTS], v);
+        // 1.6 rad/s > 1.5 rad/s (and 1.6 rad/s in 1 ms is no acceleration yet: window 10 ms).
+        assert_eq!(c.check(&fast), Some(Reason::LimitViolated));
+        // Acceleration over the 10 ms window: 40 rad/s^2 allowed, i.e. 0.4 rad/s in 10 ms.
+        let mut c = checks();
+        assert_eq!(c.check(&s0), None);
+        let mut prev = s0;
+        for k in 1..=10u64 {
+            let mut v = [0.0; JOINTS];
+            v[4] = 0.039 * k as f64;
+            let s = state(T0 + k * 1_000_000, prev.q, v);
+            assert_eq!(c.check(&s), None, "{k}");
+            prev = s;
+        }
+        for k in 11..=20u64 {
+            let mut v = [0.0; JOINTS];
+            v[4] = 0.39 + 0.041 * (k - 10) as f64;
+            let s = state(T0 + k * 1_000_000, prev.q, v);
+            let want = (k == 20).then_some(Reason::OverAcceleration);
+            assert_eq!(c.check(&s), want, "{k}");
+            prev = s;
+        }
+        // Jitter: a sample 10 us after the previous one with the speed change of a full period
+        // is no acceleration (the window is measured on sample time).
+        let mut c = checks();
+        let a = state(T0, [0.0; JOINTS], [0.0; JOINTS]);
+        c.check(&a);
+        let mut v = [0.0; JOINTS];
+        v[0] = 0.004;
+        let b = state(T0 + 10_000, [0.0; JOINTS], v);
+        assert_eq!(c.check(&b), None);
+        // Torque: 150 x 1.5 = 225 N m on joint 1, 28 x 1.5 = 42 N m on joint 6.
+        let mut t = state(T0 + 20_000, [0.0; JOINTS], v);
+        t.tau[0] = 224.0;
+        t.tau[5] = -41.9;
+        assert_eq!(c.check(&t), None);
+        t.tau[5] = -42.1;
+        assert_eq!(c.check(&t), Some(Reason::OverTorque));
+    }
+
+    #[test]
+    fn rejected_values_beyond_their_limits_are_faults() {
+        let e = |field| IpcError::OutOfRange {
+            field,
+            index: 0,
+            value: 6.35,
+            limit: std::f64::consts::TAU,
+        };
+        assert_eq!(
+            JointStateChecks::fault_of_rejection(&e("q")),
+            Some(Reason::PositionLimit)
+        );
+        assert_eq!(
+            JointStateChecks::fault_of_rejection(&e("qdot")),
+            Some(Reason::LimitViolated)
+        );
+        assert_eq!(
+            JointStateChecks::fault_of_rejection(&e("tau")),
+            Some(Reason::OverTorque)
+        );
+        let nan = IpcError::NonFinite {
+            field: "q",
+            index: 0,
+        };
+        assert_eq!(JointStateChecks::fault_of_rejection(&nan), None);
+        let dup = IpcError::DuplicateSequence { seq: 4 };
+        assert_eq!(JointStateChecks::fault_of_rejection(&dup), None);
     }
 }

@@ -3,11 +3,19 @@
 //!
 //! ```text
 //! Waiting --(both inputs fresh, conditioning ok)--> Servoing
-//! Servoing --(features invalid | stale, joint state invalid | stale, near-singular)--> Holding
+//! Servoing --(features invalid | inconsistent | stale, joint state invalid | stale,
+//!             near-singular)--> Holding
 //! Holding --(recovery_frames fresh valid frames in a row, all conditions clear,
 //!            conditioning below cond_exit)--> Servoing
-//! any --(overrun limit | limit violated | non-finite output)--> Fault   (latched)
+//! any --(overrun limit | joint-state limit fault | non-finite output)--> Fault   (latched)
 //! ```
+//!
+//! A rejected sample that only repeats its stream (a duplicate or a `seq` that went back,
+//! [`RejectCause::is_repeat`]) holds nothing: it is a missing sample, and only the staleness
+//! limits act on missing samples. Every other rejection holds at once. The joint-state limit
+//! faults ([`Reason::LimitViolated`], [`Reason::PositionLimit`], [`Reason::JointJump`],
+//! [`Reason::OverAcceleration`], [`Reason::OverTorque`]) are measured by the cycle
+//! ([`crate::cycle`]) and passed in as [`Observation::joint_fault`].
 //!
 //! Hysteresis: Holding is entered when the conditioning exceeds `cond_enter` and left only once
 //! it is below `cond_exit < cond_enter` (and the recovery frames have been seen). A fault is
@@ -78,6 +86,9 @@ pub enum Reason {
     FeaturesStale,
     /// A frame was rejected by validation (or has too few valid corners).
     FeaturesInvalid,
+    /// A frame was rejected because its two images do not fit the rig's stereo geometry
+    /// ([`RejectCause::StereoMismatch`]: left and right swapped, the same image twice, ...).
+    StereoMismatch,
     /// No new valid joint state for longer than the limit.
     JointStateStale,
     /// A joint state was rejected by validation.
@@ -86,8 +97,23 @@ pub enum Reason {
     NearSingular,
     /// More than `max_consecutive_overruns` consecutive overruns.
     OverrunLimit,
-    /// A measured joint speed beyond the overspeed limit.
+    /// A measured joint speed beyond the overspeed limit (`overspeed_factor * limits.velocity`),
+    /// or beyond the joint-state plausibility limit.
     LimitViolated,
+    /// A measured joint position outside `[limits.position_min, limits.position_max]` (the
+    /// joint state is rejected as `out_of_range` and latches this fault).
+    PositionLimit,
+    /// Two consecutive joint states further apart than the speed limit allows:
+    /// `|q_k - q_(k-1)| > overspeed_factor * limits.velocity * (t_k - t_(k-1)) +
+    /// joint_jump_margin`.
+    JointJump,
+    /// A measured joint acceleration (the change of the measured speed over at least
+    /// [`crate::cycle::ACCELERATION_WINDOW_NS`]) beyond
+    /// `over_acceleration_factor * limits.acceleration`.
+    OverAcceleration,
+    /// A measured joint torque beyond `over_torque_factor * limits.torque` (or beyond the
+    /// joint-state plausibility limit).
+    OverTorque,
     /// The controller produced a non-finite command.
     NonFiniteOutput,
     /// [`Supervisor::reset_fault`].
@@ -96,16 +122,21 @@ pub enum Reason {
 
 impl Reason {
     /// All reasons, index order.
-    pub const ALL: [Reason; 11] = [
+    pub const ALL: [Reason; 16] = [
         Reason::InputsReady,
         Reason::Recovered,
         Reason::FeaturesStale,
         Reason::FeaturesInvalid,
+        Reason::StereoMismatch,
         Reason::JointStateStale,
         Reason::JointStateInvalid,
         Reason::NearSingular,
         Reason::OverrunLimit,
         Reason::LimitViolated,
+        Reason::PositionLimit,
+        Reason::JointJump,
+        Reason::OverAcceleration,
+        Reason::OverTorque,
         Reason::NonFiniteOutput,
         Reason::FaultReset,
     ];
@@ -115,6 +146,20 @@ impl Reason {
         self as usize
     }
 
+    /// Whether this reason latches a fault (rather than holding or starting).
+    pub const fn is_fault(self) -> bool {
+        matches!(
+            self,
+            Reason::OverrunLimit
+                | Reason::LimitViolated
+                | Reason::PositionLimit
+                | Reason::JointJump
+                | Reason::OverAcceleration
+                | Reason::OverTorque
+                | Reason::NonFiniteOutput
+        )
+    }
+
     /// Snake-case name.
     pub const fn name(self) -> &'static str {
         match self {
@@ -122,11 +167,16 @@ impl Reason {
             Reason::Recovered => "recovered",
             Reason::FeaturesStale => "features_stale",
             Reason::FeaturesInvalid => "features_invalid",
+            Reason::StereoMismatch => "stereo_mismatch",
             Reason::JointStateStale => "joint_state_stale",
             Reason::JointStateInvalid => "joint_state_invalid",
             Reason::NearSingular => "near_singular",
             Reason::OverrunLimit => "overrun_limit",
             Reason::LimitViolated => "limit_violated",
+            Reason::PositionLimit => "position_limit",
+            Reason::JointJump => "joint_jump",
+            Reason::OverAcceleration => "over_acceleration",
+            Reason::OverTorque => "over_torque",
             Reason::NonFiniteOutput => "non_finite_output",
             Reason::FaultReset => "fault_reset",
         }
@@ -137,12 +187,17 @@ impl Reason {
         use vcc_ipc::msgs::FaultReasons as F;
         match self {
             Reason::FeaturesStale => F::FEATURES_STALE,
-            Reason::FeaturesInvalid => F::FEATURES_INVALID,
+            Reason::FeaturesInvalid | Reason::StereoMismatch => F::FEATURES_INVALID,
             Reason::JointStateStale => F::JOINT_STATE_STALE,
             Reason::JointStateInvalid => F::JOINT_STATE_INVALID,
             Reason::NearSingular => F::SINGULAR,
             Reason::OverrunLimit => F::OVERRUN_LIMIT,
-            Reason::LimitViolated | Reason::NonFiniteOutput => F::LIMIT,
+            Reason::LimitViolated
+            | Reason::PositionLimit
+            | Reason::JointJump
+            | Reason::OverAcceleration
+            | Reason::OverTorque
+            | Reason::NonFiniteOutput => F::LIMIT,
             _ => 0,
         }
     }
@@ -185,12 +240,14 @@ pub struct Observation {
     /// A new valid frame was accepted this cycle.
     pub features_new: bool,
     /// A frame was rejected this cycle, and why (a frame read after its age limit,
-    /// [`RejectCause::Stale`], holds as `features_stale`; any other cause as `features_invalid`).
+    /// [`RejectCause::Stale`], holds as `features_stale`, an inconsistent one,
+    /// [`RejectCause::StereoMismatch`], as `stereo_mismatch`, a repeat
+    /// ([`RejectCause::is_repeat`]) not at all; any other cause as `features_invalid`).
     pub features_rejected: Option<RejectCause>,
     /// Cycles since the last valid frame (`u64::MAX` = never).
     pub cycles_since_features: u64,
-    /// A joint state was rejected this cycle, and why (stale: `joint_state_stale`, otherwise
-    /// `joint_state_invalid`).
+    /// A joint state was rejected this cycle, and why (stale: `joint_state_stale`, a repeat:
+    /// nothing, otherwise `joint_state_invalid`).
     pub joint_rejected: Option<RejectCause>,
     /// Cycles since the last valid joint state (`u64::MAX` = never).
     pub cycles_since_joint: u64,
@@ -199,8 +256,10 @@ pub struct Observation {
     pub conditioning: Option<f64>,
     /// Current run of consecutive overruns.
     pub consecutive_overruns: u32,
-    /// A measured joint speed is beyond the overspeed limit.
-    pub limit_violated: bool,
+    /// A joint-state limit fault measured this cycle ([`Reason::LimitViolated`],
+    /// [`Reason::PositionLimit`], [`Reason::JointJump`], [`Reason::OverAcceleration`],
+    /// [`Reason::OverTorque`]; other reasons are ignored).
+    pub joint_fault: Option<Reason>,
     /// The last controller output was non-finite.
     pub non_finite_output: bool,
 }
@@ -215,7 +274,7 @@ impl Observation {
         cycles_since_joint: u64::MAX,
         conditioning: None,
         consecutive_overruns: 0,
-        limit_violated: false,
+        joint_fault: None,
         non_finite_output: false,
     };
 }
@@ -247,6 +306,11 @@ pub struct Supervisor {
     fault_bits: u32,
     /// Why Waiting has not left for Servoing (`None` outside Waiting or before the first step).
     wait_reason: Option<Reason>,
+    /// The hold reason of the last rejected frame and the cycles since (cleared by a valid
+    /// frame): why Waiting waits while no frame has ever been valid.
+    feature_reject: Option<(Reason, u64)>,
+    /// The same for joint states.
+    joint_reject: Option<(Reason, u64)>,
 }
 
 impl Supervisor {
@@ -261,6 +325,8 @@ impl Supervisor {
             fault: None,
             fault_bits: 0,
             wait_reason: None,
+            feature_reject: None,
+            joint_reject: None,
         }
     }
 
@@ -328,8 +394,8 @@ impl Supervisor {
     fn fault_condition(&self, o: &Observation) -> Option<Reason> {
         if o.non_finite_output {
             Some(Reason::NonFiniteOutput)
-        } else if o.limit_violated {
-            Some(Reason::LimitViolated)
+        } else if let Some(r) = o.joint_fault.filter(|r| r.is_fault()) {
+            Some(r)
         } else if o.consecutive_overruns > self.limits.max_consecutive_overruns {
             Some(Reason::OverrunLimit)
         } else {
@@ -337,30 +403,33 @@ impl Supervisor {
         }
     }
 
+    /// The hold reason of a rejected frame (`None` for a repeat).
+    fn features_reason(cause: RejectCause) -> Option<Reason> {
+        match cause {
+            c if c.is_repeat() => None,
+            RejectCause::Stale => Some(Reason::FeaturesStale),
+            RejectCause::StereoMismatch => Some(Reason::StereoMismatch),
+            _ => Some(Reason::FeaturesInvalid),
+        }
+    }
+
+    /// The hold reason of a rejected joint state (`None` for a repeat).
+    fn joint_reason(cause: RejectCause) -> Option<Reason> {
+        match cause {
+            c if c.is_repeat() => None,
+            RejectCause::Stale => Some(Reason::JointStateStale),
+            _ => Some(Reason::JointStateInvalid),
+        }
+    }
+
     /// The first hold condition; `cond_limit` is `cond_enter` or `cond_exit` (hysteresis).
     fn hold_condition(&self, o: &Observation, cond_limit: f64) -> Option<Reason> {
-        // A sample read after its age limit is a stale input, any other rejection an invalid one.
-        let rejected = |cause: RejectCause, stale: Reason, invalid: Reason| {
-            if cause == RejectCause::Stale {
-                stale
-            } else {
-                invalid
-            }
-        };
-        if let Some(cause) = o.features_rejected {
-            Some(rejected(
-                cause,
-                Reason::FeaturesStale,
-                Reason::FeaturesInvalid,
-            ))
+        if let Some(r) = o.features_rejected.and_then(Self::features_reason) {
+            Some(r)
         } else if o.cycles_since_features > self.limits.feature_stale_cycles {
             Some(Reason::FeaturesStale)
-        } else if let Some(cause) = o.joint_rejected {
-            Some(rejected(
-                cause,
-                Reason::JointStateStale,
-                Reason::JointStateInvalid,
-            ))
+        } else if let Some(r) = o.joint_rejected.and_then(Self::joint_reason) {
+            Some(r)
         } else if o.cycles_since_joint > self.limits.joint_stale_cycles {
             Some(Reason::JointStateStale)
         } else if o.conditioning.is_some_and(|c| !(c <= cond_limit)) {
@@ -370,8 +439,31 @@ impl Supervisor {
         }
     }
 
+    /// Keeps the reason of the last rejected input and the cycles since (see `feature_reject`).
+    fn note_rejections(&mut self, o: &Observation) {
+        let note = |last: &mut Option<(Reason, u64)>, now: Option<Reason>, valid: bool| {
+            *last = match (now, *last) {
+                (Some(r), _) => Some((r, 0)),
+                _ if valid => None,
+                (None, Some((r, n))) => Some((r, n.saturating_add(1))),
+                (None, None) => None,
+            };
+        };
+        note(
+            &mut self.feature_reject,
+            o.features_rejected.and_then(Self::features_reason),
+            o.features_new,
+        );
+        note(
+            &mut self.joint_reject,
+            o.joint_rejected.and_then(Self::joint_reason),
+            o.cycles_since_joint == 0,
+        );
+    }
+
     /// Advances by one cycle; returns the transition, if any.
     pub fn step(&mut self, o: &Observation) -> Option<Transition> {
+        self.note_rejections(o);
         if self.state == State::Fault {
             return None;
         }
@@ -380,16 +472,18 @@ impl Supervisor {
         }
         match self.state {
             State::Waiting => {
+                // Before the first valid input: the reason of the last rejected one while it is
+                // recent (within the staleness limit), so that the reason does not alternate
+                // between "rejected" and "none yet" from one frame to the next.
+                let recent = |r: Option<(Reason, u64)>, limit: u64| {
+                    r.filter(|(_, n)| *n <= limit).map(|(r, _)| r)
+                };
                 let reason = if o.cycles_since_features == u64::MAX {
-                    Some(match o.features_rejected {
-                        Some(RejectCause::Stale) | None => Reason::FeaturesStale,
-                        Some(_) => Reason::FeaturesInvalid,
-                    })
+                    recent(self.feature_reject, self.limits.feature_stale_cycles)
+                        .or(Some(Reason::FeaturesStale))
                 } else if o.cycles_since_joint == u64::MAX {
-                    Some(match o.joint_rejected {
-                        Some(RejectCause::Stale) | None => Reason::JointStateStale,
-                        Some(_) => Reason::JointStateInvalid,
-                    })
+                    recent(self.joint_reject, self.limits.joint_stale_cycles)
+                        .or(Some(Reason::JointStateStale))
                 } else {
                     self.hold_condition(o, self.limits.cond_enter)
                 };
@@ -549,6 +643,14 @@ mod tests {
             ),
             (
                 Observation {
+                    features_new: false,
+                    features_rejected: Some(RejectCause::StereoMismatch),
+                    ..good()
+                },
+                Reason::StereoMismatch,
+            ),
+            (
+                Observation {
                     conditioning: Some(501.0),
                     ..good()
                 },
@@ -688,10 +790,38 @@ mod tests {
             ),
             (
                 Observation {
-                    limit_violated: true,
+                    joint_fault: Some(Reason::LimitViolated),
                     ..good()
                 },
                 Reason::LimitViolated,
+            ),
+            (
+                Observation {
+                    joint_fault: Some(Reason::PositionLimit),
+                    ..good()
+                },
+                Reason::PositionLimit,
+            ),
+            (
+                Observation {
+                    joint_fault: Some(Reason::JointJump),
+                    ..good()
+                },
+                Reason::JointJump,
+            ),
+            (
+                Observation {
+                    joint_fault: Some(Reason::OverAcceleration),
+                    ..good()
+                },
+                Reason::OverAcceleration,
+            ),
+            (
+                Observation {
+                    joint_fault: Some(Reason::OverTorque),
+                    ..good()
+                },
+                Reason::OverTorque,
             ),
             (
                 Observation {
@@ -748,5 +878,102 @@ mod tests {
         assert_eq!(s.reason_count(Reason::JointStateStale), 5);
         assert_eq!(s.reason_count(Reason::Recovered), 5);
         assert_eq!(s.total_transitions(), 11);
+    }
+
+    #[test]
+    fn repeats_hold_nothing_only_staleness_does() {
+        for cause in [RejectCause::Duplicate, RejectCause::Sequence] {
+            let mut s = servoing();
+            // A duplicated frame (or joint state) between good ones: no transition.
+            let dup = Observation {
+                features_new: false,
+                features_rejected: Some(cause),
+                cycles_since_features: 1,
+                ..good()
+            };
+            assert_eq!(s.step(&dup), None, "{cause:?}");
+            let dup_joint = Observation {
+                joint_rejected: Some(cause),
+                cycles_since_joint: 1,
+                ..good()
+            };
+            assert_eq!(s.step(&dup_joint), None, "{cause:?}");
+            assert_eq!(s.state(), State::Servoing);
+            // Repeats only: the stream is stale once no new frame came for the limit.
+            let stale = Observation {
+                cycles_since_features: LIM.feature_stale_cycles + 1,
+                ..dup
+            };
+            assert_eq!(
+                s.step(&stale).map(|t| t.reason),
+                Some(Reason::FeaturesStale)
+            );
+            // In Holding a repeat does not restart the recovery count.
+            s.step(&good());
+            assert_eq!(s.good_frames(), 1);
+            s.step(&dup);
+            assert_eq!(s.good_frames(), 1, "{cause:?}");
+            // In Waiting it is reported as "no frame yet".
+            let mut w = Supervisor::new(LIM);
+            w.step(&Observation {
+                cycles_since_features: u64::MAX,
+                ..dup
+            });
+            assert_eq!(w.wait_reason(), Some(Reason::FeaturesStale));
+        }
+    }
+
+    #[test]
+    fn inconsistent_frames_wait_and_hold_as_stereo_mismatch() {
+        let mut w = Supervisor::new(LIM);
+        let bad = Observation {
+            features_new: false,
+            features_rejected: Some(RejectCause::StereoMismatch),
+            cycles_since_features: u64::MAX,
+            ..good()
+        };
+        // One inconsistent frame every 33 cycles: the wait reason stays `stereo_mismatch`
+        // between them (it does not alternate with "no frame yet").
+        let between = Observation {
+            features_rejected: None,
+            ..bad
+        };
+        for k in 0..330 {
+            let o = if k % 33 == 0 { bad } else { between };
+            assert_eq!(w.step(&o), None);
+            assert_eq!(w.wait_reason(), Some(Reason::StereoMismatch), "{k}");
+        }
+        assert_eq!(w.state(), State::Waiting);
+        assert_eq!(
+            w.fault_bits(),
+            vcc_ipc::msgs::FaultReasons::FEATURES_INVALID
+        );
+        // When the bad frames stop, the reason becomes "no frame" after the staleness limit.
+        for _ in 0..LIM.feature_stale_cycles {
+            w.step(&between);
+        }
+        assert_eq!(w.wait_reason(), Some(Reason::FeaturesStale));
+    }
+
+    #[test]
+    fn reason_names_are_unique_and_faults_are_flagged() {
+        for (i, r) in Reason::ALL.iter().enumerate() {
+            assert_eq!(r.index(), i);
+            for q in &Reason::ALL[..i] {
+                assert_ne!(r.name(), q.name());
+            }
+            if r.is_fault() {
+                assert_ne!(r.fault_bit(), 0, "{r:?}");
+            }
+        }
+        // A non-fault reason passed as a joint fault is ignored.
+        let mut s = servoing();
+        assert_eq!(
+            s.step(&Observation {
+                joint_fault: Some(Reason::Recovered),
+                ..good()
+            }),
+            None
+        );
     }
 }

@@ -169,6 +169,7 @@ mod tests {
             acceleration: [10.0; JOINTS],
             torque: [150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
             hold_deceleration: 2.0,
+            ..LimitsConfig::default()
         }
     }
 

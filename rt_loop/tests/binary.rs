@@ -26,6 +26,14 @@ fn bad_config_exits_64_and_names_the_field() {
         ),
         ("[loop]\nrate = 1000\n", "unknown field `rate`"),
         ("rig = \"no-such-rig\"\n", "rig"),
+        (
+            "[safety]\nepipolar_px = -1.0\n",
+            "safety.epipolar_px: must be in (0, 100], got -1.0",
+        ),
+        (
+            "[limits]\nposition_max = [7.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n",
+            "limits.position_max[0]: must be in [-6.283185307179586, 6.283185307179586], got 7.0",
+        ),
     ];
     for (i, (text, want)) in cases.iter().enumerate() {
         let p = dir.join(format!("bad{i}.toml"));
@@ -50,7 +58,12 @@ fn bad_config_exits_64_and_names_the_field() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(0));
-    assert!(String::from_utf8_lossy(&out.stdout).contains("configuration OK"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("configuration OK"), "{text}");
+    assert!(
+        text.contains("safety.epipolar_px 3 px") && text.contains("[6.2832,6.2832"),
+        "{text}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -17,8 +17,8 @@ use vcc_ipc::msgs::{
 };
 use vcc_ipc::node::{Liveness, list_nodes};
 use vcc_ipc::validate::{
-    FeatureRules, JointCommandRules, JointStateRules, MarkerPoseRules, StatusRules, TargetRules,
-    Validate, Validator,
+    FeatureRules, JointCommandRules, JointStateRules, MarkerPoseRules, StatusRules,
+    StereoConsistency, TargetRules, Validate, Validator,
 };
 use vcc_ipc::{IpcError, IpcNode, ServiceKind, Subscriber};
 
@@ -32,8 +32,13 @@ Subscribes to the vcc services of a domain, validates every sample and prints wh
 
 Topics (--topics, comma-separated, default all): stereo_features, joint_state, joint_command, \
 controller_status, target, marker_pose. Every received sample is validated (vcc_ipc::validate: \
-finite values, point count within capacity, pixels inside the --rig's images, known modes and \
-states, sequence increasing, timestamps neither in the future nor too old) and printed as \
+finite values, point count within capacity, pixels inside the --rig's images, the stereo \
+consistency of every feature frame with the --rig (epipolar distance within --epipolar-px, \
+corners triangulating in front of both cameras and within --max-depth-m, left and right not \
+identical: a swapped or duplicated camera is rejected as EpipolarMismatch, DepthImplausible or \
+IdenticalImages), joint positions within the UR5's +-2 pi, known modes and states, the \
+per-publisher sequence policy (duplicates and sequence numbers that go back are rejected), \
+timestamps neither in the future nor too old) and printed as \
 `accepted` or `rejected: <ErrorKind>: <message>`. At most --max-rate accepted lines per second \
 are printed per topic (0 = all); rejections are always printed. --json prints one JSON object \
 per line instead.
@@ -85,6 +90,14 @@ pub struct ListenArgs {
     /// List the domain's nodes and exit.
     #[arg(long)]
     nodes: bool,
+    /// Stereo consistency: the largest epipolar (Sampson) distance of a feature pair from the
+    /// --rig's geometry, px (vcc-rt's `safety.epipolar_px`).
+    #[arg(long, default_value_t = StereoConsistency::DEFAULT_EPIPOLAR_PX, value_name = "PX")]
+    epipolar_px: f64,
+    /// Stereo consistency: the farthest triangulated corner accepted, m (vcc-rt's
+    /// `safety.stereo_max_depth_m`).
+    #[arg(long, default_value_t = StereoConsistency::DEFAULT_MAX_DEPTH_M, value_name = "M")]
+    max_depth_m: f64,
 }
 
 /// `--latency` stops after this long without a sample once samples have arrived (the producer
@@ -285,18 +298,21 @@ impl Printer<'_> {
                             j["seq"] = json!(r.msg.seq());
                             j["accepted"] = json!(true);
                             j["missed"] = json!(a.missed);
+                            j["new_publisher"] = json!(a.new_publisher);
+                            j["restarted"] = json!(a.restarted);
                             writeln!(self.out, "{j}")?;
                         } else {
-                            writeln!(
-                                self.out,
-                                "{key} seq={} accepted{} {text}",
-                                r.msg.seq(),
-                                if a.missed > 0 {
-                                    format!(" (missed {})", a.missed)
-                                } else {
-                                    String::new()
-                                }
-                            )?;
+                            let mut notes = String::new();
+                            if a.missed > 0 {
+                                notes.push_str(&format!(" (missed {})", a.missed));
+                            }
+                            if a.new_publisher {
+                                notes.push_str(" (new publisher)");
+                            }
+                            if a.restarted {
+                                notes.push_str(" (sequence restarted)");
+                            }
+                            writeln!(self.out, "{key} seq={} accepted{notes} {text}", r.msg.seq())?;
                         }
                     }
                 }
@@ -426,7 +442,18 @@ pub fn run(args: &ListenArgs, out: &mut dyn Write) -> Result<(), Failure> {
         return print_nodes(&domain, args.json, out);
     }
     let doc = args.rig.load()?;
-    let feature_rules = FeatureRules::for_rig(&doc.setup.rig);
+    for (name, v) in [
+        ("--epipolar-px", args.epipolar_px),
+        ("--max-depth-m", args.max_depth_m),
+    ] {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(Failure::usage(anyhow::anyhow!(
+                "{name}: must be > 0, got {v}"
+            )));
+        }
+    }
+    let feature_rules = FeatureRules::for_rig(&doc.setup.rig)
+        .with_stereo_limits(args.epipolar_px, args.max_depth_m);
     let mut want: Vec<ServiceKind> = Vec::new();
     for t in &args.topics {
         if t == "all" {

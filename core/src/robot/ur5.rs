@@ -1,7 +1,7 @@
 //! The UR5 model of docs/method.md §8: standard DH (zero offsets, UR's `Rz(pi)` base not applied),
 //! published masses and CoMs, default solid-cylinder inertias, gravity `(0, 0, -9.81)` m/s^2 in
-//! the base frame, torque limits `(150, 150, 150, 28, 28, 28)` N m and speed limits pi rad/s, no
-//! friction.
+//! the base frame, torque limits `(150, 150, 150, 28, 28, 28)` N m, speed limits pi rad/s and
+//! joint ranges `[-2 pi, 2 pi]` rad, no friction.
 
 use super::{
     Chain, ChainParams, CylinderAxis, DhJoint, Friction, InertialParams, JOINTS, JointLimits,
@@ -41,6 +41,11 @@ pub const CYLINDERS: [(f64, f64, CylinderAxis); JOINTS] = [
 pub const TORQUE_LIMIT: [f64; JOINTS] = [150.0, 150.0, 150.0, 28.0, 28.0, 28.0];
 /// Joint speed limit, rad/s (all joints).
 pub const SPEED_LIMIT: f64 = PI;
+/// Lower joint position limits, rad: the UR5's joint range is `[-2 pi, 2 pi]` on every joint
+/// (UR5 user manual, technical specifications: +-360 deg).
+pub const POSITION_MIN: [f64; JOINTS] = [-2.0 * PI; JOINTS];
+/// Upper joint position limits, rad (see [`POSITION_MIN`]).
+pub const POSITION_MAX: [f64; JOINTS] = [2.0 * PI; JOINTS];
 /// The flange position at `q = 0`, m, base frame (docs/method.md §8 check value, 5 decimals).
 pub const FLANGE_AT_ZERO: [f64; 3] = [-0.81725, -0.19145, -0.00549];
 
