@@ -31,7 +31,7 @@ use vcc_core::Vec3;
 use vcc_core::marker::SquareMarker;
 use vcc_core::robot::ur5::tuned_smc;
 use vcc_core::so3::log;
-use vcc_ipc::validate::{FeatureRules, JointStateRules, TargetRules};
+use vcc_ipc::validate::TargetRules;
 use vcc_rig::tune::{CheckReport, Recommendation, WorkspaceSource, check_rig, workspace_of};
 
 use crate::app::{self, exit};
@@ -146,8 +146,8 @@ fn build(cfg: &Config, setup: Setup) -> Result<Built, ConfigError> {
         cfg,
         ctrl,
         &setup.goal_view,
-        FeatureRules::for_rig(&rig.rig),
-        JointStateRules::UR5,
+        cfg.feature_rules(&rig.rig),
+        cfg.joint_state_rules(),
         TargetIntake::new(
             TargetRules::for_rig(&rig.rig),
             rig.world,
@@ -235,6 +235,29 @@ pub fn run(args: Args) -> ExitCode {
             s.base_summary(),
             v3(&s.goal.t),
             rotvec_deg,
+        );
+        let s = &cfg.safety;
+        let l = &cfg.limits;
+        let rad = |v: &[f64; 6]| {
+            v.iter()
+                .map(|x| format!("{x:.4}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        println!(
+            "input checks: frames stereo-consistent with the rig (safety.epipolar_px {} px, \
+             safety.stereo_max_depth_m {} m); joint positions in [{}] .. [{}] rad \
+             (limits.position_min, limits.position_max); faults: joint jump beyond {} x \
+             limits.velocity x dt + {} rad (safety.joint_jump_margin), acceleration beyond {} x \
+             limits.acceleration, torque beyond {} x limits.torque",
+            s.epipolar_px,
+            s.stereo_max_depth_m,
+            rad(&l.position_min),
+            rad(&l.position_max),
+            s.overspeed_factor,
+            s.joint_jump_margin,
+            s.over_acceleration_factor,
+            s.over_torque_factor,
         );
         return ExitCode::SUCCESS;
     }
