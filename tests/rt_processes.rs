@@ -34,6 +34,23 @@ fn cycles_since_frame(line: &str) -> u64 {
     rest.split(' ').next().unwrap().parse().expect("count")
 }
 
+/// Runs `vcc demo` in the test domain with a 120 s timeout and `args`; its standard output,
+/// after asserting that it exited 0.
+fn run_demo(d: &TestDomain, args: &[&str]) -> String {
+    let out = Command::new(VCC)
+        .args(["demo", "--domain", &d.name, "--timeout", "120"])
+        .args(args)
+        .output()
+        .expect("run vcc demo");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "vcc demo {args:?} failed: {text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text
+}
+
 /// `controller.kind = "classical"` (the 16-feature law in joint space) in the three-process
 /// demo: sim-robot, sim-camera and the loop at 1 kHz with the same safety machine.
 #[test]
@@ -43,25 +60,7 @@ fn classical_controller_converges_in_the_three_process_demo() {
         "classical",
         &[("kind = \"kinematic\"", "kind = \"classical\"")],
     );
-    let out = Command::new(VCC)
-        .args([
-            "demo",
-            "--domain",
-            &d.name,
-            "--timeout",
-            "120",
-            "--no-plot",
-            "--config",
-        ])
-        .arg(&cfg)
-        .output()
-        .expect("run vcc demo");
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "vcc demo (classical) failed: {text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = run_demo(&d, &["--no-plot", "--config", cfg.to_str().unwrap()]);
     assert!(text.contains("controller classical"), "{text}");
     assert!(text.contains("converged: yes"), "{text}");
     assert!(text.contains("waiting->servoing x1"), "{text}");
@@ -74,17 +73,7 @@ fn demo_converges() {
     let dir = std::env::temp_dir().join(format!("vcc-rt-demo-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let plot = dir.join("demo.png");
-    let out = Command::new(VCC)
-        .args(["demo", "--domain", &d.name, "--timeout", "120", "--plot"])
-        .arg(&plot)
-        .output()
-        .expect("run vcc demo");
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "vcc demo failed: {text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = run_demo(&d, &["--plot", plot.to_str().unwrap()]);
     assert!(text.contains("converged: yes"), "{text}");
     assert!(text.contains("wake-up latency: p50"), "{text}");
     assert!(text.contains("waiting->servoing x1"), "{text}");

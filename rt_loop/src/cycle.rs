@@ -262,6 +262,27 @@ pub struct Cycle {
     pub feature_age_max_ns: u64,
 }
 
+/// The controller's inputs from the held frame and joint state (`None` until both exist).
+fn held_inputs<'a>(
+    features: Option<&'a MarkerFeatures>,
+    observation: Option<&'a StereoObservation>,
+    joint: Option<&JointState>,
+    reference: Option<&'a VisualReference>,
+    t: f64,
+    dt: f64,
+) -> Option<ControlInputs<'a>> {
+    let (observation, j) = (observation?, joint?);
+    Some(ControlInputs {
+        features,
+        observation,
+        q: vec6(&j.q),
+        qdot: vec6(&j.qdot),
+        reference,
+        t,
+        dt,
+    })
+}
+
 fn vec6(a: &[f64; JOINTS]) -> Vec6 {
     Vec6::from(*a)
 }
@@ -523,18 +544,16 @@ impl Cycle {
 
     /// The request of the control law (Servoing) and the conditioning (every state).
     fn evaluate(&mut self, cycle: u64) -> Option<Command> {
-        let (Some(obs), Some(j)) = (self.held_obs.as_ref(), self.last_joint.as_ref()) else {
+        let Some(inputs) = held_inputs(
+            self.held.as_ref(),
+            self.held_obs.as_ref(),
+            self.last_joint.as_ref(),
+            self.reference.as_ref(),
+            cycle as f64 * self.dt,
+            self.dt,
+        ) else {
             self.conditioning = f64::NAN;
             return None;
-        };
-        let inputs = ControlInputs {
-            features: self.held.as_ref(),
-            observation: obs,
-            q: vec6(&j.q),
-            qdot: vec6(&j.qdot),
-            reference: self.reference.as_ref(),
-            t: cycle as f64 * self.dt,
-            dt: self.dt,
         };
         if self.supervisor.state() != State::Servoing {
             self.conditioning = self.ctrl.conditioning(&inputs).unwrap_or(f64::INFINITY);
@@ -558,16 +577,15 @@ impl Cycle {
 
     /// Restarts the SMC's surface on (re-)entering Servoing (keeps the parameter estimate).
     fn restart_controller(&mut self, cycle: u64) {
-        if let (Some(obs), Some(j)) = (self.held_obs.as_ref(), self.last_joint.as_ref()) {
-            let _ = self.ctrl.restart(&ControlInputs {
-                features: self.held.as_ref(),
-                observation: obs,
-                q: vec6(&j.q),
-                qdot: vec6(&j.qdot),
-                reference: self.reference.as_ref(),
-                t: cycle as f64 * self.dt,
-                dt: self.dt,
-            });
+        if let Some(inputs) = held_inputs(
+            self.held.as_ref(),
+            self.held_obs.as_ref(),
+            self.last_joint.as_ref(),
+            self.reference.as_ref(),
+            cycle as f64 * self.dt,
+            self.dt,
+        ) {
+            let _ = self.ctrl.restart(&inputs);
         }
     }
 
