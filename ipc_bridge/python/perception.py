@@ -31,9 +31,18 @@ the printed face (away from the cameras that read it). ``vcc sim-camera --render
 Outputs: ``StereoFeatures`` for the flange marker (``--flange-id``, default 0; slots 0..3 =
 c1..c4), stamped with the image's capture time and frame id; with ``--track``, a ``Target``
 (kind FEATURES) from the target marker (``--target-id``, default 1): its corners shifted by
-``--target-offset DU,DV,DUR`` px (left corners by (DU, DV), right corners by (DUR, DV); the
-paper's X_s offset (118, 20, -100) px, applied per image: exact for a rectified pair, close for
-a near-parallel rig).
+``--target-offset DU,DV,DUR[,DVR]`` px (left corners by (DU, DV), right corners by (DUR, DVR),
+DVR = DV if omitted). These are image shifts, not the paper's offset on the composite feature
+X_s = (u_l, v_l, u_rv) (118, 20, -100) px: u_rv is the right pixel mapped through the virtual
+camera's homography, so the right-image shift that gives du_rv = -100 depends on the rig.
+``vcc demo --track`` computes the four shifts from the rig (the difference of the two markers'
+centre pixels at the start, where the target sits at X_s(flange) - offset), so the offset is
+exact at the start and, the shifts being constant, approximate as the target moves (the demo
+reports by how much).
+
+Newest frame first: when several image samples are waiting (the detector was slower than the
+camera), the older ones are released unprocessed (counted as ``skipped``) so the features never
+lag behind by a queue.
 
 ``--score FILE`` (simulation): reads the true corners on ``sim/true_corners`` and writes the
 detection error statistics and the latency split (image publish->perception receive,
@@ -90,7 +99,14 @@ def _area(q):
     return 0.5 * sum(q[i][0] * q[(i + 1) % 4][1] - q[(i + 1) % 4][0] * q[i][1] for i in range(4))
 
 
-def consistent(left, right, max_ratio: float = 2.0, max_side_spread: float = 0.35) -> bool:
+# Largest accepted area ratio right/left (or left/right) of one marker's two detections. Rig A's
+# cameras see the marker with sides of about 40 px (left) and 59 px (right) at its start: an
+# area ratio of 2.2, which the former bound of 2.0 rejected in 75 % of its frames.
+MAX_AREA_RATIO = 4.0
+
+
+def consistent(left, right, max_ratio: float = MAX_AREA_RATIO,
+               max_side_spread: float = 0.35) -> bool:
     """Whether the left and right detections of one marker can be the same physical square:
     same winding (a mirror or a corner permutation flips or breaks it), area ratio within
     [1/max_ratio, max_ratio], and the four side-length ratios right/left within
@@ -128,7 +144,7 @@ def features_sample(seq, t_capture_ns, frame_id, left, right):
 
 
 def target_sample(seq, left, right, offset):
-    du, dv, dur = offset
+    du, dv, dur, dvr = offset
     t = vcc_msgs.Target()
     t.t_ns = vcc_msgs.monotonic_ns()
     t.seq = seq
@@ -137,7 +153,7 @@ def target_sample(seq, left, right, offset):
     t.valid_mask = 0xF
     for i in range(4):
         t.left[i][0], t.left[i][1] = left[i][0] + du, left[i][1] + dv
-        t.right[i][0], t.right[i][1] = right[i][0] + dur, right[i][1] + dv
+        t.right[i][0], t.right[i][1] = right[i][0] + dur, right[i][1] + dvr
     for i in range(3):
         t.rotation[i][i] = 1.0
     return t
@@ -157,6 +173,8 @@ class Stats:
         self.frames = 0
         self.detected = 0
         self.rejected_inconsistent = 0
+        self.skipped = 0  # image samples released unprocessed (a newer one was waiting)
+        self.capture_to_image_ns = []  # image capture (mid-exposure) -> image published
         self.errors = []  # per-corner Euclidean error, px
         self.to_perception_ns = []
         self.detection_ns = []
@@ -196,6 +214,8 @@ class Stats:
             "detected": self.detected,
             "detected_fraction": self.detected / self.frames if self.frames else None,
             "rejected_inconsistent": self.rejected_inconsistent,
+            "skipped_frames": self.skipped,
+            "capture_to_image_published_us": dist([x / 1e3 for x in self.capture_to_image_ns]),
             "corner_error_rms_px": math.sqrt(sum(x * x for x in e) / len(e)) if e else None,
             "corner_error_p99_px": percentile(e, 99) if e else None,
             "corner_error_max_px": max(e) if e else None,
@@ -209,9 +229,14 @@ class Stats:
 
 
 def parse_offset(text):
-    parts = [float(p) for p in text.split(",")]
-    if len(parts) != 3 or not all(math.isfinite(p) for p in parts):
-        raise argparse.ArgumentTypeError("expected DU,DV,DUR (px)")
+    try:
+        parts = [float(p) for p in text.split(",")]
+    except ValueError:
+        parts = []
+    if len(parts) not in (3, 4) or not all(math.isfinite(p) for p in parts):
+        raise argparse.ArgumentTypeError("expected DU,DV,DUR or DU,DV,DUR,DVR (px)")
+    if len(parts) == 3:
+        parts.append(parts[1])
     return tuple(parts)
 
 
@@ -238,8 +263,10 @@ def main() -> int:
     ap.add_argument("--flange-id", type=int, default=0)
     ap.add_argument("--target-id", type=int, default=1)
     ap.add_argument("--track", action="store_true", help="publish a Target from the target marker")
-    ap.add_argument("--target-offset", type=parse_offset, default=(118.0, 20.0, -100.0),
-                    metavar="DU,DV,DUR")
+    ap.add_argument("--target-offset", type=parse_offset, default=(118.0, 20.0, -100.0, 20.0),
+                    metavar="DU,DV,DUR[,DVR]")
+    ap.add_argument("--max-area-ratio", type=float, default=MAX_AREA_RATIO,
+                    help="largest area ratio between the two images' detections of a marker")
     ap.add_argument("--count", type=int, default=0, help="frames to process (0 = until stopped)")
     ap.add_argument("--timeout", type=float, default=0.0,
                     help="exit 3 after this many seconds without an image (0 = never)")
@@ -300,6 +327,17 @@ def main() -> int:
                     break
                 time.sleep(0.0005)
                 continue
+            # Newest first: release the older samples (one borrowed at a time).
+            while images_sub.has_samples():
+                sample.delete()
+                stats.skipped += 1
+                nxt = images_sub.receive()
+                if nxt is None:
+                    sample = None
+                    break
+                sample = nxt
+            if sample is None:
+                continue
             t_recv = vcc_msgs.monotonic_ns()
             try:
                 header, left_img, right_img = vcc_msgs.image_views(sample.payload())
@@ -314,6 +352,7 @@ def main() -> int:
             sample.delete()
             t_capture_ns, frame_id = header["t_capture_ns"], header["frame_id"]
             stats.to_perception_ns.append(t_recv - header["t_publish_ns"])
+            stats.capture_to_image_ns.append(header["t_publish_ns"] - t_capture_ns)
         else:
             ok_l, left_img = captures[0].read()
             ok_r, right_img = captures[1].read()
@@ -332,7 +371,7 @@ def main() -> int:
         stats.detection_ns.append(t1 - t0)
         fid = args.flange_id
         if fid in dl and fid in dr:
-            if consistent(dl[fid], dr[fid]):
+            if consistent(dl[fid], dr[fid], args.max_area_ratio):
                 seq += 1
                 s = features_sample(seq, t_capture_ns, frame_id, dl[fid], dr[fid])
                 feat_pub.loan_uninit().write_payload(s).send()
@@ -344,7 +383,7 @@ def main() -> int:
             else:
                 stats.rejected_inconsistent += 1
         tid = args.target_id
-        if tid in dl and tid in dr and consistent(dl[tid], dr[tid]):
+        if tid in dl and tid in dr and consistent(dl[tid], dr[tid], args.max_area_ratio):
             stats.score(frame_id, 4, dl[tid], dr[tid])
             if target_pub is not None:
                 target_seq += 1
@@ -353,7 +392,8 @@ def main() -> int:
         if not args.quiet and time.monotonic() >= next_status:
             next_status += 1.0
             print(f"perception: frames={stats.frames} published={seq} targets={target_seq} "
-                  f"inconsistent={stats.rejected_inconsistent}", flush=True)
+                  f"inconsistent={stats.rejected_inconsistent} skipped={stats.skipped}",
+                  flush=True)
     if args.score:
         with open(args.score, "w") as f:
             json.dump(stats.summary(), f, indent=1)

@@ -94,6 +94,23 @@ pub struct DemoArgs {
     /// statistics (detection error, latency split) to this file at exit (--perception aruco).
     #[arg(long, value_name = "FILE")]
     perception_score: Option<PathBuf>,
+    /// Track the moving target marker (ArUco id 1, moved by vcc sim-camera along the path of
+    /// `vcc scenario ur5-track`) with the visual offset --target-offset instead of regulating
+    /// (--perception aruco): the perception process publishes the Target, vcc-rt follows it, the
+    /// demo scores the tracking error from the true corners after --track-settle s for
+    /// --track-duration s and reports its RMS. Exit 0 when the window completed.
+    #[arg(long)]
+    track: bool,
+    /// The visual offset of --track on X_s(o) = (u_l, v_l, u_rv), px (the paper's).
+    #[arg(long, value_name = "DU,DV,DW", allow_hyphen_values = true, default_value = "118,20,-100",
+          value_parser = |s: &str| super::jacobian::parse_vec3(s, "px"))]
+    target_offset: vcc_core::Vec3,
+    /// --track: seconds from the first servoing to the target until the error is scored.
+    #[arg(long, default_value_t = 5.0, value_name = "S")]
+    track_settle: f64,
+    /// --track: seconds of scored tracking.
+    #[arg(long, default_value_t = 20.0, value_name = "S")]
+    track_duration: f64,
 }
 
 impl DemoArgs {
@@ -114,6 +131,10 @@ impl DemoArgs {
             perception: self.perception,
             python: self.python.clone(),
             perception_score: self.perception_score.clone(),
+            track: self.track,
+            target_offset: self.target_offset,
+            track_settle: self.track_settle,
+            track_duration: self.track_duration,
         }
     }
 }
@@ -140,6 +161,13 @@ fn failure(e: DemoError) -> Failure {
 /// Runs `vcc demo`: exit code 0 converged, 1 not converged or a process failed, 2 bad arguments.
 pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let outcome = demo::run(&args.options(std::env::current_exe()?), out).map_err(failure)?;
+    if args.track {
+        return match (&outcome.failure, &outcome.tracking) {
+            (None, Some(_)) => Ok(()),
+            (Some(f), _) => Err(Failure::other(anyhow::anyhow!("tracking stopped: {f}"))),
+            (None, None) => Err(Failure::other(anyhow::anyhow!("no tracking frame scored"))),
+        };
+    }
     if outcome.converged_at_s.is_some() {
         Ok(())
     } else {

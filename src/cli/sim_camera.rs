@@ -47,8 +47,12 @@ the automatic base for that rig and the default goal. --config and --rig conflic
 ipc_bridge/python/perception.py, detects the marker in them and publishes the features). Both \
 images are drawn through the true rig (intrinsics, distortion, image size): the flange marker is \
 ArUco DICT_4X4_50 id 0 (side 0.15 m), with --target-marker also id 1 as the target marker \
-(static: --target-shift from the flange marker's start pose, or moving along the scripted path \
-shifted so), with Gaussian sensor noise of --image-noise grey levels, an --exposure-ms exposure \
+(static, or moving along the smooth path of `vcc scenario ur5-track`: `p = p0 + a (1 - cos(2 pi \
+f t))` per axis, `R = exp(b (1 - cos(2 pi f_r t))) R0`, with --target-amp, --target-freq, \
+--target-rot-amp, --target-rot-freq, t from the first frame, at rest at t = 0; its start p0 is the \
+flange marker's start pose shifted by --target-shift, or, with --target-xs-offset DU,DV,DW, the \
+point whose composite features are X_s(flange start) - offset, the start of `ur5-track`: a \
+follower with that visual offset starts on its goal), with Gaussian sensor noise of --image-noise grey levels, an --exposure-ms exposure \
 (t_capture_ns = its middle) and optional --motion-blur (the average of 5 poses over the \
 exposure), at --rate, in --format mono8 or bgr8, written in place into a loaned zero-copy sample \
 of <domain>/camera/stereo_images. The true corner pixels of both markers are published with the \
@@ -129,6 +133,29 @@ pub struct SimCameraArgs {
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true, default_value = "0.1,0.03,0.25",
           value_parser = |s: &str| super::jacobian::parse_vec3(s, "m"), requires = "render")]
     target_shift: Vec3,
+    /// Place the target marker's start where its composite features are `X_s(flange start) -
+    /// offset` (px on `(u_l, v_l, u_rv)`, e.g. the paper's 118,20,-100) instead of
+    /// --target-shift.
+    #[arg(long, value_name = "DU,DV,DW", allow_hyphen_values = true,
+          value_parser = |s: &str| super::jacobian::parse_vec3(s, "px"), requires = "render")]
+    target_xs_offset: Option<Vec3>,
+    /// Amplitudes of the moving target's path per axis of frame 0, m (default: ur5-track's).
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true,
+          value_parser = |s: &str| super::jacobian::parse_vec3(s, "m"), requires = "render")]
+    target_amp: Option<Vec3>,
+    /// Frequencies of the moving target's path per axis, Hz (default: ur5-track's).
+    #[arg(long, value_name = "FX,FY,FZ",
+          value_parser = |s: &str| super::jacobian::parse_vec3(s, "Hz"), requires = "render")]
+    target_freq: Option<Vec3>,
+    /// Rotation amplitudes of the moving target (rotation vector in frame 0), deg (default:
+    /// ur5-track's).
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true,
+          value_parser = |s: &str| super::jacobian::parse_vec3(s, "deg"), requires = "render")]
+    target_rot_amp: Option<Vec3>,
+    /// Rotation frequencies of the moving target, Hz (default: ur5-track's).
+    #[arg(long, value_name = "FX,FY,FZ",
+          value_parser = |s: &str| super::jacobian::parse_vec3(s, "Hz"), requires = "render")]
+    target_rot_freq: Option<Vec3>,
 }
 
 /// Pixel formats of `--format`.
@@ -147,7 +174,8 @@ pub enum TargetMarker {
     None,
     /// At the flange marker's start pose shifted by --target-shift.
     Static,
-    /// Along the scripted path shifted by --target-shift.
+    /// Along the smooth path of `vcc scenario ur5-track` (--target-amp, --target-freq,
+    /// --target-rot-amp, --target-rot-freq) from the static start.
     Moving,
 }
 
@@ -417,6 +445,64 @@ impl PoseTrack {
     }
 }
 
+/// The target marker's start pose `(p0, R0)`: the flange marker's start rotation, at the start
+/// position shifted by --target-shift or, with --target-xs-offset, triangulated (true rig) from
+/// `X_s(flange start) - offset`.
+fn target_start(
+    args: &SimCameraArgs,
+    setup: &vcc_rt::setup::Setup,
+) -> Result<(Vec3, Mat3), Failure> {
+    let Some(off) = args.target_xs_offset else {
+        return Ok((setup.start.t + args.target_shift, setup.start.r));
+    };
+    let bad = |e: vcc_core::Error| {
+        Failure::usage(anyhow::anyhow!(
+            "--target-xs-offset {:?}: no target start on this rig ({e})",
+            off.as_slice()
+        ))
+    };
+    let model = vcc_core::vcc::VccModel::from_setup(&setup.rig.setup).map_err(bad)?;
+    let xs0 = model.features_from_point(&setup.start.t).map_err(bad)?;
+    let p = model.triangulate(&(xs0 - off)).map_err(bad)?;
+    Ok((p, setup.start.r))
+}
+
+/// The moving target's path: `vcc scenario ur5-track`'s default with the given overrides
+/// (amplitudes and frequencies finite, frequencies >= 0).
+fn target_path(args: &SimCameraArgs) -> Result<vcc_sim::ur5_scenario::TargetPath, Failure> {
+    let mut path = vcc_sim::ur5_scenario::TargetPath::default();
+    for (name, v, dst, scale, nonneg) in [
+        ("--target-amp", args.target_amp, &mut path.amp, 1.0, false),
+        ("--target-freq", args.target_freq, &mut path.freq, 1.0, true),
+        (
+            "--target-rot-amp",
+            args.target_rot_amp,
+            &mut path.rot_amp,
+            1f64.to_radians(),
+            false,
+        ),
+        (
+            "--target-rot-freq",
+            args.target_rot_freq,
+            &mut path.rot_freq,
+            1.0,
+            true,
+        ),
+    ] {
+        if let Some(v) = v {
+            if !v.iter().all(|x| x.is_finite() && (!nonneg || *x >= 0.0)) {
+                return Err(Failure::usage(anyhow::anyhow!(
+                    "{name}: must be finite{}, got {:?}",
+                    if nonneg { " and >= 0" } else { "" },
+                    v.as_slice()
+                )));
+            }
+            *dst = v * scale;
+        }
+    }
+    Ok(path)
+}
+
 /// `vcc sim-camera --render`: renders both images into loaned zero-copy samples.
 fn run_render(
     args: &SimCameraArgs,
@@ -426,7 +512,7 @@ fn run_render(
     out: &mut dyn Write,
 ) -> Result<(), Failure> {
     use vcc_ipc::msgs::{ImageHeader, ImagePublisher, PixelFormat, StereoImages, TrueCorners};
-    use vcc_sim::render::{MarkerDraw, Renderer};
+    use vcc_sim::render::{MarkerDraw, RenderError, Renderer};
 
     if !(args.image_noise >= 0.0 && args.image_noise.is_finite() && args.image_noise <= 100.0) {
         return Err(Failure::usage(anyhow::anyhow!(
@@ -468,17 +554,20 @@ fn run_render(
     })?;
     let marker = SquareMarker::default();
     let path = ScriptedPath::new(&setup.start);
+    let target_start = target_start(args, setup)?;
+    let target_path = target_path(args)?;
     let target_of = |t: f64| -> Option<(Vec3, Mat3)> {
         match args.target_marker {
             TargetMarker::None => None,
-            TargetMarker::Static => Some((setup.start.t + args.target_shift, setup.start.r)),
+            TargetMarker::Static => Some(target_start),
             TargetMarker::Moving => {
-                let (p, r) = path.pose(t);
-                Some((p + args.target_shift, r))
+                let (d, _, _) = target_path.position(t);
+                Some((target_start.0 + d, target_path.rotation(t) * target_start.1))
             }
         }
     };
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let mut rng_right = ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed_0f_0419_47);
     let exposure_ns = (args.exposure_ms * 1e6).round() as u64;
     let sub_steps: Vec<f64> = if args.motion_blur && exposure_ns > 0 {
         (0..5).map(|k| f64::from(k) / 4.0 - 0.5).collect()
@@ -635,27 +724,21 @@ fn run_render(
         let t_render = monotonic_ns();
         let mut render_result = Ok(());
         let channels = format.channels() as usize;
+        // Both images at once (one thread each), each with its own noise stream.
         img_pub
             .publish_with(&header, |_, images| {
-                render_result = left_r
-                    .render(
-                        &rig.left,
-                        &exposure,
-                        args.image_noise,
-                        &mut rng,
-                        channels,
-                        images.left,
-                    )
-                    .and_then(|()| {
-                        right_r.render(
-                            &rig.right,
-                            &exposure,
-                            args.image_noise,
-                            &mut rng,
-                            channels,
-                            images.right,
-                        )
+                let (left_img, right_img) = (images.left, images.right);
+                let (ex, noise) = (&exposure, args.image_noise);
+                let (lr, rr) = (&mut left_r, &mut right_r);
+                let (rng_l, rng_r) = (&mut rng, &mut rng_right);
+                render_result = std::thread::scope(|sc| {
+                    let right = sc.spawn(move || {
+                        rr.render(&rig.right, ex, noise, rng_r, channels, right_img)
                     });
+                    let left = lr.render(&rig.left, ex, noise, rng_l, channels, left_img);
+                    let right = right.join().unwrap_or(Err(RenderError::Thread("right")));
+                    left.and(right)
+                });
             })
             .map_err(ipc)?;
         render_result.map_err(|e| Failure::other(anyhow::anyhow!("render: {e}")))?;

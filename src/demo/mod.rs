@@ -6,6 +6,8 @@
 //! The command line (`src/cli/demo.rs`) only parses its arguments into [`DemoOptions`], calls
 //! [`run`] and turns the [`DemoOutcome`] or [`DemoError`] into an exit code.
 
+pub mod track;
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -18,7 +20,9 @@ use vcc_core::robot::placement::Q_START;
 use vcc_core::so3::{angle, log};
 use vcc_core::vcc::VccModel;
 use vcc_core::{Mat3, Vec6};
-use vcc_ipc::msgs::{ControllerState, ControllerStatus, JointState, MarkerPose};
+use vcc_ipc::msgs::{
+    ControllerState, ControllerStatus, JointState, MarkerPose, StereoFeatures, TrueCorners,
+};
 use vcc_ipc::{IpcError, IpcNode, Topic};
 use vcc_rt::config::{Config, RigName};
 use vcc_rt::setup;
@@ -62,8 +66,18 @@ pub struct DemoOptions {
     /// Python of the perception process (`None`: [`default_python`]).
     pub python: Option<PathBuf>,
     /// The perception process writes its JSON statistics (detection error, latency split) to
-    /// this file at exit ([`Perception::Aruco`] only).
+    /// this file at exit ([`Perception::Aruco`] only; `None`: a file in the log directory).
     pub perception_score: Option<PathBuf>,
+    /// Track the moving target marker ([`track`]; [`Perception::Aruco`] only) instead of
+    /// regulating to the configuration's goal.
+    pub track: bool,
+    /// The visual offset of the tracking task on `X_s(o)` = `(u_l, v_l, u_rv)`, px (the paper's
+    /// `[118, 20, -100]`).
+    pub target_offset: Vec3,
+    /// Tracking: seconds after the loop first servos to a target before the error is scored (s).
+    pub track_settle: f64,
+    /// Tracking: seconds of scored tracking, then the demo stops (s, > 0).
+    pub track_duration: f64,
 }
 
 /// Feature sources of `vcc demo --perception`.
@@ -105,6 +119,10 @@ pub struct DemoOutcome {
     pub converged_at_s: Option<f64>,
     /// Why the watch stopped early (a process exited, interrupted), if it did.
     pub failure: Option<String>,
+    /// The tracking window's ground-truth error (`--track`; `None`: no frame was scored).
+    pub tracking: Option<track::Tracking>,
+    /// Capture -> command latency of the frames vcc-rt used (`None`: no status sampled).
+    pub latency: Option<track::Latency>,
 }
 
 /// Why the demo could not be set up or run.
@@ -307,6 +325,31 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         q0: Vec6::from(Q_START),
     };
 
+    let aruco = args.perception == Perception::Aruco;
+    let plan = if args.track {
+        if !aruco {
+            return Err(DemoError::Usage(
+                "--track: needs --perception aruco (the target marker is seen in rendered images)"
+                    .to_owned(),
+            ));
+        }
+        if !(args.track_duration > 0.0 && args.track_settle >= 0.0)
+            || !(args.track_duration + args.track_settle).is_finite()
+        {
+            return Err(DemoError::Usage(format!(
+                "--track-duration must be > 0 and --track-settle >= 0, got {} and {}",
+                args.track_duration, args.track_settle
+            )));
+        }
+        let model = VccModel::from_setup(&setup.rig.setup)
+            .map_err(|e| usage("--track: the rig's VCC model", &e))?;
+        Some(
+            track::TrackPlan::new(&model, &setup.start, args.target_offset)
+                .map_err(|e| usage("--target-offset: no target start on this rig", &e))?,
+        )
+    } else {
+        None
+    };
     let vcc = args.vcc_exe.clone();
     // The loop runs as `vcc rt` (this executable) unless --rt-exe names a vcc-rt binary, so that
     // `cargo run -- demo` on a fresh clone needs nothing else built.
@@ -347,7 +390,6 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         ],
         &tmp.join("sim-robot.log"),
     )?;
-    let aruco = args.perception == Perception::Aruco;
     let mut camera_args = vec![
         "sim-camera",
         "--domain",
@@ -358,8 +400,12 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         "robot",
         "--quiet",
     ];
+    let camera_offset = plan.map(|p| p.camera_arg());
     if aruco {
         camera_args.push("--render");
+        if let Some(o) = &camera_offset {
+            camera_args.extend(["--target-marker", "moving", "--target-xs-offset", o]);
+        }
     } else {
         camera_args.extend(["--drop", drop_p.as_str()]);
     }
@@ -369,15 +415,21 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         &camera_args,
         &tmp.join("sim-camera.log"),
     )?;
-    let score_str = args
+    let score_path = args
         .perception_score
-        .as_ref()
-        .map(|p| p.display().to_string());
+        .clone()
+        .unwrap_or_else(|| tmp.join("perception-score.json"));
+    let _ = std::fs::remove_file(&score_path);
+    let score_str = Some(score_path.display().to_string());
+    let perception_offset = plan.map(|p| p.perception_arg());
     let mut perception = if aruco {
         let python = args.python.clone().unwrap_or_else(default_python);
         let mut pargs = vec![PERCEPTION_SCRIPT, "--domain", &domain_name, "--quiet"];
         if let Some(s) = &score_str {
             pargs.extend(["--score", s.as_str()]);
+        }
+        if let Some(o) = &perception_offset {
+            pargs.extend(["--track", "--target-offset", o]);
         }
         Some(Proc::spawn(
             "perception",
@@ -407,6 +459,19 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
     let pose_sub = Topic::<MarkerPose>::open(&node, &domain)?.subscriber(None)?;
     let joint_sub = Topic::<JointState>::open(&node, &domain)?.subscriber(None)?;
     let status_sub = Topic::<ControllerStatus>::open(&node, &domain)?.subscriber(None)?;
+    let features_sub = Topic::<StereoFeatures>::open(&node, &domain)?.subscriber(None)?;
+    let truth_sub = if plan.is_some() {
+        Some(Topic::<TrueCorners>::open(&node, &domain)?.subscriber(None)?)
+    } else {
+        None
+    };
+    let mut latency = track::LatencyMeter::default();
+    let mut tracker = track::TrackMeter::default();
+    let mut track_start: Option<Instant> = None;
+    let mut track_last: Option<track::TrackError> = None;
+    let settle = Duration::from_secs_f64(args.track_settle);
+    let window = Duration::from_secs_f64(args.track_duration);
+    let mut track_done = false;
 
     let t0 = Instant::now();
     let timeout = Duration::from_secs_f64(args.timeout);
@@ -439,8 +504,46 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         if failure.is_some() {
             break;
         }
-        while let Ok(Some((s, _))) = status_sub.receive_latest() {
+        while let Ok(Some(s)) = status_sub.receive() {
+            latency.status(&s.msg);
             status = Some(s.msg);
+        }
+        while let Ok(Some(f)) = features_sub.receive() {
+            latency.feature(&f.msg);
+        }
+        let servoing_now = status
+            .and_then(|s| s.controller_state())
+            .is_some_and(|s| s == ControllerState::Running);
+        if let (Some(plan), Some(sub)) = (&plan, &truth_sub) {
+            if track_start.is_none() && servoing_now && status.is_some_and(|s| s.target_seq > 0) {
+                track_start = Some(Instant::now());
+                writeln!(
+                    out,
+                    "demo: t = {:5.1} s  servoing to the target (Target seq {}); scoring from \
+                     t + {} s for {} s",
+                    t0.elapsed().as_secs_f64(),
+                    status.map_or(0, |s| s.target_seq),
+                    args.track_settle,
+                    args.track_duration
+                )?;
+            }
+            while let Ok(Some(tc)) = sub.receive() {
+                let Some(e) = track::track_error(&chain, plan, &tc.msg) else {
+                    continue;
+                };
+                track_last = Some(e);
+                if let Some(ts) = track_start
+                    && ts.elapsed() >= settle
+                {
+                    tracker.add(e, servoing_now);
+                    if ts.elapsed() >= settle + window {
+                        track_done = true;
+                    }
+                }
+            }
+            if track_done {
+                break;
+            }
         }
         while let Ok(Some((j, _))) = joint_sub.receive_latest() {
             joint = Some(j.msg);
@@ -496,7 +599,7 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         let servoing = status
             .and_then(|s| s.controller_state())
             .is_some_and(|s| s == ControllerState::Running);
-        if e.px < 2.0 && e.deg < 1.0 && servoing {
+        if plan.is_none() && e.px < 2.0 && e.deg < 1.0 && servoing {
             let since = *good_since.get_or_insert_with(Instant::now);
             if since.elapsed() >= Duration::from_secs(1) {
                 converged_at = Some(t);
@@ -507,6 +610,25 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         }
         if t0.elapsed() >= next_print {
             next_print += Duration::from_secs(2);
+            if plan.is_some() {
+                let te = track_last.unwrap_or(track::TrackError {
+                    px: f64::NAN,
+                    deg: f64::NAN,
+                    offset_drift_px: f64::NAN,
+                });
+                writeln!(
+                    out,
+                    "demo: t = {t:5.1} s  tracking |e_lin| = {:7.2} px  |e_w| = {:6.2} deg  \
+                     state {}",
+                    te.px,
+                    te.deg,
+                    status
+                        .and_then(|s| s.controller_state())
+                        .map_or("-", ControllerState::name)
+                )?;
+                out.flush()?;
+                continue;
+            }
             writeln!(
                 out,
                 "demo: t = {t:5.1} s  |e_lin| = {:7.2} px  |e_w| = {:6.2} deg  state {}",
@@ -519,9 +641,17 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
             out.flush()?;
         }
     }
+    if plan.is_some() && !track_done && failure.is_none() {
+        failure = Some(format!(
+            "the tracking window did not complete within --timeout {} s",
+            args.timeout
+        ));
+    }
     drop(pose_sub);
     drop(joint_sub);
     drop(status_sub);
+    drop(features_sub);
+    drop(truth_sub);
     let rt_code = rt.stop(Duration::from_secs(30));
     if let Some(p) = perception.as_mut() {
         p.stop(Duration::from_secs(5));
@@ -538,9 +668,50 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         .and_then(|s| serde_json::from_str(&s).ok());
     let e = last.unwrap_or_default();
     writeln!(out, "--- vcc demo summary ---")?;
-    match converged_at {
-        Some(t) => writeln!(out, "converged: yes, after {t:.1} s (held 1 s)")?,
-        None => writeln!(
+    let tracking = tracker.result();
+    match (&plan, converged_at) {
+        (Some(plan), _) => {
+            writeln!(
+                out,
+                "tracking: offset on X_s {:?} px as image shifts left ({:.1}, {:.1}) px, right \
+                 ({:.1}, {:.1}) px; {}",
+                plan.xs_offset.as_slice(),
+                plan.left_shift.x,
+                plan.left_shift.y,
+                plan.right_shift.x,
+                plan.right_shift.y,
+                if track_done {
+                    "window complete".to_owned()
+                } else {
+                    format!(
+                        "window NOT complete ({})",
+                        failure.as_deref().unwrap_or("timeout")
+                    )
+                }
+            )?;
+            match &tracking {
+                Some(tr) => writeln!(
+                    out,
+                    "tracking error after {} s of settling, {} frames over {} s: |e_lin| RMS \
+                     {:.2} px (p50 {:.2}, p99 {:.2}, max {:.2}), |e_w| RMS {:.3} deg (max {:.3}); \
+                     frames not servoing {}; offset drift of the constant shifts RMS {:.2} px",
+                    args.track_settle,
+                    tr.frames,
+                    args.track_duration,
+                    tr.rms_px,
+                    tr.px[0],
+                    tr.px[1],
+                    tr.px[2],
+                    tr.rms_deg,
+                    tr.max_deg,
+                    tr.not_servoing,
+                    tr.offset_drift_rms_px
+                )?,
+                None => writeln!(out, "tracking error: no frame scored")?,
+            }
+        }
+        (None, Some(t)) => writeln!(out, "converged: yes, after {t:.1} s (held 1 s)")?,
+        (None, None) => writeln!(
             out,
             "converged: NO{}",
             failure
@@ -549,11 +720,29 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
                 .unwrap_or_else(|| format!(" within {} s", args.timeout))
         )?,
     }
-    writeln!(
-        out,
-        "final visual error: |e_lin| = {:.3} px, |e_w| = {:.4} rad; Cartesian error: {:.2} mm, {:.3} deg",
-        e.px, e.rad, e.mm, e.deg
-    )?;
+    if plan.is_none() {
+        writeln!(
+            out,
+            "final visual error: |e_lin| = {:.3} px, |e_w| = {:.4} rad; Cartesian error: {:.2} mm, {:.3} deg",
+            e.px, e.rad, e.mm, e.deg
+        )?;
+    }
+    let latency = latency.result();
+    if let Some(l) = &latency {
+        writeln!(
+            out,
+            "latency (ms, p50/p99/max, {} frames sampled by vcc-rt's status): capture -> first \
+             command that used the frame {:.1} / {:.1} / {:.1}; features published -> accepted by \
+             vcc-rt {:.2} / {:.2} / {:.2}",
+            l.frames,
+            l.capture_to_command[0],
+            l.capture_to_command[1],
+            l.capture_to_command[2],
+            l.perception_to_controller[0],
+            l.perception_to_controller[1],
+            l.perception_to_controller[2],
+        )?;
+    }
     if let Some(s) = &summary {
         let g = |a: &str, b: &str| s[a][b].as_u64().unwrap_or(0) as f64 / 1e3;
         writeln!(
@@ -651,30 +840,58 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
             "features: ArUco perception on rendered images (4 processes; log {})",
             tmp.join("perception.log").display()
         )?;
-        if let Some(p) = &args.perception_score
-            && let Some(s) = std::fs::read_to_string(p)
-                .ok()
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        if let Some(s) = std::fs::read_to_string(&score_path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         {
+            let f =
+                |v: &serde_json::Value| v.as_f64().map_or("-".to_owned(), |x| format!("{x:.3}"));
+            let ms = |k: &str| {
+                ["p50", "p99", "max"]
+                    .map(|q| {
+                        s[k][q]
+                            .as_f64()
+                            .map_or("-".to_owned(), |x| format!("{:.1}", x / 1e3))
+                    })
+                    .join(" / ")
+            };
             writeln!(
                 out,
-                "perception: {} frames, detected fraction {}, corner error RMS {} px, p99 {} px, \
-                 detection p50 {} us (statistics: {})",
+                "perception: {} frames ({} skipped for a newer one), detected fraction {}, corner \
+                 error RMS {} px, p99 {} px (statistics: {})",
                 s["frames"],
-                s["detected_fraction"],
-                s["corner_error_rms_px"],
-                s["corner_error_p99_px"],
-                s["detection_us"]["p50"],
-                p.display()
+                s["skipped_frames"],
+                f(&s["detected_fraction"]),
+                f(&s["corner_error_rms_px"]),
+                f(&s["corner_error_p99_px"]),
+                score_path.display()
+            )?;
+            writeln!(
+                out,
+                "perception latency (ms, p50/p99/max): capture -> image published (render) {}; \
+                 image published -> perception {}; detection (both images) {}; detection -> \
+                 features published {}; capture -> features published {}",
+                ms("capture_to_image_published_us"),
+                ms("publish_to_perception_us"),
+                ms("detection_us"),
+                ms("perception_publish_us"),
+                ms("capture_to_features_published_us"),
             )?;
         }
     }
-    if !args.no_plot && !records.is_empty() {
+    if plan.is_some() && !args.no_plot {
+        writeln!(
+            out,
+            "plot: not written for --track (the plot shows the regulation task)"
+        )?;
+    } else if !args.no_plot && !records.is_empty() {
         write_outputs(args, cfg.controller.kind, &scene, &records, &samples, out)?;
     }
     Ok(DemoOutcome {
         converged_at_s: converged_at,
         failure,
+        tracking,
+        latency,
     })
 }
 

@@ -77,6 +77,9 @@ pub enum RenderError {
     /// Channels other than 1 (mono8) or 3 (bgr8).
     #[error("unsupported channel count {0} (1 or 3)")]
     Channels(usize),
+    /// The thread rendering one image of a pair panicked (a caller rendering in parallel).
+    #[error("the rendering thread of the {0} image panicked")]
+    Thread(&'static str),
 }
 
 /// Marker colour at object coordinates `(x, y)` (m), `None` outside the quiet zone.
@@ -103,11 +106,39 @@ fn shade_at(m: &MarkerDraw, code: u16, x: f64, y: f64, s: &Shades) -> Option<f32
     })
 }
 
-/// Object-plane coordinates `(x_o, y_o)` (m) seen by the (distorted) image point `px`, or
-/// `None` if the ray misses the plane in front of the camera.
-fn back_project(cam: &Camera, m: &MarkerDraw, px: &Vec2) -> Option<(f64, f64)> {
-    let ideal = cam.undistort_pixel(px).ok()?;
-    let ray = cam.ray(&ideal);
+/// The region of the marker plane a point `(x, y)` (m) lies in: a cell of the 8 x 8 grid of
+/// the black square and its quiet zone (column, row from -1), or outside it (on which side:
+/// 0 left, 1 right, 2 above, 3 below, tested in that order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Region {
+    Inside(i32, i32),
+    Outside(u8),
+}
+
+fn region(m: &MarkerDraw, x: f64, y: f64) -> Region {
+    let cell = 2.0 * m.half / 6.0;
+    let u = (x + m.half) / cell;
+    let v = (y + m.half) / cell;
+    if u < -1.0 {
+        Region::Outside(0)
+    } else if u >= 7.0 {
+        Region::Outside(1)
+    } else if v < -1.0 {
+        Region::Outside(2)
+    } else if v >= 7.0 {
+        Region::Outside(3)
+    } else {
+        // -1 <= u, v < 7: floor fits an i32.
+        Region::Inside(u.floor() as i32, v.floor() as i32)
+    }
+}
+
+/// Object-plane coordinates `(x_o, y_o)` (m) seen along `ray` (frame 0, from the camera
+/// centre; NaN = no ray), or `None` if the ray misses the plane in front of the camera.
+fn back_project(cam: &Camera, m: &MarkerDraw, ray: &Vec3) -> Option<(f64, f64)> {
+    if !ray.x.is_finite() {
+        return None;
+    }
     let n = m.r.column(2).into_owned();
     let denom = n.dot(&ray);
     if denom.abs() < 1e-12 {
@@ -129,6 +160,11 @@ pub struct Renderer {
     acc: Vec<f32>,
     layer: Vec<f32>,
     grid: Vec<Option<(f64, f64)>>,
+    /// The rays (frame 0) of the pixel-grid corners `(col - 0.5, row - 0.5)`, `col` in
+    /// `0..=width`, `row` in `0..=height`, of the camera `rays_of` (undistortion is the costly
+    /// part of the back-projection and the camera does not move: computed once per camera).
+    rays: Vec<Vec3>,
+    rays_of: Option<Camera>,
     /// Grey levels.
     pub shades: Shades,
 }
@@ -143,8 +179,30 @@ impl Renderer {
             acc: vec![0.0; w * h],
             layer: vec![0.0; w * h],
             grid: Vec::new(),
+            rays: Vec::new(),
+            rays_of: None,
             shades: Shades::default(),
         }
+    }
+
+    /// Fills [`Renderer::rays`] for `cam` unless they are already its.
+    fn prepare_rays(&mut self, cam: &Camera) {
+        if self.rays_of.as_ref() == Some(cam) {
+            return;
+        }
+        let (w, h) = (self.width + 1, self.height + 1);
+        self.rays.clear();
+        self.rays.reserve(w * h);
+        for j in 0..h {
+            for i in 0..w {
+                let px = Vec2::new(i as f64 - 0.5, j as f64 - 0.5);
+                let ray = cam
+                    .undistort_pixel(&px)
+                    .map_or(Vec3::repeat(f64::NAN), |ideal| cam.ray(&ideal));
+                self.rays.push(ray);
+            }
+        }
+        self.rays_of = Some(*cam);
     }
 
     /// Draws one marker into `layer` (which holds the scene below it).
@@ -184,10 +242,15 @@ impl Renderer {
         let gw = c1 - c0 + 2;
         let gh = r1 - r0 + 2;
         self.grid.clear();
+        let stride = self.width + 1;
         for j in 0..gh {
             for i in 0..gw {
-                let px = Vec2::new((c0 + i) as f64 - 0.5, (r0 + j) as f64 - 0.5);
-                self.grid.push(back_project(cam, m, &px));
+                let ray = self
+                    .rays
+                    .get((r0 + j) * stride + c0 + i)
+                    .copied()
+                    .unwrap_or(Vec3::repeat(f64::NAN));
+                self.grid.push(back_project(cam, m, &ray));
             }
         }
         let s = SUPERSAMPLE;
@@ -201,6 +264,27 @@ impl Renderer {
                 else {
                     continue;
                 };
+                // A pixel whose four grid corners lie in one region (one cell, the quiet zone
+                // or all on one side outside it) is that region only: the sub-samples are
+                // bilinear (convex) combinations of the corners and every region is a convex
+                // rectangle or half-plane, so the supersampled result would be the same.
+                let regions = [a, b, c, d].map(|(x, y)| region(m, x, y));
+                if regions.iter().all(|r| *r == regions[0]) {
+                    match regions[0] {
+                        Region::Outside(_) => {}
+                        Region::Inside(_, _) => {
+                            let mx = 0.25 * (a.0 + b.0 + c.0 + d.0);
+                            let my = 0.25 * (a.1 + b.1 + c.1 + d.1);
+                            if let (Some(v), Some(px)) = (
+                                shade_at(m, code, mx, my, &self.shades),
+                                self.layer.get_mut(row * self.width + col),
+                            ) {
+                                *px = v;
+                            }
+                        }
+                    }
+                    continue;
+                }
                 let mut covered = 0usize;
                 let mut sum = 0.0f32;
                 for sj in 0..s {
@@ -254,6 +338,7 @@ impl Renderer {
                 need,
             });
         }
+        self.prepare_rays(cam);
         self.acc.iter_mut().for_each(|v| *v = 0.0);
         let n_sub = exposure.len().max(1);
         for markers in exposure {
@@ -336,6 +421,85 @@ mod tests {
         // id 0, first code row 1,0,1,1 (OpenCV): cells (1,1) white, (2,1) black.
         assert_eq!(at(1.0, 1.0), Some(s.white));
         assert_eq!(at(2.0, 1.0), Some(s.black));
+    }
+
+    /// The uniform-pixel shortcut and the cached rays give what supersampling every pixel of
+    /// the marker's box with freshly back-projected grid corners gives (a distorted camera, a
+    /// tilted marker).
+    #[test]
+    fn the_shortcuts_match_full_supersampling() {
+        let c = Vec3::new(0.05, -0.02, -0.9);
+        let r = look_at(&c, &Vec3::zeros()).unwrap();
+        let cam = Camera::new(
+            Intrinsics::new(700.0, 690.0, 330.0, 235.0, 0.0).unwrap(),
+            Distortion {
+                k1: -0.2,
+                k2: 0.05,
+                ..Distortion::NONE
+            },
+            r,
+            c,
+            640,
+            480,
+        )
+        .unwrap();
+        let m = MarkerDraw {
+            id: 7,
+            half: 0.075,
+            p: Vec3::new(0.01, 0.02, 0.0),
+            r: vcc_core::so3::exp(&Vec3::new(0.3, -0.4, 0.2)),
+        };
+        let mut rd = Renderer::new(640, 480);
+        let mut out = vec![0u8; 640 * 480];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        rd.render(&cam, &[vec![m]], 0.0, &mut rng, 1, &mut out)
+            .unwrap();
+        let code = aruco::DICT_4X4_50[7];
+        let s = Shades::default();
+        let corner = |col: usize, row: usize| {
+            let px = Vec2::new(col as f64 - 0.5, row as f64 - 0.5);
+            let ray = cam.ray(&cam.undistort_pixel(&px).unwrap());
+            back_project(&cam, &m, &ray).unwrap()
+        };
+        let (mut checked, mut marker_px) = (0, 0);
+        for row in 150..330 {
+            for col in 220..420 {
+                let (a, b, cc, d) = (
+                    corner(col, row),
+                    corner(col + 1, row),
+                    corner(col, row + 1),
+                    corner(col + 1, row + 1),
+                );
+                let n = SUPERSAMPLE;
+                let mut sum = 0.0f32;
+                let mut covered = 0;
+                for sj in 0..n {
+                    let fy = (sj as f64 + 0.5) / n as f64;
+                    for si in 0..n {
+                        let fx = (si as f64 + 0.5) / n as f64;
+                        let x = (1.0 - fy) * ((1.0 - fx) * a.0 + fx * b.0)
+                            + fy * ((1.0 - fx) * cc.0 + fx * d.0);
+                        let y = (1.0 - fy) * ((1.0 - fx) * a.1 + fx * b.1)
+                            + fy * ((1.0 - fx) * cc.1 + fx * d.1);
+                        if let Some(v) = shade_at(&m, code, x, y, &s) {
+                            covered += 1;
+                            sum += v;
+                        }
+                    }
+                }
+                let f = covered as f32 / (n * n) as f32;
+                let want = ((1.0 - f) * s.background + sum / (n * n) as f32).round();
+                let got = f32::from(out[row * 640 + col]);
+                assert!(
+                    (got - want).abs() <= 1.0,
+                    "pixel ({col}, {row}): {got} vs {want}"
+                );
+                checked += 1;
+                marker_px += usize::from(covered > 0);
+            }
+        }
+        assert_eq!(checked, 180 * 200);
+        assert!(marker_px > 5000, "the marker covers only {marker_px} px");
     }
 
     #[test]
