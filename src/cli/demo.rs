@@ -38,6 +38,17 @@ orientation error < 1 deg have held for 1 s (converged), or after --timeout, it 
 cycles, overruns, wake-up latency and compute time p50/p99/max, state transitions. It writes a \
 plot (PNG) and the sampled errors (CSV).
 
+--perception aruco runs four processes: vcc sim-camera --render publishes images and \
+ipc_bridge/python/perception.py detects the ArUco marker in them. With --track the task is the \
+paper's tracking one: vcc sim-camera also draws the target marker (ArUco id 1) moving along the \
+path of `vcc scenario ur5-track`, started where its composite features are X_s(flange) - \
+--target-offset; the perception process publishes a Target (its detected corners shifted in each \
+image so that the offset is exact at the start) and vcc-rt follows it. The demo scores the \
+tracking error |X_s - X_sd| (px) and the orientation error from the true corners after \
+--track-settle s for --track-duration s, and prints their RMS. Every run with --perception \
+aruco also prints the latency from capture to the first joint command that used the frame \
+(p50/p99/max) and its split.
+
 Works without real-time privileges: vcc-rt then warns and runs with normal scheduling, and the \
 summary says so. Exit codes: 0 converged, 1 not converged or a process failed, 2 bad arguments \
 or a configuration that cannot be set up (e.g. no automatic placement of the robot for the rig).";

@@ -567,7 +567,7 @@ fn run_render(
         }
     };
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
-    let mut rng_right = ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed_0f_0419_47);
+    let mut rng_right = ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed_0f04_1947);
     let exposure_ns = (args.exposure_ms * 1e6).round() as u64;
     let sub_steps: Vec<f64> = if args.motion_blur && exposure_ns > 0 {
         (0..5).map(|k| f64::from(k) / 4.0 - 0.5).collect()

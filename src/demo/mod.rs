@@ -333,8 +333,9 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
                     .to_owned(),
             ));
         }
-        if !(args.track_duration > 0.0 && args.track_settle >= 0.0)
-            || !(args.track_duration + args.track_settle).is_finite()
+        if !(args.track_duration > 0.0
+            && args.track_settle >= 0.0
+            && (args.track_duration + args.track_settle).is_finite())
         {
             return Err(DemoError::Usage(format!(
                 "--track-duration must be > 0 and --track-settle >= 0, got {} and {}",

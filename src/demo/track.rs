@@ -173,11 +173,6 @@ impl TrackMeter {
         }
     }
 
-    /// Frames so far.
-    pub fn len(&self) -> usize {
-        self.errors.len()
-    }
-
     /// The result; `None` without frames.
     pub fn result(&self) -> Option<Tracking> {
         let n = self.errors.len();

@@ -17,7 +17,13 @@
 //! camera's true intrinsics and distortion: each pixel's grid corners are back-projected
 //! (undistortion, ray, plane intersection) and `SUPERSAMPLE x SUPERSAMPLE` points per pixel are
 //! shaded (area anti-aliasing). Motion blur averages several poses over the exposure; sensor noise
-//! is i.i.d. Gaussian per pixel (grey levels, clamped to 0..255).
+//! is Gaussian per pixel (grey levels, clamped to 0..255), independent within an image: read from
+//! a table of [`NOISE_TABLE`] samples drawn once, at a random start per image.
+//!
+//! **Speed** (the simulated camera renders a pair per frame period): the rays of the pixel grid
+//! are computed once per camera (undistortion is iterative), a pixel whose four grid corners fall
+//! in one cell of the marker is shaded once instead of supersampled (the same value), and the
+//! noise is a table look-up.
 
 pub mod aruco;
 
@@ -28,6 +34,10 @@ use vcc_core::{Mat3, Vec2, Vec3};
 
 /// Sub-samples per pixel side (area anti-aliasing).
 pub const SUPERSAMPLE: usize = 5;
+
+/// Smallest length of the table of sensor-noise samples (2^22: an image of up to 2 Mpx reads a
+/// window at a random start, so windows of consecutive frames rarely overlap much).
+pub const NOISE_TABLE: usize = 1 << 22;
 
 /// Grey levels of the rendered scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -140,7 +150,7 @@ fn back_project(cam: &Camera, m: &MarkerDraw, ray: &Vec3) -> Option<(f64, f64)> 
         return None;
     }
     let n = m.r.column(2).into_owned();
-    let denom = n.dot(&ray);
+    let denom = n.dot(ray);
     if denom.abs() < 1e-12 {
         return None;
     }
@@ -165,6 +175,11 @@ pub struct Renderer {
     /// part of the back-projection and the camera does not move: computed once per camera).
     rays: Vec<Vec3>,
     rays_of: Option<Camera>,
+    /// Sensor-noise samples (grey levels) drawn once for `noise_sigma`; each image reads
+    /// `width * height` consecutive ones from a random start (drawing 2 x 307 200 Gaussian
+    /// samples per 640x480 pair was most of the frame's time).
+    noise: Vec<f32>,
+    noise_sigma: f64,
     /// Grey levels.
     pub shades: Shades,
 }
@@ -181,8 +196,24 @@ impl Renderer {
             grid: Vec::new(),
             rays: Vec::new(),
             rays_of: None,
+            noise: Vec::new(),
+            noise_sigma: 0.0,
             shades: Shades::default(),
         }
+    }
+
+    /// Fills [`Renderer::noise`] with Gaussian samples of standard deviation `sigma` (grey
+    /// levels) unless it already holds them: at least `NOISE_TABLE` and twice `n_px` values.
+    fn prepare_noise<R: Rng + ?Sized>(&mut self, sigma: f64, n_px: usize, rng: &mut R) {
+        let len = NOISE_TABLE.max(2 * n_px);
+        if self.noise_sigma == sigma && self.noise.len() >= len {
+            return;
+        }
+        self.noise.clear();
+        if let Ok(n) = Normal::new(0.0, sigma) {
+            self.noise.extend((0..len).map(|_| n.sample(rng) as f32));
+        }
+        self.noise_sigma = sigma;
     }
 
     /// Fills [`Renderer::rays`] for `cam` unless they are already its.
@@ -358,17 +389,32 @@ impl Renderer {
             self.acc.iter_mut().for_each(|v| *v = bg);
         }
         let scale = 1.0 / n_sub as f32;
-        let noise = (noise_sigma > 0.0)
-            .then(|| Normal::new(0.0, noise_sigma).ok())
-            .flatten();
-        for (i, a) in self.acc.iter().enumerate() {
-            let mut v = *a * scale;
-            if let Some(n) = &noise {
-                v += n.sample(rng) as f32;
+        let n_px = self.acc.len();
+        let noise: &[f32] = if noise_sigma > 0.0 {
+            self.prepare_noise(noise_sigma, n_px, rng);
+            let start = rng.random_range(0..=self.noise.len().saturating_sub(n_px));
+            self.noise.get(start..start + n_px).unwrap_or(&[])
+        } else {
+            &[]
+        };
+        // Round half up and clamp (v + 0.5 >= 0.5 for v >= 0; below 0 saturates to 0).
+        let quantise = |v: f32| (v + 0.5).clamp(0.0, 255.0) as u8;
+        match (channels, noise.len() == n_px) {
+            (1, true) => {
+                for ((d, a), n) in out.iter_mut().zip(&self.acc).zip(noise) {
+                    *d = quantise(*a * scale + *n);
+                }
             }
-            let b = v.round().clamp(0.0, 255.0) as u8;
-            if let Some(dst) = out.get_mut(i * channels..(i + 1) * channels) {
-                dst.iter_mut().for_each(|d| *d = b);
+            (1, false) => {
+                for (d, a) in out.iter_mut().zip(&self.acc) {
+                    *d = quantise(*a * scale);
+                }
+            }
+            _ => {
+                for (i, (dst, a)) in out.chunks_exact_mut(channels).zip(&self.acc).enumerate() {
+                    let b = quantise(*a * scale + noise.get(i).copied().unwrap_or(0.0));
+                    dst.iter_mut().for_each(|d| *d = b);
+                }
             }
         }
         Ok(())
