@@ -78,3 +78,17 @@ fn the_arm_tracks_the_moving_target_marker_with_the_offset() {
     // The target was followed by the controller (the loop took the perception's targets).
     assert!(text.contains("servoing to the target"), "{text}");
 }
+
+/// `--track` needs the rendered images: without `--perception aruco` it is a usage error
+/// (exit 2) before any process starts.
+#[test]
+fn track_without_aruco_perception_is_a_usage_error() {
+    let d = TestDomain::new("img-track-usage");
+    let out = Command::new(VCC)
+        .args(["demo", "--track", "--domain", &d.name, "--no-plot"])
+        .output()
+        .expect("run vcc demo");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--track: needs --perception aruco"), "{err}");
+}
