@@ -22,20 +22,20 @@ pub mod serial;
 pub mod urdf;
 
 pub use error::{Error, Result};
-pub use serial::{Body, Converted, Serial, SerialJoint};
+pub use serial::{Body, Converted, ConvertedN, Serial, SerialJoint};
 
 use std::path::Path;
-use vcc_core::Vec6;
 use vcc_core::pose::Pose;
-use vcc_core::robot::{Chain, JOINTS};
+use vcc_core::robot::{Chain, JOINTS, JointVec};
 
-/// A loaded arm: the core chain plus what the file said about it.
+/// A loaded `N`-joint arm: the core chain plus what the file said about it. [`ArmModel`] is the
+/// 6-joint one (the controllers and processes); `ArmModelN<7>` loads the Franka Panda.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ArmModel {
+pub struct ArmModelN<const N: usize> {
     /// The arm's name (URDF `robot name`, or the DH table's `name`).
     pub name: String,
-    /// The core chain (base frame b = the file's base link; flange {6} = the tip link).
-    pub chain: Chain,
+    /// The core chain (base frame b = the file's base link; flange {N} = the tip link).
+    pub chain: Chain<N>,
     /// The joint names, base to tip.
     pub joint_names: Vec<String>,
     /// The base link's name.
@@ -43,29 +43,33 @@ pub struct ArmModel {
     /// The tip link's name.
     pub tip_link: String,
     /// `T_{L_i {i}}`: each moving link's file frame to the core frame {i}.
-    pub link_to_core: [Pose; JOINTS],
+    pub link_to_core: [Pose; N],
     /// Reflected rotor inertia per joint, kg m^2 (not in URDF: see [`default_armature`]).
-    pub armature: Vec6,
+    pub armature: JointVec<N>,
 }
+
+/// A loaded 6-joint arm (the UR5, the UR10e, any 6-joint URDF or DH table).
+pub type ArmModel = ArmModelN<JOINTS>;
 
 /// The armature assumed when a file gives none: `0.002 s^2 x` the joint's effort limit (kg m^2
 /// per N m), the ratio of the UR5's assumed values (`vcc_core::robot::ur5::ARMATURE`: 0.30 for
 /// 150 N m, 0.05 for 28 N m). An assumption, stated so: URDF has no armature.
-pub fn default_armature(chain: &Chain) -> Vec6 {
+pub fn default_armature<const N: usize>(chain: &Chain<N>) -> JointVec<N> {
     chain.limits().torque * 0.002
 }
 
 /// Tip links tried, in order, when none is named: `flange`, `tool0`, then the single leaf link.
 pub const DEFAULT_TIPS: [&str; 2] = ["flange", "tool0"];
 
-impl ArmModel {
-    /// Builds the model from a [`Serial`] (named `name`).
+impl<const N: usize> ArmModelN<N> {
+    /// Builds the model from a [`Serial`] (named `name`); [`Error::JointCount`] unless it has
+    /// `N` movable joints.
     pub fn from_serial(name: &str, s: &Serial) -> Result<Self> {
-        let c = s.to_chain()?;
+        let c = s.to_chain_n::<N>()?;
         Ok(Self::assemble(name, s, c))
     }
 
-    fn assemble(name: &str, s: &Serial, c: Converted) -> Self {
+    fn assemble(name: &str, s: &Serial, c: ConvertedN<N>) -> Self {
         let armature = default_armature(&c.chain);
         Self {
             name: name.into(),
@@ -90,6 +94,17 @@ impl ArmModel {
         Self::from_serial(&robot.name, &s)
     }
 
+    /// Reads `path` as a URDF (any extension; `tip` as in [`ArmModelN::from_urdf_str`]).
+    pub fn load_urdf(path: &Path, tip: Option<&str>) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+            path: path.display().to_string(),
+            source: e,
+        })?;
+        Self::from_urdf_str(&text, tip)
+    }
+}
+
+impl ArmModel {
     /// Reads a DH table in TOML ([`dh`]).
     pub fn from_dh_str(text: &str) -> Result<Self> {
         let t = dh::DhTable::from_toml(text)?;

@@ -14,10 +14,10 @@
 use crate::error::{Error, Result};
 use vcc_core::pose::Pose;
 use vcc_core::robot::{
-    Chain, Friction, InertialParams, JOINTS, Joint, JointKind, JointLimits, LinkInertia,
-    PositionLimits,
+    Chain, Friction, InertialParams, JOINTS, Joint, JointKind, JointLimits, JointVec,
+    LinkInertia, PositionLimits,
 };
-use vcc_core::{Mat3, Vec3, Vec6};
+use vcc_core::{Mat3, Vec3};
 
 /// A rigid body's mass properties in some frame: mass kg, CoM m, inertia about the CoM kg m^2 in
 /// that frame's axes.
@@ -192,14 +192,17 @@ pub fn params_in_frame(theta_a: &[f64; 10], t_ab: &Pose) -> [f64; 10] {
     ]
 }
 
-/// What [`Serial::to_chain`] produces beside the chain.
+/// What [`Serial::to_chain_n`] produces beside the `N`-joint chain.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Converted {
+pub struct ConvertedN<const N: usize> {
     /// The core chain.
-    pub chain: Chain,
-    /// `T_{L_i {i}}`: each moving link's file frame to the core frame {i} (i = 1..6).
-    pub link_to_core: [Pose; JOINTS],
+    pub chain: Chain<N>,
+    /// `T_{L_i {i}}`: each moving link's file frame to the core frame {i} (i = 1..N).
+    pub link_to_core: [Pose; N],
 }
+
+/// What [`Serial::to_chain`] produces: the 6-joint [`ConvertedN`].
+pub type Converted = ConvertedN<JOINTS>;
 
 impl Serial {
     /// The number of movable joints.
@@ -242,12 +245,18 @@ impl Serial {
         (base, joints, to_core)
     }
 
-    /// Converts to the core chain (exactly [`JOINTS`] movable joints). Errors name the joint or
-    /// link: [`Error::JointCount`], [`Error::Invalid`] for a non-positive effort or speed limit,
-    /// negative damping/friction or an empty range, [`Error::Core`] for a link the core rejects
-    /// (negative mass, inconsistent inertia).
+    /// Converts to the 6-joint core chain (exactly [`JOINTS`] movable joints); see
+    /// [`Serial::to_chain_n`].
     pub fn to_chain(&self) -> Result<Converted> {
-        if self.joints.len() != JOINTS {
+        self.to_chain_n::<JOINTS>()
+    }
+
+    /// Converts to the `N`-joint core chain (exactly `N` movable joints, e.g. 7 for the Franka
+    /// Panda). Errors name the joint or link: [`Error::JointCount`], [`Error::Invalid`] for a
+    /// non-positive effort or speed limit, negative damping/friction or an empty range,
+    /// [`Error::Core`] for a link the core rejects (negative mass, inconsistent inertia).
+    pub fn to_chain_n<const N: usize>(&self) -> Result<ConvertedN<N>> {
+        if self.joints.len() != N {
             return Err(Error::JointCount {
                 what: "arm".into(),
                 base: self.base.clone(),
@@ -259,15 +268,15 @@ impl Serial {
                     .map(|j| j.name.as_str())
                     .collect::<Vec<_>>()
                     .join(", "),
-                expected: JOINTS,
+                expected: N,
             });
         }
-        let mut torque = [0.0; JOINTS];
-        let mut speed = [0.0; JOINTS];
-        let mut lo = [0.0; JOINTS];
-        let mut hi = [0.0; JOINTS];
-        let mut fv = [0.0; JOINTS];
-        let mut fc = [0.0; JOINTS];
+        let mut torque = [0.0; N];
+        let mut speed = [0.0; N];
+        let mut lo = [0.0; N];
+        let mut hi = [0.0; N];
+        let mut fv = [0.0; N];
+        let mut fc = [0.0; N];
         for (k, j) in self.joints.iter().enumerate() {
             let el = format!("joint `{}`", j.name);
             if !(j.effort > 0.0) || !j.effort.is_finite() {
@@ -312,8 +321,8 @@ impl Serial {
             fc[k] = j.friction;
         }
         let (base, joints, to_core) = self.regroup();
-        let mut body = [InertialParams::ZERO; JOINTS];
-        let mut link_to_core = [Pose::IDENTITY; JOINTS];
+        let mut body = [InertialParams::ZERO; N];
+        let mut link_to_core = [Pose::IDENTITY; N];
         for (k, ((b, g), name)) in self
             .bodies
             .iter()
@@ -334,7 +343,7 @@ impl Serial {
                 })?;
             link_to_core[k] = *g;
         }
-        let mut jarr = [Joint::from_dh(&vcc_core::robot::DhJoint::new(0.0, 0.0, 0.0, 0.0)); JOINTS];
+        let mut jarr = [Joint::from_dh(&vcc_core::robot::DhJoint::new(0.0, 0.0, 0.0, 0.0)); N];
         for (o, j) in jarr.iter_mut().zip(joints.iter()) {
             *o = *j;
         }
@@ -343,24 +352,24 @@ impl Serial {
             &jarr,
             &body,
             &Friction {
-                viscous: Vec6::from(fv),
-                coulomb: Vec6::from(fc),
+                viscous: JointVec::<N>::from(fv),
+                coulomb: JointVec::<N>::from(fc),
             },
             &self.gravity,
             &JointLimits {
-                torque: Vec6::from(torque),
-                speed: Vec6::from(speed),
+                torque: JointVec::<N>::from(torque),
+                speed: JointVec::<N>::from(speed),
             },
             &PositionLimits {
-                min: Vec6::from(lo),
-                max: Vec6::from(hi),
+                min: JointVec::<N>::from(lo),
+                max: JointVec::<N>::from(hi),
             },
         )
         .map_err(|e| Error::Core {
             element: format!("arm `{}`..`{}`", self.base, self.tip),
             source: e,
         })?;
-        Ok(Converted {
+        Ok(ConvertedN {
             chain,
             link_to_core,
         })

@@ -16,6 +16,7 @@ pub mod plot;
 pub(crate) mod plot_common;
 pub mod render;
 pub mod scenario;
+pub mod redundant_scenario;
 pub mod stereo_sim;
 pub mod ur5;
 pub mod ur5_plot;

@@ -12,6 +12,7 @@
 pub mod classical;
 pub mod joint_pi;
 pub mod kinematic;
+pub mod redundant;
 pub mod registry;
 pub mod smc;
 pub mod visual_chain;

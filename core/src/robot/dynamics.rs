@@ -6,9 +6,9 @@
 //! `tau = M(q) qddot + C(q, qdot) qdot + g(q) + Fv qdot + Fc tanh(qdot/0.01)`.
 
 use super::inertia::InertialParams;
-use super::{COULOMB_EPS, Chain, JOINTS, JointKind};
+use super::{COULOMB_EPS, Chain, JointKind, JointMat, JointVec};
 use crate::error::{Error, Result, finite};
-use crate::{Mat3, Mat6, Vec3, Vec6};
+use crate::{Mat3, Vec3};
 use nalgebra::Cholesky;
 
 /// Whether the RNEA includes gravity (base acceleration `-g_vec`, docs/method.md §7) or not.
@@ -37,7 +37,7 @@ impl LinkKin {
     };
 }
 
-impl Chain {
+impl<const N: usize> Chain<N> {
     /// Base acceleration of the RNEA, in b: `-g_vec` or zero.
     #[inline]
     pub(crate) fn base_acc(&self, g: Gravity) -> Vec3 {
@@ -53,12 +53,12 @@ impl Chain {
     #[inline]
     pub(crate) fn kinematic_sweep(
         &self,
-        locals: &[(Mat3, Vec3); JOINTS],
-        qd: &Vec6,
-        qdd: &Vec6,
+        locals: &[(Mat3, Vec3); N],
+        qd: &JointVec<N>,
+        qdd: &JointVec<N>,
         a0: &Vec3,
-    ) -> [LinkKin; JOINTS] {
-        let mut out = [LinkKin::ZERO; JOINTS];
+    ) -> [LinkKin; N] {
+        let mut out = [LinkKin::ZERO; N];
         let (mut w, mut dw, mut acc) = (Vec3::zeros(), Vec3::zeros(), *a0);
         for ((((o, (r, pl)), jc), qd), qdd) in out
             .iter_mut()
@@ -100,13 +100,13 @@ impl Chain {
     /// The full RNEA with this chain's parameters, no checks.
     pub(crate) fn rnea_locals(
         &self,
-        locals: &[(Mat3, Vec3); JOINTS],
-        qd: &Vec6,
-        qdd: &Vec6,
+        locals: &[(Mat3, Vec3); N],
+        qd: &JointVec<N>,
+        qdd: &JointVec<N>,
         a0: &Vec3,
-    ) -> Vec6 {
+    ) -> JointVec<N> {
         let kin = self.kinematic_sweep(locals, qd, qdd, a0);
-        let mut tau = [0.0; JOINTS];
+        let mut tau = [0.0; N];
         // force and moment (about the own origin) that the child exerts, in the parent's axes
         let (mut cf, mut cn) = (Vec3::zeros(), Vec3::zeros());
         for ((((t, k), b), jc), (r, pl)) in tau
@@ -133,7 +133,7 @@ impl Chain {
             cf = r * f;
             cn = r * np;
         }
-        Vec6::from(tau)
+        JointVec::<N>::from(tau)
     }
 
     /// Recursive Newton-Euler inverse dynamics (docs/method.md §7): the rigid-body joint torques (N m)
@@ -143,7 +143,7 @@ impl Chain {
     /// link i's inertial wrench about the {i} origin is `F = m acc + dw x h + w x (w x h)`,
     /// `N = I_o dw + w x I_o w + h x acc`; the backward sweep sums the wrenches and projects the
     /// moment about `o_{i-1}` on `z_{i-1}`. Linear in the 10 parameters of every link.
-    pub fn rnea(&self, q: &Vec6, qdot: &Vec6, qddot: &Vec6, gravity: Gravity) -> Result<Vec6> {
+    pub fn rnea(&self, q: &JointVec<N>, qdot: &JointVec<N>, qddot: &JointVec<N>, gravity: Gravity) -> Result<JointVec<N>> {
         finite(q)?;
         finite(qdot)?;
         finite(qddot)?;
@@ -152,7 +152,7 @@ impl Chain {
 
     /// The plant's inverse dynamics (docs/method.md §7): `M qddot + C qdot + g + Fv qdot +
     /// Fc tanh(qdot/0.01)`, N m.
-    pub fn inverse_dynamics(&self, q: &Vec6, qdot: &Vec6, qddot: &Vec6) -> Result<Vec6> {
+    pub fn inverse_dynamics(&self, q: &JointVec<N>, qdot: &JointVec<N>, qddot: &JointVec<N>) -> Result<JointVec<N>> {
         Ok(self.rnea(q, qdot, qddot, Gravity::On)? + self.friction(qdot)?)
     }
 
@@ -160,10 +160,10 @@ impl Chain {
     /// inertia), computed as `sum_i J_i^T M_i J_i` with `J_i` the geometric Jacobian of the {i}
     /// origin and `M_i` link i's spatial inertia about that origin (both in b) -- symmetric by
     /// construction; it equals the RNEA columns `RNEA(q, 0, e_j)` (gravity off) to rounding.
-    pub fn mass_matrix(&self, q: &Vec6) -> Result<Mat6> {
-        let frames = self.forward_kinematics(q)?;
-        let mut m = Mat6::zeros();
-        for (i, (b, f)) in self.body.iter().zip(frames.iter().skip(1)).enumerate() {
+    pub fn mass_matrix(&self, q: &JointVec<N>) -> Result<JointMat<N>> {
+        let frames = self.link_frames(q)?;
+        let mut m = JointMat::<N>::zeros();
+        for (i, (b, f)) in self.body.iter().zip(frames.links.iter()).enumerate() {
             let j = self.point_jacobian(&frames, i + 1);
             m += j.transpose() * (b.spatial(&f.r) * j);
         }
@@ -172,8 +172,8 @@ impl Chain {
 
     /// The Coriolis/centrifugal vector `C(q, qdot) qdot` (N m) = `RNEA(q, qdot, 0)` with gravity
     /// off.
-    pub fn coriolis_vector(&self, q: &Vec6, qdot: &Vec6) -> Result<Vec6> {
-        self.rnea(q, qdot, &Vec6::zeros(), Gravity::Off)
+    pub fn coriolis_vector(&self, q: &JointVec<N>, qdot: &JointVec<N>) -> Result<JointVec<N>> {
+        self.rnea(q, qdot, &JointVec::<N>::zeros(), Gravity::Off)
     }
 
     /// The Christoffel Coriolis matrix `C(q, qdot)` (N m s/rad), `C_ij = sum_k c_ijk qdot_k` with
@@ -186,16 +186,16 @@ impl Chain {
     /// `C(q, qdot) e_j = (c(qdot + s e_j) - c(qdot - s e_j)) / (4 s)` for any `s != 0`; here
     /// `s = max(|qdot|, 1)`. Twelve RNEA sweeps; accurate to rounding (~1e-15 relative to
     /// `|M| (|qdot| + s)`).
-    pub fn coriolis_matrix(&self, q: &Vec6, qdot: &Vec6) -> Result<Mat6> {
+    pub fn coriolis_matrix(&self, q: &JointVec<N>, qdot: &JointVec<N>) -> Result<JointMat<N>> {
         finite(q)?;
         finite(qdot)?;
         let locals = self.locals(q);
-        let zero = Vec6::zeros();
+        let zero = JointVec::<N>::zeros();
         let a0 = Vec3::zeros();
         let s = qdot.norm().max(1.0);
-        let mut cols = [Vec6::zeros(); JOINTS];
+        let mut cols = [JointVec::<N>::zeros(); N];
         for (j, c) in cols.iter_mut().enumerate() {
-            let mut e = Vec6::zeros();
+            let mut e = JointVec::<N>::zeros();
             if let Some(x) = e.get_mut(j) {
                 *x = s;
             }
@@ -203,17 +203,17 @@ impl Chain {
             let minus = self.rnea_locals(&locals, &(qdot - e), &zero, &a0);
             *c = (plus - minus) / (4.0 * s);
         }
-        Ok(Mat6::from_columns(&cols))
+        Ok(JointMat::<N>::from_columns(&cols))
     }
 
     /// Gravity torques `g(q)` (N m) = `RNEA(q, 0, 0)` with gravity on; `g = dU/dq` with `U` the
     /// [`potential_energy`](Chain::potential_energy).
-    pub fn gravity(&self, q: &Vec6) -> Result<Vec6> {
-        self.rnea(q, &Vec6::zeros(), &Vec6::zeros(), Gravity::On)
+    pub fn gravity(&self, q: &JointVec<N>) -> Result<JointVec<N>> {
+        self.rnea(q, &JointVec::<N>::zeros(), &JointVec::<N>::zeros(), Gravity::On)
     }
 
     /// Friction torques (docs/method.md §7) `Fv qdot + Fc tanh(qdot/0.01)`, N m, for `qdot` in rad/s.
-    pub fn friction(&self, qdot: &Vec6) -> Result<Vec6> {
+    pub fn friction(&self, qdot: &JointVec<N>) -> Result<JointVec<N>> {
         finite(qdot)?;
         Ok(self.friction.viscous.component_mul(qdot)
             + self
@@ -223,15 +223,15 @@ impl Chain {
     }
 
     /// Kinetic energy `1/2 qdot^T M(q) qdot`, J.
-    pub fn kinetic_energy(&self, q: &Vec6, qdot: &Vec6) -> Result<f64> {
+    pub fn kinetic_energy(&self, q: &JointVec<N>, qdot: &JointVec<N>) -> Result<f64> {
         finite(qdot)?;
         Ok(0.5 * qdot.dot(&(self.mass_matrix(q)? * qdot)))
     }
 
     /// Potential energy `U(q) = -g_vec . sum_i (m_i p_i + R_0i h_i)` (J, zero at the base
     /// origin), so that `g(q) = dU/dq`.
-    pub fn potential_energy(&self, q: &Vec6) -> Result<f64> {
-        let frames = self.forward_kinematics(q)?;
+    pub fn potential_energy(&self, q: &JointVec<N>) -> Result<f64> {
+        let frames = self.link_frames(q)?;
         let mut mc = Vec3::zeros();
         for (b, f) in self.body.iter().zip(frames.iter().skip(1)) {
             mc += f.t * b.mass() + f.r * b.first_moment();
@@ -242,9 +242,9 @@ impl Chain {
     /// Forward dynamics (docs/method.md §7): `qddot = M^-1 (tau - C qdot - g - friction)` (rad/s^2)
     /// for `tau` in N m, by a Cholesky solve. [`Error::NotPositiveDefinite`] if `M(q)` is not
     /// numerically SPD (a Cholesky pivot `L_jj^2 < 1e-13 max_k M_kk`).
-    pub fn forward_dynamics(&self, q: &Vec6, qdot: &Vec6, tau: &Vec6) -> Result<Vec6> {
+    pub fn forward_dynamics(&self, q: &JointVec<N>, qdot: &JointVec<N>, tau: &JointVec<N>) -> Result<JointVec<N>> {
         finite(tau)?;
-        let bias = self.inverse_dynamics(q, qdot, &Vec6::zeros())?;
+        let bias = self.inverse_dynamics(q, qdot, &JointVec::<N>::zeros())?;
         let m = self.mass_matrix(q)?;
         let chol = Cholesky::new(m).ok_or(Error::NotPositiveDefinite)?;
         let dmax = m.diagonal().max();
@@ -272,6 +272,7 @@ fn inertial_wrench(b: &InertialParams, k: &LinkKin) -> (Vec3, Vec3) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Vec6;
 
     #[test]
     fn mass_matrix_matches_rnea_columns() {

@@ -1,5 +1,12 @@
-//! The robot model (docs/method.md §7, §8; paper eqs 17-20): a 6-joint revolute serial chain with
-//! standard DH parameters, 10 inertial parameters and viscous/Coulomb friction per joint.
+//! The robot model (docs/method.md §7, §8; paper eqs 17-20): an `N`-joint serial chain
+//! ([`Chain<N>`], `N = 6` by default) with standard DH parameters or general revolute/prismatic
+//! joints, 10 inertial parameters and viscous/Coulomb friction per joint.
+//!
+//! **Joint count.** Kinematics and dynamics are generic in `N` (fixed-size `SVector<f64, N>`
+//! joint vectors, `6 x N` Jacobians, `N x N` mass matrices, no heap); the Slotine-Li regressor
+//! and the parameter vectors `Theta` (`10 N` entries) exist for `N = 6` only, since stable Rust
+//! cannot write `10 N` as an array length. `Chain` without a parameter is `Chain<6>`, so every
+//! 6-joint caller is unchanged.
 //!
 //! **Frames.** The base frame b is DH frame {0}; link i moves with DH frame {i}; the flange is DH
 //! frame {6}. `A_i = Rz(q_i + offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)` maps {i} to {i-1} ([`dh`]).
@@ -37,11 +44,33 @@ pub use regressor::{
 
 use crate::error::{Error, Result, finite};
 use crate::pose::Pose;
-use crate::{Vec3, Vec6};
+use crate::Vec3;
 use dh::JointConst;
+use nalgebra::{ArrayStorage, SMatrix, SVector};
 
-/// Number of joints of a [`Chain`].
+pub use kinematics::LinkFrames;
+
+/// Number of joints of the default [`Chain`] (`Chain<6>`, the UR arms and everything of the
+/// 6-joint controllers).
 pub const JOINTS: usize = 6;
+
+/// The most joints the shipped descriptions use (the 7-joint Franka Panda); the chain itself
+/// accepts any `N >= 1`.
+pub const MAX_JOINTS: usize = 7;
+
+/// An `N`-vector of joint quantities (rad or m, rad/s, N m, ... per joint).
+pub type JointVec<const N: usize> = SVector<f64, N>;
+
+/// A `6 x N` geometric Jacobian (linear rows first).
+pub type Jacobian<const N: usize> = SMatrix<f64, 6, N>;
+
+/// An `N x N` joint-space matrix (mass matrix, Coriolis matrix).
+pub type JointMat<const N: usize> = SMatrix<f64, N, N>;
+
+/// An `N`-vector with every entry `v` (usable in constants).
+pub const fn filled<const N: usize>(v: f64) -> JointVec<N> {
+    SVector::from_array_storage(ArrayStorage([[v; N]; 1]))
+}
 
 /// The Coulomb smoothing speed `eps` of `Fc tanh(qdot/eps)`, rad/s (docs/method.md §7).
 pub const COULOMB_EPS: f64 = 0.01;
@@ -51,78 +80,64 @@ pub const STANDARD_GRAVITY: Vec3 = Vec3::new(0.0, 0.0, -9.81);
 
 /// Joint friction (docs/method.md §7): torque `Fv qdot + Fc tanh(qdot/0.01)` per joint.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Friction {
+pub struct Friction<const N: usize = JOINTS> {
     /// Viscous coefficients `Fv`, N m s/rad (`>= 0`).
-    pub viscous: Vec6,
+    pub viscous: JointVec<N>,
     /// Coulomb levels `Fc`, N m (`>= 0`).
-    pub coulomb: Vec6,
+    pub coulomb: JointVec<N>,
 }
 
-impl Friction {
+impl<const N: usize> Friction<N> {
     /// No friction (the §8 default).
-    pub const ZERO: Friction = Friction {
-        viscous: Vec6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-        coulomb: Vec6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    pub const ZERO: Friction<N> = Friction {
+        viscous: filled(0.0),
+        coulomb: filled(0.0),
     };
 }
 
 /// Joint limits (docs/method.md §8). Informational for the model; controllers clamp to them.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct JointLimits {
+pub struct JointLimits<const N: usize = JOINTS> {
     /// Torque limits `|tau_i| <= torque_i`, N m (`> 0`).
-    pub torque: Vec6,
+    pub torque: JointVec<N>,
     /// Speed limits `|qdot_i| <= speed_i`, rad/s (`> 0`).
-    pub speed: Vec6,
+    pub speed: JointVec<N>,
 }
 
 /// Joint position limits `min_i <= q_i <= max_i` (rad for revolute, m for prismatic joints);
 /// `min_i < max_i`, infinite bounds allowed (an unlimited joint).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PositionLimits {
+pub struct PositionLimits<const N: usize = JOINTS> {
     /// Lower bounds.
-    pub min: Vec6,
+    pub min: JointVec<N>,
     /// Upper bounds.
-    pub max: Vec6,
+    pub max: JointVec<N>,
 }
 
-impl PositionLimits {
+impl<const N: usize> PositionLimits<N> {
     /// No position limits (`-inf..inf` on every joint).
-    pub const UNLIMITED: PositionLimits = PositionLimits {
-        min: Vec6::new(
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        ),
-        max: Vec6::new(
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::INFINITY,
-        ),
+    pub const UNLIMITED: PositionLimits<N> = PositionLimits {
+        min: filled(f64::NEG_INFINITY),
+        max: filled(f64::INFINITY),
     };
 }
 
 /// Everything that defines a [`Chain`], in the form a datasheet gives it (docs/method.md §7, §8).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ChainParams {
-    /// Standard DH parameters of joints 1..6.
-    pub dh: [DhJoint; JOINTS],
-    /// Mass properties of links 1..6, each in its DH frame {i}.
-    pub links: [LinkInertia; JOINTS],
+pub struct ChainParams<const N: usize = JOINTS> {
+    /// Standard DH parameters of joints 1..N.
+    pub dh: [DhJoint; N],
+    /// Mass properties of links 1..N, each in its DH frame {i}.
+    pub links: [LinkInertia; N],
     /// Joint friction.
-    pub friction: Friction,
+    pub friction: Friction<N>,
     /// Gravity in the base frame b, m/s^2 (default [`STANDARD_GRAVITY`]).
     pub gravity: Vec3,
     /// Joint torque and speed limits.
-    pub limits: JointLimits,
+    pub limits: JointLimits<N>,
 }
 
-/// A validated 6-joint serial chain (docs/method.md §7, §8): standard-DH revolute joints, or
+/// A validated `N`-joint serial chain (`N = 6` by default; docs/method.md §7, §8): standard-DH revolute joints, or
 /// general revolute/prismatic [`Joint`]s behind a constant base transform ([`Chain::from_joints`]).
 ///
 /// Built by [`Chain::new`] from a [`ChainParams`], by [`Chain::from_inertial`] from 10-parameter
@@ -130,27 +145,27 @@ pub struct ChainParams {
 /// [`Chain::ur5`]. Immutable; [`Chain::with_theta`] makes a copy with other
 /// parameters (for example a perturbed plant).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Chain {
-    dh: [DhJoint; JOINTS],
-    joints: [JointConst; JOINTS],
-    body: [InertialParams; JOINTS],
-    friction: Friction,
+pub struct Chain<const N: usize = JOINTS> {
+    dh: [DhJoint; N],
+    joints: [JointConst; N],
+    body: [InertialParams; N],
+    friction: Friction<N>,
     gravity: Vec3,
-    limits: JointLimits,
+    limits: JointLimits<N>,
     /// `T_b0`: DH/joint frame {0} in the base frame b (identity for DH chains).
     base: Pose,
     /// `base` is exactly the identity (the DH fast path skips it).
     base_identity: bool,
-    position: PositionLimits,
+    position: PositionLimits<N>,
 }
 
-impl Chain {
+impl<const N: usize> Chain<N> {
     /// Validates and builds a chain. Errors: [`Error::NonFinite`] for any non-finite number,
     /// [`Error::NegativeMass`] / [`Error::InvalidInertia`] for an unphysical link (see
     /// [`InertialParams::from_link`]), [`Error::InvalidParameter`] for negative friction or
     /// non-positive limits.
-    pub fn new(p: &ChainParams) -> Result<Self> {
-        let mut body = [InertialParams::ZERO; JOINTS];
+    pub fn new(p: &ChainParams<N>) -> Result<Self> {
+        let mut body = [InertialParams::ZERO; N];
         for (k, (b, l)) in body.iter_mut().zip(p.links.iter()).enumerate() {
             *b = InertialParams::from_link(l, link_number(k))?;
         }
@@ -160,11 +175,11 @@ impl Chain {
     /// Builds a chain from already validated 10-parameter links (about each {i} origin).
     /// Errors as [`Chain::new`].
     pub fn from_inertial(
-        dh: &[DhJoint; JOINTS],
-        body: &[InertialParams; JOINTS],
-        friction: &Friction,
+        dh: &[DhJoint; N],
+        body: &[InertialParams; N],
+        friction: &Friction<N>,
         gravity: &Vec3,
-        limits: &JointLimits,
+        limits: &JointLimits<N>,
     ) -> Result<Self> {
         if !dh.iter().all(DhJoint::is_finite) {
             return Err(Error::NonFinite);
@@ -196,13 +211,13 @@ impl Chain {
 
     /// The constructor proper, without validation.
     pub(crate) fn build(
-        dh: &[DhJoint; JOINTS],
-        body: &[InertialParams; JOINTS],
-        friction: &Friction,
+        dh: &[DhJoint; N],
+        body: &[InertialParams; N],
+        friction: &Friction<N>,
         gravity: &Vec3,
-        limits: &JointLimits,
+        limits: &JointLimits<N>,
     ) -> Self {
-        let mut joints = [JointConst::from_dh(&DhJoint::new(0.0, 0.0, 0.0, 0.0)); JOINTS];
+        let mut joints = [JointConst::from_dh(&DhJoint::new(0.0, 0.0, 0.0, 0.0)); N];
         for (c, d) in joints.iter_mut().zip(dh.iter()) {
             *c = JointConst::from_dh(d);
         }
@@ -222,18 +237,18 @@ impl Chain {
     /// Builds a chain of general joints (docs/method.md §7 with `T_{i-1,i} = M(q_i) F_i`, see
     /// [`Joint`]): `base` is `T_b0` (frame {0}, whose z axis is joint 1's axis, in the base frame
     /// b), `body` the 10-parameter links about each {i} origin in {i} axes, `position` the joint
-    /// ranges. The flange is frame {6}. Errors as [`Chain::from_inertial`], plus
+    /// ranges. The flange is frame {N}. Errors as [`Chain::from_inertial`], plus
     /// [`Error::InvalidParameter`] for `min >= max` or NaN in a position limit and
     /// [`Error::NonFinite`] for a non-finite joint or base; the base rotation is checked by
     /// [`Pose::new`]. [`Chain::dh`] of such a chain is all zeros (there is no DH table).
     pub fn from_joints(
         base: &Pose,
-        joints: &[Joint; JOINTS],
-        body: &[InertialParams; JOINTS],
-        friction: &Friction,
+        joints: &[Joint; N],
+        body: &[InertialParams; N],
+        friction: &Friction<N>,
         gravity: &Vec3,
-        limits: &JointLimits,
-        position: &PositionLimits,
+        limits: &JointLimits<N>,
+        position: &PositionLimits<N>,
     ) -> Result<Self> {
         if !joints.iter().all(Joint::is_finite) {
             return Err(Error::NonFinite);
@@ -242,7 +257,7 @@ impl Chain {
         for j in joints.iter() {
             Pose::new(j.fixed.r, j.fixed.t)?;
         }
-        let zero = [DhJoint::new(0.0, 0.0, 0.0, 0.0); JOINTS];
+        let zero = [DhJoint::new(0.0, 0.0, 0.0, 0.0); N];
         let mut c = Self::from_inertial(&zero, body, friction, gravity, limits)?;
         for (c, j) in c.joints.iter_mut().zip(joints.iter()) {
             *c = JointConst::from_joint(j, None);
@@ -254,7 +269,7 @@ impl Chain {
 
     /// A copy with other joint position limits. [`Error::InvalidParameter`] unless
     /// `min_i < max_i` for every joint (NaN rejected).
-    pub fn with_position_limits(&self, position: &PositionLimits) -> Result<Self> {
+    pub fn with_position_limits(&self, position: &PositionLimits<N>) -> Result<Self> {
         if position
             .min
             .iter()
@@ -270,7 +285,7 @@ impl Chain {
     }
 
     /// Joint position limits (rad or m; [`PositionLimits::UNLIMITED`] unless set).
-    pub fn position_limits(&self) -> &PositionLimits {
+    pub fn position_limits(&self) -> &PositionLimits<N> {
         &self.position
     }
 
@@ -280,14 +295,55 @@ impl Chain {
     }
 
     /// The kind of each joint.
-    pub fn joint_kinds(&self) -> [JointKind; JOINTS] {
-        let mut k = [JointKind::Revolute; JOINTS];
+    pub fn joint_kinds(&self) -> [JointKind; N] {
+        let mut k = [JointKind::Revolute; N];
         for (o, j) in k.iter_mut().zip(self.joints.iter()) {
             *o = j.kind;
         }
         k
     }
 
+    /// A copy with another gravity vector (m/s^2, base frame b), e.g. zero for a space arm.
+    pub fn with_gravity(&self, gravity: &Vec3) -> Result<Self> {
+        finite(gravity)?;
+        Ok(Self {
+            gravity: *gravity,
+            ..*self
+        })
+    }
+
+    /// The DH table.
+    pub fn dh(&self) -> &[DhJoint; N] {
+        &self.dh
+    }
+
+    /// The 10-parameter form of each link (about the {i} origin, {i} axes).
+    pub fn inertial(&self) -> &[InertialParams; N] {
+        &self.body
+    }
+
+    /// Joint friction coefficients.
+    pub fn friction_params(&self) -> &Friction<N> {
+        &self.friction
+    }
+
+    /// Gravity in the base frame b, m/s^2.
+    pub fn gravity_vector(&self) -> Vec3 {
+        self.gravity
+    }
+
+    /// Joint torque (N m) and speed (rad/s) limits.
+    pub fn limits(&self) -> &JointLimits<N> {
+        &self.limits
+    }
+
+    /// The number of joints `N`.
+    pub const fn dof(&self) -> usize {
+        N
+    }
+}
+
+impl Chain<JOINTS> {
     /// A copy with the 60 rigid-body parameters `theta` (docs/method.md §7 order, see
     /// [`Chain::theta`]); each link is validated by [`InertialParams::from_vector`].
     pub fn with_theta(&self, theta: &Theta) -> Result<Self> {
@@ -317,39 +373,6 @@ impl Chain {
         Ok(Self { friction, ..c })
     }
 
-    /// A copy with another gravity vector (m/s^2, base frame b), e.g. zero for a space arm.
-    pub fn with_gravity(&self, gravity: &Vec3) -> Result<Self> {
-        finite(gravity)?;
-        Ok(Self {
-            gravity: *gravity,
-            ..*self
-        })
-    }
-
-    /// The DH table.
-    pub fn dh(&self) -> &[DhJoint; JOINTS] {
-        &self.dh
-    }
-
-    /// The 10-parameter form of each link (about the {i} origin, {i} axes).
-    pub fn inertial(&self) -> &[InertialParams; JOINTS] {
-        &self.body
-    }
-
-    /// Joint friction coefficients.
-    pub fn friction_params(&self) -> &Friction {
-        &self.friction
-    }
-
-    /// Gravity in the base frame b, m/s^2.
-    pub fn gravity_vector(&self) -> Vec3 {
-        self.gravity
-    }
-
-    /// Joint torque (N m) and speed (rad/s) limits.
-    pub fn limits(&self) -> &JointLimits {
-        &self.limits
-    }
 }
 
 /// 1-based DH link number of array index `k` (for error labels).

@@ -71,7 +71,7 @@ fn lmat(v: &Vec3) -> SMatrix<f64, 3, 6> {
     )
 }
 
-impl Chain {
+impl Chain<JOINTS> {
     /// The rigid-body regressor `Y_r(q, qdot, qdot_r, qddot_r)`, 6 x 60 (docs/method.md §7), with
     /// `Y_r Theta = M(q) qddot_r + C(q, qdot) qdot_r + g(q)` (N m) for the chain's own
     /// [`theta`](Chain::theta) and the Christoffel `C`. Inputs in rad, rad/s, rad/s, rad/s^2.
@@ -87,7 +87,7 @@ impl Chain {
             finite(v)?;
         }
         let locals = self.locals(q);
-        let frames = self.frames_from_locals(&locals);
+        let frames = self.link_frames_from_locals(&locals);
         let zero = Vec6::zeros();
         let ka = self.kinematic_sweep(&locals, &zero, qddot_r, &self.base_acc(Gravity::On));
         let a0 = Vec3::zeros();
@@ -98,7 +98,7 @@ impl Chain {
             .iter()
             .zip(kp.iter())
             .zip(km.iter())
-            .zip(frames.iter().skip(1))
+            .zip(frames.links.iter())
             .enumerate()
         {
             let (fa, fp, fm) = (Features::of(a), Features::of(p), Features::of(m));
