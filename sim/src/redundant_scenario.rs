@@ -167,6 +167,8 @@ pub struct RedundantRun<const N: usize> {
     pub scaled_ticks: usize,
     /// Ticks with a law error (zero commanded).
     pub errors: usize,
+    /// The first law error, if any.
+    pub first_error: Option<CoreError>,
     /// Ticks run.
     pub ticks: usize,
     /// First time after which the centre stays within 1 px and the orientation within 0.5 deg
@@ -226,6 +228,7 @@ pub fn run_redundant<const N: usize>(
         saturated_ticks: 0,
         scaled_ticks: 0,
         errors: 0,
+        first_error: None,
         ticks: steps,
         settled_at: None,
         q_final: q,
@@ -264,7 +267,12 @@ pub fn run_redundant<const N: usize>(
         let feats = cams.tick(t, &pose).copied();
         let qdot = match feats.map(|f| law.step(&f, &q, &reference)) {
             Some(Ok(v)) => v,
-            Some(Err(_)) | None => {
+            Some(Err(e)) => {
+                run.errors += 1;
+                run.first_error.get_or_insert(e);
+                JointVec::<N>::zeros()
+            }
+            None => {
                 run.errors += 1;
                 JointVec::<N>::zeros()
             }
