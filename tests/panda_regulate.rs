@@ -72,7 +72,10 @@ fn panda_near_a_limit_is_held_inside_it() {
         let mut cfg = RedundantRunConfig::new(&arm, 6.0);
         cfg.law.k_c = 0.0;
         let r = run_redundant(&scene, &arm, &cfg).unwrap();
-        report(&format!("panda, joint 7 near its {label} limit (k_c = 0)"), &r);
+        report(
+            &format!("panda, joint 7 near its {label} limit (k_c = 0)"),
+            &r,
+        );
         assert_eq!(r.position_violations, 0);
         assert_eq!(r.speed_violations, 0);
         assert!(r.min_limit_distance > 0.0);

@@ -14,8 +14,8 @@
 use crate::error::{Error, Result};
 use vcc_core::pose::Pose;
 use vcc_core::robot::{
-    Chain, Friction, InertialParams, JOINTS, Joint, JointKind, JointLimits, JointVec,
-    LinkInertia, PositionLimits,
+    Chain, Friction, InertialParams, JOINTS, Joint, JointKind, JointLimits, JointVec, LinkInertia,
+    PositionLimits,
 };
 use vcc_core::{Mat3, Vec3};
 

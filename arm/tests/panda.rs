@@ -81,7 +81,9 @@ fn panda_loads_with_franka_limits_and_six_joint_loader_refuses_it() {
     assert_eq!(m.joint_names.len(), 7);
     let c = &m.chain;
     let lim = c.position_limits();
-    let qmin = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973];
+    let qmin = [
+        -2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973,
+    ];
     let qmax = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973];
     for i in 0..7 {
         assert_eq!(lim.min[i], qmin[i], "joint {}", i + 1);
@@ -147,7 +149,11 @@ fn panda_jacobian_and_its_derivative_match_finite_differences() {
         let hh = 1e-6;
         let fd = (c.jacobian(&(q + qd * hh)).unwrap() - c.jacobian(&(q - qd * hh)).unwrap())
             / (2.0 * hh);
-        assert!((jd - fd).abs().max() < 1e-7, "{q}: {}", (jd - fd).abs().max());
+        assert!(
+            (jd - fd).abs().max() < 1e-7,
+            "{q}: {}",
+            (jd - fd).abs().max()
+        );
         assert!((jd * qd - c.jdot_qdot(&q, &qd).unwrap()).norm() < 1e-12);
     }
 }

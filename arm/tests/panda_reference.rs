@@ -50,8 +50,7 @@ fn row_major<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -
 
 #[test]
 fn panda_agrees_with_pinocchio() {
-    let text =
-        std::fs::read_to_string(root().join("arm/tests/data/panda_reference.json")).unwrap();
+    let text = std::fs::read_to_string(root().join("arm/tests/data/panda_reference.json")).unwrap();
     let doc: Value = serde_json::from_str(&text).unwrap();
     let path = root().join(doc["urdf"].as_str().unwrap());
     let arm = ArmModelN::<7>::load_urdf(&path, doc["tip"].as_str()).unwrap();

@@ -75,7 +75,9 @@ impl<const N: usize> RedundantScene<N> {
         let centre = workspace_centre(name, &truth);
         let mount = MarkerMount::default();
         let start = facing_pose(&truth, &centre)?;
-        let t_bo = arm.flange(&q0)?.compose(&Pose::new(mount.rot_fo, mount.r_fo)?);
+        let t_bo = arm
+            .flange(&q0)?
+            .compose(&Pose::new(mount.rot_fo, mount.r_fo)?);
         let base = start.compose(&t_bo.inverse());
         Ok(Self {
             truth,

@@ -140,7 +140,11 @@ pub fn cond_6xn<const N: usize>(j: &Jacobian<N>) -> Result<f64> {
 }
 
 /// The joint-centring velocity `z_i = k_c D_i (q_mid,i - q_i)` (see the module docs), rad/s.
-pub fn centring_velocity<const N: usize>(chain: &Chain<N>, q: &JointVec<N>, k_c: f64) -> JointVec<N> {
+pub fn centring_velocity<const N: usize>(
+    chain: &Chain<N>,
+    q: &JointVec<N>,
+    k_c: f64,
+) -> JointVec<N> {
     let lim = chain.position_limits();
     let ranges = lim.max - lim.min;
     let dmin = ranges
@@ -149,11 +153,16 @@ pub fn centring_velocity<const N: usize>(chain: &Chain<N>, q: &JointVec<N>, k_c:
         .filter(|r| r.is_finite())
         .fold(f64::INFINITY, f64::min);
     let mut z = JointVec::<N>::zeros();
-    for (i, zi) in z.iter_mut().enumerate() {
-        let (lo, hi, r) = (lim.min[i], lim.max[i], ranges[i]);
+    for ((((zi, lo), hi), r), qi) in z
+        .iter_mut()
+        .zip(lim.min.iter())
+        .zip(lim.max.iter())
+        .zip(ranges.iter())
+        .zip(q.iter())
+    {
         if r.is_finite() && dmin.is_finite() {
             let d = (dmin / r) * (dmin / r);
-            *zi = k_c * d * (0.5 * (lo + hi) - q[i]);
+            *zi = k_c * d * (0.5 * (lo + hi) - qi);
         }
     }
     z
@@ -168,13 +177,18 @@ pub fn velocity_bounds<const N: usize>(
     let lim = chain.position_limits();
     let mut lo = JointVec::<N>::zeros();
     let mut hi = JointVec::<N>::zeros();
-    for i in 0..N {
-        let v = cfg.speed_limit[i];
-        let up = cfg.k_lim * (lim.max[i] - cfg.margin[i] - q[i]);
-        let dn = cfg.k_lim * (lim.min[i] + cfg.margin[i] - q[i]);
+    for ((((((l, h), v), qmin), qmax), m), qi) in lo
+        .iter_mut()
+        .zip(hi.iter_mut())
+        .zip(cfg.speed_limit.iter())
+        .zip(lim.min.iter())
+        .zip(lim.max.iter())
+        .zip(cfg.margin.iter())
+        .zip(q.iter())
+    {
         // infinite limits give +-inf here, clamped to the speed limit
-        hi[i] = up.clamp(-v, v);
-        lo[i] = dn.clamp(-v, v);
+        *h = (cfg.k_lim * (qmax - m - qi)).clamp(-v, *v);
+        *l = (cfg.k_lim * (qmin + m - qi)).clamp(-v, *v);
     }
     (lo, hi)
 }
@@ -206,10 +220,10 @@ fn sns_parts<const N: usize>(
 ) -> Result<(JointVec<N>, JointVec<N>)> {
     let mut jw = *j;
     let mut zw = *z;
-    for (k, free) in w.iter().enumerate() {
+    for ((mut col, free), zk) in jw.column_iter_mut().zip(w.iter()).zip(zw.iter_mut()) {
         if !free {
-            jw.column_mut(k).fill(0.0);
-            zw[k] = 0.0;
+            col.fill(0.0);
+            *zk = 0.0;
         }
     }
     let p = pseudo_inverse(&jw, lambda_sq)?;
@@ -230,18 +244,24 @@ fn max_scale<const N: usize>(
     let (mut smin, mut smax) = (0.0_f64, 1.0_f64);
     let mut critical = None;
     let mut crit_s = f64::INFINITY;
-    for i in 0..N {
-        let (ai, bi) = (a[i], b[i]);
-        let (up, dn) = if ai > 0.0 {
-            ((hi[i] - bi) / ai, (lo[i] - bi) / ai)
-        } else if ai < 0.0 {
-            ((lo[i] - bi) / ai, (hi[i] - bi) / ai)
-        } else if bi >= lo[i] && bi <= hi[i] {
+    for (i, ((((ai, bi), l), h), free)) in a
+        .iter()
+        .zip(b.iter())
+        .zip(lo.iter())
+        .zip(hi.iter())
+        .zip(w.iter())
+        .enumerate()
+    {
+        let (up, dn) = if *ai > 0.0 {
+            ((h - bi) / ai, (l - bi) / ai)
+        } else if *ai < 0.0 {
+            ((l - bi) / ai, (h - bi) / ai)
+        } else if bi >= l && bi <= h {
             (f64::INFINITY, f64::NEG_INFINITY)
         } else {
             (f64::NEG_INFINITY, f64::INFINITY)
         };
-        if w[i] && up < crit_s {
+        if *free && up < crit_s {
             crit_s = up;
             critical = Some(i);
         }
@@ -284,7 +304,11 @@ pub fn sns_velocity<const N: usize>(
                 Err(e) => return Err(e),
             };
             let full = a + b;
-            let inside = (0..N).all(|i| full[i] >= lo[i] && full[i] <= hi[i]);
+            let inside = full
+                .iter()
+                .zip(lo.iter())
+                .zip(hi.iter())
+                .all(|((x, l), h)| x >= l && x <= h);
             if inside {
                 return Ok(SnsResult {
                     qdot: full,
@@ -295,24 +319,35 @@ pub fn sns_velocity<const N: usize>(
                 });
             }
             let (s, critical) = max_scale(&a, &b, lo, hi, &w);
-            if let Some(s) = s {
-                if best.as_ref().is_none_or(|(bs, _, _)| s > *bs) {
-                    best = Some((s, a * s + b, w));
-                }
+            if let Some(s) = s
+                && best.as_ref().is_none_or(|(bs, _, _)| s > *bs)
+            {
+                best = Some((s, a * s + b, w));
             }
             // saturate the joint that limits the scale (or, if none, the worst violation)
             let k = critical.or_else(|| {
-                (0..N)
-                    .filter(|i| w[*i])
-                    .max_by(|x, y| {
-                        let vx = (full[*x] - hi[*x]).max(lo[*x] - full[*x]);
-                        let vy = (full[*y] - hi[*y]).max(lo[*y] - full[*y]);
-                        vx.total_cmp(&vy)
-                    })
+                full.iter()
+                    .zip(lo.iter())
+                    .zip(hi.iter())
+                    .zip(w.iter())
+                    .enumerate()
+                    .filter(|(_, (_, free))| **free)
+                    .map(|(i, (((x, l), h), _))| (i, (x - h).max(l - x)))
+                    .max_by(|x, y| x.1.total_cmp(&y.1))
+                    .map(|(i, _)| i)
             });
             let Some(k) = k else { break };
-            w[k] = false;
-            qn[k] = if full[k] > hi[k] { hi[k] } else { lo[k] };
+            let (Some(wk), Some(qk), Some(xk), Some(lk), Some(hk)) = (
+                w.get_mut(k),
+                qn.get_mut(k),
+                full.get(k),
+                lo.get(k),
+                hi.get(k),
+            ) else {
+                break;
+            };
+            *wk = false;
+            *qk = if xk > hk { *hk } else { *lk };
             if w.iter().filter(|f| **f).count() < 6 {
                 break;
             }
@@ -347,10 +382,10 @@ fn clamp_to<const N: usize>(
 ) -> (JointVec<N>, bool) {
     let mut out = *x;
     let mut moved = false;
-    for i in 0..N {
-        let c = x[i].max(lo[i]).min(hi[i]);
-        moved |= (c - x[i]).abs() > 1e-12;
-        out[i] = c;
+    for ((o, l), h) in out.iter_mut().zip(lo.iter()).zip(hi.iter()) {
+        let c = o.max(*l).min(*h);
+        moved |= (c - *o).abs() > 1e-12;
+        *o = c;
     }
     (out, moved)
 }
@@ -397,9 +432,11 @@ impl<const N: usize> RedundantLaw<N> {
             && g.max_cond >= g.dls_cond
             && g.dls_damping >= 0.0;
         let lim = chain.position_limits();
-        let margins_ok = (0..N).all(|i| {
-            cfg.margin[i] >= 0.0 && 2.0 * cfg.margin[i] < lim.max[i] - lim.min[i]
-        });
+        let margins_ok = cfg
+            .margin
+            .iter()
+            .zip(lim.max.iter().zip(lim.min.iter()))
+            .all(|(m, (hi, lo))| *m >= 0.0 && 2.0 * m < hi - lo);
         let ok = cfg.k_p.iter().all(|k| *k > 0.0)
             && cfg.k_c.is_finite()
             && cfg.k_c >= 0.0
@@ -486,12 +523,7 @@ impl<const N: usize> RedundantLaw<N> {
 
     /// `J_s qdot` (px/s, rad/s) for joint velocities `qdot` at `q`, with `J_X` evaluated at
     /// `p_o` (m, frame 0): the visual velocity the joints produce.
-    pub fn visual_velocity(
-        &self,
-        q: &JointVec<N>,
-        p_o: &Vec3,
-        qdot: &JointVec<N>,
-    ) -> Result<Vec6> {
+    pub fn visual_velocity(&self, q: &JointVec<N>, p_o: &Vec3, qdot: &JointVec<N>) -> Result<Vec6> {
         let j_x = self.model.jacobian(p_o)?;
         let fr = self.chain.link_frames(q)?;
         let lever = fr.flange().r * self.mount.t;
@@ -551,7 +583,9 @@ mod tests {
     use super::*;
 
     fn j7() -> Jacobian<7> {
-        Jacobian::<7>::from_fn(|r, c| libm::sin((r * 7 + c) as f64 * 0.37 + 0.1) + if r == c { 1.0 } else { 0.0 })
+        Jacobian::<7>::from_fn(|r, c| {
+            libm::sin((r * 7 + c) as f64 * 0.37 + 0.1) + if r == c { 1.0 } else { 0.0 }
+        })
     }
 
     #[test]

@@ -143,7 +143,13 @@ impl<const N: usize> Chain<N> {
     /// link i's inertial wrench about the {i} origin is `F = m acc + dw x h + w x (w x h)`,
     /// `N = I_o dw + w x I_o w + h x acc`; the backward sweep sums the wrenches and projects the
     /// moment about `o_{i-1}` on `z_{i-1}`. Linear in the 10 parameters of every link.
-    pub fn rnea(&self, q: &JointVec<N>, qdot: &JointVec<N>, qddot: &JointVec<N>, gravity: Gravity) -> Result<JointVec<N>> {
+    pub fn rnea(
+        &self,
+        q: &JointVec<N>,
+        qdot: &JointVec<N>,
+        qddot: &JointVec<N>,
+        gravity: Gravity,
+    ) -> Result<JointVec<N>> {
         finite(q)?;
         finite(qdot)?;
         finite(qddot)?;
@@ -152,7 +158,12 @@ impl<const N: usize> Chain<N> {
 
     /// The plant's inverse dynamics (docs/method.md §7): `M qddot + C qdot + g + Fv qdot +
     /// Fc tanh(qdot/0.01)`, N m.
-    pub fn inverse_dynamics(&self, q: &JointVec<N>, qdot: &JointVec<N>, qddot: &JointVec<N>) -> Result<JointVec<N>> {
+    pub fn inverse_dynamics(
+        &self,
+        q: &JointVec<N>,
+        qdot: &JointVec<N>,
+        qddot: &JointVec<N>,
+    ) -> Result<JointVec<N>> {
         Ok(self.rnea(q, qdot, qddot, Gravity::On)? + self.friction(qdot)?)
     }
 
@@ -209,7 +220,12 @@ impl<const N: usize> Chain<N> {
     /// Gravity torques `g(q)` (N m) = `RNEA(q, 0, 0)` with gravity on; `g = dU/dq` with `U` the
     /// [`potential_energy`](Chain::potential_energy).
     pub fn gravity(&self, q: &JointVec<N>) -> Result<JointVec<N>> {
-        self.rnea(q, &JointVec::<N>::zeros(), &JointVec::<N>::zeros(), Gravity::On)
+        self.rnea(
+            q,
+            &JointVec::<N>::zeros(),
+            &JointVec::<N>::zeros(),
+            Gravity::On,
+        )
     }
 
     /// Friction torques (docs/method.md §7) `Fv qdot + Fc tanh(qdot/0.01)`, N m, for `qdot` in rad/s.
@@ -242,7 +258,12 @@ impl<const N: usize> Chain<N> {
     /// Forward dynamics (docs/method.md §7): `qddot = M^-1 (tau - C qdot - g - friction)` (rad/s^2)
     /// for `tau` in N m, by a Cholesky solve. [`Error::NotPositiveDefinite`] if `M(q)` is not
     /// numerically SPD (a Cholesky pivot `L_jj^2 < 1e-13 max_k M_kk`).
-    pub fn forward_dynamics(&self, q: &JointVec<N>, qdot: &JointVec<N>, tau: &JointVec<N>) -> Result<JointVec<N>> {
+    pub fn forward_dynamics(
+        &self,
+        q: &JointVec<N>,
+        qdot: &JointVec<N>,
+        tau: &JointVec<N>,
+    ) -> Result<JointVec<N>> {
         finite(tau)?;
         let bias = self.inverse_dynamics(q, qdot, &JointVec::<N>::zeros())?;
         let m = self.mass_matrix(q)?;

@@ -42,9 +42,9 @@ pub use regressor::{
     N_FRICTION, N_RIGID, N_WITH_FRICTION, Regressor, RegressorFriction, Theta, ThetaFriction,
 };
 
+use crate::Vec3;
 use crate::error::{Error, Result, finite};
 use crate::pose::Pose;
-use crate::Vec3;
 use dh::JointConst;
 use nalgebra::{ArrayStorage, SMatrix, SVector};
 
@@ -372,7 +372,6 @@ impl Chain<JOINTS> {
         Self::from_inertial(&c.dh, &c.body, &friction, &c.gravity, &c.limits)?;
         Ok(Self { friction, ..c })
     }
-
 }
 
 /// 1-based DH link number of array index `k` (for error labels).
