@@ -14,7 +14,7 @@
 //! `Delta_min` the smallest range (so `D_i <= 1` and `k_c` is in 1/s); `z` is `-k_c` times the
 //! gradient of Liegeois' joint-range criterion `sum_i D_i (q_i - q_mid,i)^2 / 2`. A joint
 //! without finite limits gets `z_i = 0`. `lambda^2 = 0` unless `cond(J)` is inside the guard's
-//! damped band ([`Guard`]); above `max_cond` the step is refused with [`Error::RobotSingular`].
+//! damped band ([`Guard`](super::Guard)); above `max_cond` the step is refused with [`Error::RobotSingular`].
 //!
 //! **Joint limits (saturation in the null space).** Each tick the position and speed limits are
 //! turned into velocity bounds `lo_i <= qdot_i <= hi_i`:
