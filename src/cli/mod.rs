@@ -11,6 +11,7 @@ pub mod listen;
 pub mod map;
 pub mod monitor;
 pub mod montecarlo;
+pub mod record;
 pub mod replay;
 pub mod rig;
 pub mod scenario;
@@ -86,6 +87,9 @@ pub enum Command {
     /// Publishes recorded stereo-feature and joint-state streams at their recorded times.
     #[command(long_about = replay::LONG_ABOUT)]
     Replay(replay::ReplayArgs),
+    /// Records every service of a domain into an MCAP file (Foxglove, PlotJuggler).
+    #[command(long_about = record::LONG_ABOUT)]
+    Record(record::RecordArgs),
     /// Subscribes to the vcc services, validates and prints what it gets (latency, recording).
     #[command(long_about = listen::LONG_ABOUT)]
     Listen(listen::ListenArgs),
@@ -270,6 +274,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
         Command::SimRobot(args) => sim_robot::run(&args, out),
         Command::SimCamera(args) => sim_camera::run(&args, out),
         Command::Replay(args) => replay::run(&args, out),
+        Command::Record(args) => record::run(&args, out),
         Command::Listen(args) => listen::run(&args, out),
         Command::Monitor(args) => monitor::run(&args, out),
         Command::Demo(args) => demo::run(&args, out),

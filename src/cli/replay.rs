@@ -1,5 +1,6 @@
-//! `vcc replay FILE.csv`: publishes recorded [`StereoFeatures`] and [`JointState`] streams at
-//! their recorded times. The CSV format is the one `vcc listen --record` writes ([`CSV_HEADER`]).
+//! `vcc replay FILE.csv|FILE.mcap`: publishes recorded [`StereoFeatures`] and [`JointState`]
+//! streams at their recorded times. The CSV format is the one `vcc listen --record` writes
+//! ([`CSV_HEADER`]); the MCAP format the one `vcc record` writes ([`super::record`]).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -28,7 +29,14 @@ Rows are published in order of their publication time (features: t_publish_ns, j
 t_ns), the first one at once, the others at their recorded offsets divided by --speed. Every \
 timestamp is shifted to the replay clock (the capture-to-publish latency is kept) unless \
 --keep-times is given; sequence numbers and content are published as recorded. Publishers are \
-created only for the streams in the file. Stops at the end of the file or on SIGINT/SIGTERM.";
+created only for the streams in the file. Stops at the end of the file or on SIGINT/SIGTERM.
+
+FILE.mcap (by extension; anything else is read as CSV) is a `vcc record` recording: its \
+messages with schema `vcc.StereoFeatures.v1` and `vcc.JointState.v2` (whatever their topic or \
+domain) are replayed exactly as the CSV rows, the other channels (commands, status, ...) are \
+counted and skipped. A joint state's lease_session is published as 0, as from a CSV file (it \
+names a controller session of the recording, which a fresh controller would otherwise take \
+for another controller holding the robot).";
 
 /// The CSV header shared with `vcc listen --record`.
 pub static CSV_HEADER: std::sync::LazyLock<Vec<String>> = std::sync::LazyLock::new(|| {
@@ -63,8 +71,8 @@ pub static CSV_HEADER: std::sync::LazyLock<Vec<String>> = std::sync::LazyLock::n
 /// Arguments of `vcc replay`.
 #[derive(Debug, Clone, Args)]
 pub struct ReplayArgs {
-    /// The recording (CSV, see the long help).
-    #[arg(value_name = "FILE.csv")]
+    /// The recording: CSV (`vcc listen --record`) or MCAP (`vcc record`), by extension.
+    #[arg(value_name = "FILE.csv|FILE.mcap")]
     file: PathBuf,
     #[command(flatten)]
     domain: DomainArg,
@@ -225,6 +233,37 @@ pub fn read_rows(path: &Path) -> Result<Vec<Row>, String> {
     Ok(rows)
 }
 
+/// Whether `path` is read as MCAP (extension `mcap`, any case).
+pub fn is_mcap(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
+/// Reads a CSV or (by extension) MCAP recording, sorted by publication time; for MCAP, says
+/// which channels are skipped and clears the joint states' lease session (see the long help).
+fn read_any(path: &Path, out: &mut dyn Write) -> Result<Vec<Row>, Failure> {
+    if !is_mcap(path) {
+        return read_rows(path).map_err(|e| Failure::usage(anyhow::anyhow!(e)));
+    }
+    let c = super::record::read_mcap(path).map_err(|e| Failure::usage(anyhow::anyhow!(e)))?;
+    if !c.skipped.is_empty() {
+        let s: Vec<String> = c
+            .skipped
+            .iter()
+            .map(|(k, n)| format!("{k} ({n})"))
+            .collect();
+        writeln!(out, "replay: not replayed: {}", s.join(", "))?;
+    }
+    let mut rows = c.rows;
+    for r in &mut rows {
+        if let Row::JointState(j) = r {
+            j.lease_session = 0;
+        }
+    }
+    rows.sort_by_key(Row::publish_ns);
+    Ok(rows)
+}
+
 /// Runs `vcc replay`.
 pub fn run(args: &ReplayArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let domain = args.domain.resolve()?;
@@ -234,7 +273,7 @@ pub fn run(args: &ReplayArgs, out: &mut dyn Write) -> Result<(), Failure> {
             args.speed
         )));
     }
-    let rows = read_rows(&args.file).map_err(|e| Failure::usage(anyhow::anyhow!(e)))?;
+    let rows = read_any(&args.file, out)?;
     let has_f = rows.iter().any(|r| matches!(r, Row::Features(_)));
     let has_j = rows.iter().any(|r| matches!(r, Row::JointState(_)));
     let node = ipc_common::start_node(&domain, NODE_NAME)?;
