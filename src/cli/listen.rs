@@ -123,8 +123,10 @@ struct Tap<M: Validate> {
     /// (the service's history, delivered on connect).
     first: Option<(u64, bool)>,
     /// Samples not reported as rejections because they are artefacts of attaching
-    /// mid-stream ([`Tap::connect_artefact`]).
+    /// mid-stream or of the listener's own lateness ([`Tap::connect_artefact`]).
     connect_skipped: u64,
+    /// When the listener last found this topic's queue empty, ns (CLOCK_MONOTONIC; 0 before).
+    empty_ns: u64,
 }
 
 impl<M: Validate> Tap<M> {
@@ -137,13 +139,16 @@ impl<M: Validate> Tap<M> {
             attached_ns: monotonic_ns(),
             first: None,
             connect_skipped: 0,
+            empty_ns: 0,
         })
     }
 
-    /// Whether a rejection is an artefact of attaching mid-stream, not a fault of the chain:
-    /// a stale sample that was fresh when published but published before this listener started
-    /// reading (`ready_ns`: it waited in the queue while the other topics were opened), or the
-    /// service's history sample delivered a second time.
+    /// Whether a rejection is an artefact of the listener, not a fault of the chain: a stale
+    /// sample that was fresh when published but published before this listener started
+    /// reading (`ready_ns`: it waited in the queue while the other topics were opened), a
+    /// stale sample stamped after the listener last found the queue empty (the listener, not
+    /// the chain, was late: descheduled on a loaded machine for longer than the age limit), or
+    /// the service's history sample delivered a second time.
     fn connect_artefact(
         &self,
         e: &IpcError,
@@ -156,8 +161,11 @@ impl<M: Validate> Tap<M> {
         let queued_stale = cause == vcc_ipc::reject::RejectCause::Stale
             && published_ns < ready_ns
             && published_ns.saturating_sub(ref_ns) <= FRESH_AT_PUBLISH_NS;
+        let read_late = cause == vcc_ipc::reject::RejectCause::Stale
+            && self.empty_ns > 0
+            && ref_ns >= self.empty_ns;
         let history_again = cause.is_repeat() && self.first == Some((seq, true));
-        queued_stale || history_again
+        queued_stale || read_late || history_again
     }
 }
 
@@ -487,6 +495,7 @@ impl Printer<'_> {
                 }
             }
         }
+        tap.empty_ns = monotonic_ns();
         if n > 0 {
             self.out.flush()?;
         }
@@ -763,7 +772,8 @@ pub fn run(args: &ListenArgs, out: &mut dyn Write) -> Result<(), Failure> {
     .sum();
     let summary = format!(
         "listen: {} samples, {} rejected, {skipped} not counted as rejections: artefacts of \
-         attaching mid-stream (fresh samples read late from the queue, the history repeated)",
+         attaching mid-stream or of the listener's own lateness (fresh samples read late from the \
+         queue, the history repeated)",
         p.received, p.rejections
     );
     if args.json {
