@@ -9,33 +9,56 @@ use nalgebra::{SMatrix, SVector};
 /// An LU factorisation `P A = L U` of an `N x N` matrix with partial (row) pivoting.
 ///
 /// Built by [`Lu::new`]; solving never fails once built. Intended for `N <= 6` (the robot chain).
+///
+/// The factors are stored as `N` row arrays and every loop runs over compile-time bounds, so
+/// the compiler unrolls them into straight-line code with no index checks. The arithmetic is
+/// the textbook Doolittle elimination in a fixed order (the same operations, in the same order,
+/// as the nalgebra-indexed version this replaced: the results are identical to the last bit,
+/// `tests::lu_matches_the_reference_bit_for_bit`).
 #[derive(Debug, Clone, Copy)]
 pub struct Lu<const N: usize> {
-    lu: SMatrix<f64, N, N>,
+    /// Row `i` of the combined factors: `L` (unit diagonal, not stored) below, `U` on and above.
+    rows: [[f64; N]; N],
     perm: [usize; N],
+}
+
+/// `row[j]` (0 if out of range, which the callers' compile-time bounds exclude).
+#[inline(always)]
+fn at<const N: usize>(row: &[f64; N], j: usize) -> f64 {
+    row.get(j).copied().unwrap_or(0.0)
 }
 
 impl<const N: usize> Lu<N> {
     /// Factorises `a`. Returns [`Error::NonFinite`] for non-finite input and [`Error::Singular`]
     /// if a pivot is below `1e-300` or below `1e-14 * max|a_ij|`.
     pub fn new(a: &SMatrix<f64, N, N>) -> Result<Self> {
-        finite(a)?;
-        let scale = a.abs().max();
+        // nalgebra stores columns: the columns of the transpose are the rows of `a`.
+        let mut rows: [[f64; N]; N] = a.transpose().data.0;
+        let mut finite = true;
+        let mut scale = 0.0f64;
+        for row in rows.iter() {
+            for v in row.iter() {
+                finite &= v.is_finite();
+                scale = scale.max(v.abs());
+            }
+        }
+        if !finite {
+            return Err(Error::NonFinite);
+        }
         if scale == 0.0 {
             return Err(Error::Singular);
         }
         let tiny = (scale * 1e-14).max(1e-300);
-        let mut lu = *a;
         let mut perm = [0usize; N];
         for (i, p) in perm.iter_mut().enumerate() {
             *p = i;
         }
         for k in 0..N {
-            // pivot search in column k, rows k..N
+            // pivot search in column k, rows k..N (the first largest)
             let mut piv = k;
             let mut best = 0.0;
-            for i in k..N {
-                let v = lu.get((i, k)).map_or(0.0, |x| x.abs());
+            for (i, row) in rows.iter().enumerate().skip(k) {
+                let v = at(row, k).abs();
                 if v > best {
                     best = v;
                     piv = i;
@@ -45,63 +68,68 @@ impl<const N: usize> Lu<N> {
                 return Err(Error::Singular);
             }
             if piv != k {
-                lu.swap_rows(k, piv);
+                rows.swap(k, piv);
                 perm.swap(k, piv);
             }
-            let d = lu.get((k, k)).copied().unwrap_or(1.0);
-            for i in (k + 1)..N {
-                let f = lu.get((i, k)).copied().unwrap_or(0.0) / d;
-                if let Some(x) = lu.get_mut((i, k)) {
+            let (top, below) = rows.split_at_mut(k + 1);
+            let Some(pivot_row) = top.last() else {
+                return Err(Error::Singular);
+            };
+            let d = at(pivot_row, k);
+            for row in below.iter_mut() {
+                let f = at(row, k) / d;
+                if let Some(x) = row.get_mut(k) {
                     *x = f;
                 }
                 for j in (k + 1)..N {
-                    let ukj = lu.get((k, j)).copied().unwrap_or(0.0);
-                    if let Some(x) = lu.get_mut((i, j)) {
+                    let ukj = at(pivot_row, j);
+                    if let Some(x) = row.get_mut(j) {
                         *x -= f * ukj;
                     }
                 }
             }
         }
-        Ok(Self { lu, perm })
+        Ok(Self { rows, perm })
     }
 
     /// Solves `A x = b` with the stored factors.
     pub fn solve(&self, b: &SVector<f64, N>) -> SVector<f64, N> {
-        let mut x = SVector::<f64, N>::zeros();
-        for (i, &p) in self.perm.iter().enumerate() {
-            if let (Some(xi), Some(bp)) = (x.get_mut(i), b.get(p)) {
-                *xi = *bp;
-            }
+        let mut x = [0.0f64; N];
+        for (xi, &p) in x.iter_mut().zip(self.perm.iter()) {
+            *xi = b.get(p).copied().unwrap_or(0.0);
         }
-        // forward substitution with unit-lower L
-        for i in 0..N {
-            let mut s = x.get(i).copied().unwrap_or(0.0);
+        self.substitute(&mut x);
+        SVector::<f64, N>::from(x)
+    }
+
+    /// Forward substitution with the unit-lower `L`, then back substitution with `U`, in place.
+    #[inline(always)]
+    fn substitute(&self, x: &mut [f64; N]) {
+        for (i, row) in self.rows.iter().enumerate() {
+            let mut s = at(x, i);
             for j in 0..i {
-                s -= self.lu.get((i, j)).copied().unwrap_or(0.0) * x.get(j).copied().unwrap_or(0.0);
+                s -= at(row, j) * at(x, j);
             }
             if let Some(xi) = x.get_mut(i) {
                 *xi = s;
             }
         }
-        // back substitution with U
-        for i in (0..N).rev() {
-            let mut s = x.get(i).copied().unwrap_or(0.0);
+        for (i, row) in self.rows.iter().enumerate().rev() {
+            let mut s = at(x, i);
             for j in (i + 1)..N {
-                s -= self.lu.get((i, j)).copied().unwrap_or(0.0) * x.get(j).copied().unwrap_or(0.0);
+                s -= at(row, j) * at(x, j);
             }
-            let d = self.lu.get((i, i)).copied().unwrap_or(1.0);
             if let Some(xi) = x.get_mut(i) {
-                *xi = s / d;
+                *xi = s / at(row, i);
             }
         }
-        x
     }
 
     /// Determinant of the factorised matrix.
     pub fn determinant(&self) -> f64 {
         let mut d = 1.0;
-        for i in 0..N {
-            d *= self.lu.get((i, i)).copied().unwrap_or(0.0);
+        for (i, row) in self.rows.iter().enumerate() {
+            d *= at(row, i);
         }
         // parity of the permutation
         let mut seen = [false; N];
@@ -126,15 +154,18 @@ impl<const N: usize> Lu<N> {
         d * sign
     }
 
-    /// Inverse of the factorised matrix, column by column.
+    /// Inverse of the factorised matrix, column by column (`A^-1 e_j`).
     pub fn inverse(&self) -> SMatrix<f64, N, N> {
         let mut inv = SMatrix::<f64, N, N>::zeros();
-        for j in 0..N {
-            let mut e = SVector::<f64, N>::zeros();
-            if let Some(x) = e.get_mut(j) {
-                *x = 1.0;
+        for (j, mut col) in inv.column_iter_mut().enumerate() {
+            let mut x = [0.0f64; N];
+            for (xi, &p) in x.iter_mut().zip(self.perm.iter()) {
+                *xi = if p == j { 1.0 } else { 0.0 };
             }
-            inv.set_column(j, &self.solve(&e));
+            self.substitute(&mut x);
+            for (c, v) in col.iter_mut().zip(x.iter()) {
+                *c = *v;
+            }
         }
         inv
     }
@@ -264,6 +295,217 @@ pub fn solve_block_diag(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The nalgebra-indexed LU this module had before the array version (the reference of the
+    /// bit-for-bit test).
+    mod reference {
+        use crate::error::{Error, Result, finite};
+        use nalgebra::{SMatrix, SVector};
+
+        /// An LU factorisation `P A = L U` of an `N x N` matrix with partial (row) pivoting.
+        ///
+        /// Built by [`Lu::new`]; solving never fails once built. Intended for `N <= 6` (the robot chain).
+        #[derive(Debug, Clone, Copy)]
+        #[allow(dead_code)]
+        pub struct RefLu<const N: usize> {
+            lu: SMatrix<f64, N, N>,
+            perm: [usize; N],
+        }
+
+        impl<const N: usize> RefLu<N> {
+            /// Factorises `a`. Returns [`Error::NonFinite`] for non-finite input and [`Error::Singular`]
+            /// if a pivot is below `1e-300` or below `1e-14 * max|a_ij|`.
+            pub fn new(a: &SMatrix<f64, N, N>) -> Result<Self> {
+                finite(a)?;
+                let scale = a.abs().max();
+                if scale == 0.0 {
+                    return Err(Error::Singular);
+                }
+                let tiny = (scale * 1e-14).max(1e-300);
+                let mut lu = *a;
+                let mut perm = [0usize; N];
+                for (i, p) in perm.iter_mut().enumerate() {
+                    *p = i;
+                }
+                for k in 0..N {
+                    // pivot search in column k, rows k..N
+                    let mut piv = k;
+                    let mut best = 0.0;
+                    for i in k..N {
+                        let v = lu.get((i, k)).map_or(0.0, |x| x.abs());
+                        if v > best {
+                            best = v;
+                            piv = i;
+                        }
+                    }
+                    if best < tiny {
+                        return Err(Error::Singular);
+                    }
+                    if piv != k {
+                        lu.swap_rows(k, piv);
+                        perm.swap(k, piv);
+                    }
+                    let d = lu.get((k, k)).copied().unwrap_or(1.0);
+                    for i in (k + 1)..N {
+                        let f = lu.get((i, k)).copied().unwrap_or(0.0) / d;
+                        if let Some(x) = lu.get_mut((i, k)) {
+                            *x = f;
+                        }
+                        for j in (k + 1)..N {
+                            let ukj = lu.get((k, j)).copied().unwrap_or(0.0);
+                            if let Some(x) = lu.get_mut((i, j)) {
+                                *x -= f * ukj;
+                            }
+                        }
+                    }
+                }
+                Ok(Self { lu, perm })
+            }
+
+            /// Solves `A x = b` with the stored factors.
+            pub fn solve(&self, b: &SVector<f64, N>) -> SVector<f64, N> {
+                let mut x = SVector::<f64, N>::zeros();
+                for (i, &p) in self.perm.iter().enumerate() {
+                    if let (Some(xi), Some(bp)) = (x.get_mut(i), b.get(p)) {
+                        *xi = *bp;
+                    }
+                }
+                // forward substitution with unit-lower L
+                for i in 0..N {
+                    let mut s = x.get(i).copied().unwrap_or(0.0);
+                    for j in 0..i {
+                        s -= self.lu.get((i, j)).copied().unwrap_or(0.0)
+                            * x.get(j).copied().unwrap_or(0.0);
+                    }
+                    if let Some(xi) = x.get_mut(i) {
+                        *xi = s;
+                    }
+                }
+                // back substitution with U
+                for i in (0..N).rev() {
+                    let mut s = x.get(i).copied().unwrap_or(0.0);
+                    for j in (i + 1)..N {
+                        s -= self.lu.get((i, j)).copied().unwrap_or(0.0)
+                            * x.get(j).copied().unwrap_or(0.0);
+                    }
+                    let d = self.lu.get((i, i)).copied().unwrap_or(1.0);
+                    if let Some(xi) = x.get_mut(i) {
+                        *xi = s / d;
+                    }
+                }
+                x
+            }
+
+            /// Determinant of the factorised matrix.
+            pub fn determinant(&self) -> f64 {
+                let mut d = 1.0;
+                for i in 0..N {
+                    d *= self.lu.get((i, i)).copied().unwrap_or(0.0);
+                }
+                // parity of the permutation
+                let mut seen = [false; N];
+                let mut sign = 1.0;
+                for start in 0..N {
+                    if seen.get(start).copied().unwrap_or(true) {
+                        continue;
+                    }
+                    let mut len = 0usize;
+                    let mut j = start;
+                    while let Some(false) = seen.get(j).copied() {
+                        if let Some(s) = seen.get_mut(j) {
+                            *s = true;
+                        }
+                        j = self.perm.get(j).copied().unwrap_or(start);
+                        len += 1;
+                    }
+                    if len.is_multiple_of(2) {
+                        sign = -sign;
+                    }
+                }
+                d * sign
+            }
+
+            /// Inverse of the factorised matrix, column by column.
+            pub fn inverse(&self) -> SMatrix<f64, N, N> {
+                let mut inv = SMatrix::<f64, N, N>::zeros();
+                for j in 0..N {
+                    let mut e = SVector::<f64, N>::zeros();
+                    if let Some(x) = e.get_mut(j) {
+                        *x = 1.0;
+                    }
+                    inv.set_column(j, &self.solve(&e));
+                }
+                inv
+            }
+        }
+    }
+
+    fn bits<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> [u64; 36] {
+        let mut b = [0u64; 36];
+        for (o, v) in b.iter_mut().zip(m.iter()) {
+            *o = v.to_bits();
+        }
+        b
+    }
+
+    fn lu_case<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> bool {
+        let (new, old) = (Lu::<N>::new(a), reference::RefLu::<N>::new(a));
+        match (new, old) {
+            (Ok(n), Ok(o)) => {
+                assert_eq!(bits(&n.solve(b)), bits(&o.solve(b)), "solve of {a}");
+                assert_eq!(bits(&n.inverse()), bits(&o.inverse()), "inverse of {a}");
+                assert_eq!(n.determinant().to_bits(), o.determinant().to_bits());
+                true
+            }
+            (Err(en), Err(eo)) => {
+                assert_eq!(en, eo);
+                false
+            }
+            (n, o) => panic!("{a}: {:?} vs {:?}", n.map(|_| ()), o.map(|_| ())),
+        }
+    }
+
+    #[test]
+    fn lu_matches_the_reference_bit_for_bit() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut r = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut ok = 0;
+        for k in 0..3000 {
+            // well and badly scaled, near-singular (two almost equal rows), exact zeros
+            let s = libm::pow(10.0, 6.0 * r());
+            let mut a6 = nalgebra::Matrix6::from_fn(|_, _| r() * s);
+            let mut a3 = Mat3::from_fn(|_, _| r() * s);
+            match k % 4 {
+                1 => {
+                    let row = a6.row(0) * (1.0 + 1e-13 * r());
+                    a6.set_row(3, &row);
+                    let row3 = a3.row(1) * (1.0 + 1e-15 * r());
+                    a3.set_row(2, &row3);
+                }
+                2 => {
+                    a6[(2, 2)] = 0.0;
+                    a6[(0, 0)] = 0.0;
+                    a3[(0, 0)] = 0.0;
+                }
+                3 => {
+                    a6.set_row(5, &nalgebra::RowVector6::zeros());
+                }
+                _ => {}
+            }
+            let b6 = nalgebra::Vector6::from_fn(|_, _| r());
+            let b3 = Vec3::from_fn(|_, _| r());
+            ok += usize::from(lu_case(&a6, &b6)) + usize::from(lu_case(&a3, &b3));
+        }
+        let nan = Mat3::new(f64::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        lu_case(&nan, &Vec3::zeros());
+        lu_case(&Mat3::zeros(), &Vec3::zeros());
+        assert!(ok > 3000, "{ok}");
+    }
     use nalgebra::{Matrix6, Vector6};
 
     #[test]

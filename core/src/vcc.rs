@@ -100,6 +100,12 @@ pub struct VccModel {
     k_v: Intrinsics,
     h: Mat3,
     limits: Limits,
+    /// `f_xv r1 + s_v r2` of [`VccModel::triangulate`]'s plane normal (constant per rig).
+    tri_normal_base: Vec3,
+    /// `c_r - c_l`, m, frame 0.
+    baseline: Vec3,
+    /// Both cameras have no distortion (undistortion is the identity).
+    ideal_pixels: bool,
 }
 
 impl VccModel {
@@ -129,6 +135,9 @@ impl VccModel {
             * r_v0
             * rig.right.r_c0.transpose()
             * rig.right.intrinsics.inverse_matrix();
+        // Exactly the sub-expressions `triangulate` evaluated per call, in the same order, so its
+        // results are unchanged to the last bit.
+        let tri_normal_base = r_v0.row(0).transpose() * k_v.fx + r_v0.row(1).transpose() * k_v.skew;
         Ok(Self {
             rig,
             r_vl,
@@ -136,6 +145,9 @@ impl VccModel {
             k_v,
             h,
             limits,
+            tri_normal_base,
+            baseline: rig.right.centre - rig.left.centre,
+            ideal_pixels: rig.left.distortion.is_none() && rig.right.distortion.is_none(),
         })
     }
 
@@ -216,6 +228,11 @@ impl VccModel {
     /// `>= min_depth` ([`Error::BehindCamera`]), `D >= min_virtual_depth`
     /// ([`Error::BeyondVirtualFocalPlane`]).
     pub fn check_depths(&self, p: &Vec3) -> Result<()> {
+        self.depths_checked(p).map(|_| ())
+    }
+
+    /// [`VccModel::check_depths`] returning the left depth `Z` and the virtual depth `D`, m.
+    fn depths_checked(&self, p: &Vec3) -> Result<(f64, f64)> {
         finite(p)?;
         let z = self.left_depth(p);
         if !(z >= self.limits.min_depth) {
@@ -235,7 +252,7 @@ impl VccModel {
         if !(d >= self.limits.min_virtual_depth) {
             return Err(Error::BeyondVirtualFocalPlane { depth: d });
         }
-        Ok(())
+        Ok((z, d))
     }
 
     /// Composite feature of a frame-0 point by the direct (model) route (docs/method.md §2.1, eqs 4-7):
@@ -332,7 +349,7 @@ impl VccModel {
     /// [`VccModel::jacobian_checked`] that also returns `J_X^-1` (computed for the condition
     /// number anyway): `(J_X, J_X^-1, check)`.
     pub fn jacobian_checked_inverse(&self, p: &Vec3) -> Result<(Mat3, Mat3, PointCheck)> {
-        self.check_depths(p)?;
+        let (z, d) = self.depths_checked(p)?;
         let j = self.jacobian(p)?;
         let exact_from = self
             .limits
@@ -355,8 +372,8 @@ impl VccModel {
             j,
             inv,
             PointCheck {
-                z: self.left_depth(p),
-                d: self.virtual_depth(p),
+                z,
+                d,
                 cond,
                 near_singular: cond > self.limits.warn_cond,
                 cond_is_bound: kind == CondKind::Bound,
@@ -385,13 +402,12 @@ impl VccModel {
         finite(xs)?;
         let m = self.rig.left.ray(&Vec2::new(xs.x, xs.y));
         let kv = &self.k_v;
-        let nrm = self.r_v0.row(0).transpose() * kv.fx + self.r_v0.row(1).transpose() * kv.skew
-            - self.r_v0.row(2).transpose() * (xs.z - kv.cx);
+        let nrm = self.tri_normal_base - self.r_v0.row(2).transpose() * (xs.z - kv.cx);
         let den = nrm.dot(&m);
         if !(den.abs() >= 1e-9 * nrm.norm() * m.norm()) {
             return Err(Error::ParallelRays);
         }
-        let lambda = nrm.dot(&(self.rig.right.centre - self.rig.left.centre)) / den;
+        let lambda = nrm.dot(&self.baseline) / den;
         Ok(self.rig.left.centre + m * lambda)
     }
 
@@ -435,17 +451,36 @@ impl VccModel {
     /// and the centre's, from the intersection of the undistorted diagonals in each image
     /// (docs/method.md §3 item 10).
     pub fn marker_features(&self, obs: &StereoObservation) -> Result<MarkerFeatures> {
-        let mut li = [Vec2::zeros(); CORNERS];
-        let mut ri = [Vec2::zeros(); CORNERS];
-        for (i, (l, r)) in obs.left.iter().zip(obs.right.iter()).enumerate() {
-            if let (Some(a), Some(b)) = (li.get_mut(i), ri.get_mut(i)) {
-                *a = self.rig.left.undistort_pixel(l)?;
-                *b = self.rig.right.undistort_pixel(r)?;
+        let (li, ri) = if self.ideal_pixels {
+            // Undistortion is the identity: only its finiteness check remains (the same error,
+            // before any other, as the general path).
+            let all_finite = obs
+                .left
+                .iter()
+                .chain(obs.right.iter())
+                .all(|p| p.x.is_finite() && p.y.is_finite());
+            if !all_finite {
+                return Err(Error::NonFinite);
             }
-        }
+            (obs.left, obs.right)
+        } else {
+            let mut li = [Vec2::zeros(); CORNERS];
+            let mut ri = [Vec2::zeros(); CORNERS];
+            for (i, (l, r)) in obs.left.iter().zip(obs.right.iter()).enumerate() {
+                if let (Some(a), Some(b)) = (li.get_mut(i), ri.get_mut(i)) {
+                    *a = self.rig.left.undistort_pixel(l)?;
+                    *b = self.rig.right.undistort_pixel(r)?;
+                }
+            }
+            (li, ri)
+        };
         let mut corners = [Vec3::zeros(); CORNERS];
         for ((c, l), r) in corners.iter_mut().zip(li.iter()).zip(ri.iter()) {
-            *c = self.features_from_ideal_pixels(l, r)?;
+            *c = if self.ideal_pixels {
+                self.features_from_finite_ideal_pixels(l, r)?
+            } else {
+                self.features_from_ideal_pixels(l, r)?
+            };
         }
         let lc = diagonal_intersection(&li)?;
         let rc = diagonal_intersection(&ri)?;
@@ -453,6 +488,15 @@ impl VccModel {
             corners,
             centre: self.features_from_ideal_pixels(&lc, &rc)?,
         })
+    }
+
+    /// [`VccModel::features_from_ideal_pixels`] of pixels already checked to be finite.
+    fn features_from_finite_ideal_pixels(&self, left: &Vec2, right: &Vec2) -> Result<Vec3> {
+        let xv = self.h * Vec3::new(right.x, right.y, 1.0);
+        if !(xv.z > 1e-12) {
+            return Err(Error::BeyondVirtualFocalPlane { depth: xv.z });
+        }
+        Ok(Vec3::new(left.x, left.y, xv.x / xv.z))
     }
 }
 
@@ -489,9 +533,9 @@ impl VccModel {
         let mut corners = [Vec3::zeros(); CORNERS];
         for (pi, c) in corners.iter_mut().zip(f.corners.iter()) {
             *pi = self.triangulate(c)?;
-            self.check_depths(pi)?;
-            min_depth = min_depth.min(self.left_depth(pi));
-            min_virtual_depth = min_virtual_depth.min(self.virtual_depth(pi));
+            let (z, d) = self.depths_checked(pi)?;
+            min_depth = min_depth.min(z);
+            min_virtual_depth = min_virtual_depth.min(d);
         }
         Ok(CheckedMarker {
             p_o,
@@ -531,4 +575,79 @@ pub fn finite_difference_jacobian(
         j.set_column(k, &d);
     }
     Ok(j)
+}
+
+#[cfg(test)]
+mod fast_path_tests {
+    use super::*;
+    use crate::marker::SquareMarker;
+    use crate::rigs::rig_o;
+
+    /// The undistorted fast path of `marker_features` and the cached sub-expressions of
+    /// `triangulate` and `check_marker` give the bits of the composable public functions.
+    #[test]
+    fn marker_features_and_check_marker_match_the_composed_functions_bit_for_bit() {
+        let setup = rig_o().unwrap();
+        let model = VccModel::from_setup(&setup).unwrap();
+        let mut n = 0;
+        for k in 0..200 {
+            let t = f64::from(k);
+            let p = setup.world.apply(&Vec3::new(
+                0.4 + 0.3 * libm::sin(t),
+                0.6 + 0.2 * libm::cos(1.7 * t),
+                1.3 + 0.3 * libm::sin(0.3 * t),
+            ));
+            let r = crate::so3::exp(&Vec3::new(
+                0.3 * libm::sin(2.1 * t),
+                0.2,
+                0.4 * libm::cos(t),
+            )) * setup.world.r;
+            let Ok(obs) = StereoObservation::project(&setup.rig, &SquareMarker::default(), &p, &r)
+            else {
+                continue;
+            };
+            let Ok(f) = model.marker_features(&obs) else {
+                continue;
+            };
+            for (i, c) in f.corners.iter().enumerate() {
+                let want = model
+                    .features_from_pixels(&obs.left[i], &obs.right[i])
+                    .unwrap();
+                assert_eq!(c.map(f64::to_bits), want.map(f64::to_bits));
+            }
+            let Ok(m) = model.check_marker(&f) else {
+                continue;
+            };
+            n += 1;
+            let m_o = model.rig().left.ray(&Vec2::new(f.centre.x, f.centre.y));
+            let kv = model.k_v();
+            let r0 = model.r_v0();
+            let nrm = r0.row(0).transpose() * kv.fx + r0.row(1).transpose() * kv.skew
+                - r0.row(2).transpose() * (f.centre.z - kv.cx);
+            let rig = model.rig();
+            let lambda = nrm.dot(&(rig.right.centre - rig.left.centre)) / nrm.dot(&m_o);
+            let p_o = rig.left.centre + m_o * lambda;
+            assert_eq!(m.p_o.map(f64::to_bits), p_o.map(f64::to_bits));
+            let mut zmin = model.left_depth(&p_o);
+            let mut dmin = model.virtual_depth(&p_o);
+            assert_eq!(m.check.z.to_bits(), zmin.to_bits());
+            assert_eq!(m.check.d.to_bits(), dmin.to_bits());
+            for c in &m.corners {
+                zmin = zmin.min(model.left_depth(c));
+                dmin = dmin.min(model.virtual_depth(c));
+            }
+            assert_eq!(m.min_depth.to_bits(), zmin.to_bits());
+            assert_eq!(m.min_virtual_depth.to_bits(), dmin.to_bits());
+        }
+        assert!(n > 100, "{n}");
+        let mut bad = StereoObservation::project(
+            &setup.rig,
+            &SquareMarker::default(),
+            &setup.world.apply(&Vec3::new(0.5, 0.6, 1.4)),
+            &setup.world.r,
+        )
+        .unwrap();
+        bad.right[3].x = f64::NAN;
+        assert_eq!(model.marker_features(&bad), Err(Error::NonFinite));
+    }
 }

@@ -229,6 +229,11 @@ pub struct Summary {
     pub phases_ns: Vec<(&'static str, Percentiles)>,
     /// `loop.spin_us`, us.
     pub spin_us: u32,
+    /// The same loop doing no work (`loop.baseline_cycles` after the run; `None` if 0): its
+    /// "compute" time (wake-up to the end-of-cycle clock read, nothing between), ns.
+    pub baseline_compute_ns: Option<Percentiles>,
+    /// Wake-up lateness of those no-work cycles, ns.
+    pub baseline_lateness_ns: Option<Percentiles>,
     /// Final state.
     pub final_state: &'static str,
     /// The latched fault, if any.
@@ -272,6 +277,7 @@ impl Summary {
         rt: os::RtStatus,
         stats: &LoopStats,
         phases: Option<&PhaseStats>,
+        baseline: Option<&LoopStats>,
         cycle: &Cycle,
         dropped: u64,
         signalled: bool,
@@ -311,6 +317,8 @@ impl Summary {
                     .collect()
             }),
             spin_us: cfg.loop_.spin_us,
+            baseline_compute_ns: baseline.map(|b| Percentiles::of(&b.compute)),
+            baseline_lateness_ns: baseline.map(|b| Percentiles::of(&b.lateness)),
             final_state: s.state().name(),
             fault: s.fault().map(Reason::name),
             transitions,
@@ -392,6 +400,19 @@ impl Summary {
                 t.push_str(&format!(" {name} {:.2}/{:.2}", us(p.p50), us(p.p99)));
             }
             t.push('\n');
+        }
+        if let (Some(c), Some(l)) = (&self.baseline_compute_ns, &self.baseline_lateness_ns) {
+            t.push_str(&format!(
+                "no-work baseline ({} cycles, spin_us {}): compute us p50 {:.2} p99 {:.2} max \
+                 {:.2}; wake-up latency us p50 {:.1} p99 {:.1}\n",
+                c.count,
+                self.spin_us,
+                us(c.p50),
+                us(c.p99),
+                us(c.max),
+                us(l.p50),
+                us(l.p99),
+            ));
         }
         if self.targets != [0, 0] {
             t.push_str(&format!(
@@ -580,20 +601,13 @@ fn rt_thread(
     let mut next = os::add_ns(&os::monotonic_now(), period_i);
     let mut signalled = false;
     loop {
-        let wake_at = if spin_ns > 0 {
-            os::add_ns(&next, -spin_ns)
-        } else {
-            next
+        let woke = match wake_at(&next, spin_ns) {
+            Ok(w) => w,
+            Err(e) => {
+                log::error!("clock_nanosleep failed: {e}");
+                break;
+            }
         };
-        if let Err(e) = os::sleep_until(&wake_at) {
-            log::error!("clock_nanosleep failed: {e}");
-            break;
-        }
-        let mut woke = os::monotonic_now();
-        while spin_ns > 0 && os::diff_ns(&woke, &next) < 0 {
-            std::hint::spin_loop();
-            woke = os::monotonic_now();
-        }
         let late = os::diff_ns(&woke, &next).max(0) as u64;
         stats.record_wakeup(late, period);
         if stop.load(Ordering::Relaxed) {
@@ -714,6 +728,16 @@ fn rt_thread(
         let hold = cycle.hold_command(vcc_ipc::clock::monotonic_ns());
         ports.publish(&hold, &mut cycle.counters);
     }
+    let baseline = (cfg.loop_.baseline_cycles > 0).then(|| {
+        let policy = cfg.loop_.overrun_policy;
+        no_work_loop(
+            cfg.loop_.baseline_cycles,
+            &mut next,
+            spin_ns,
+            period,
+            policy,
+        )
+    });
     if !send_status(&mut status, &cycle, &stats, &mut tx) {
         dropped += 1;
     }
@@ -724,6 +748,7 @@ fn rt_thread(
         rt,
         &stats,
         phase_stats.as_ref(),
+        baseline.as_ref(),
         &cycle,
         dropped,
         signalled,
@@ -738,6 +763,56 @@ fn rt_thread(
         });
     }
     Ok((summary, cycle))
+}
+
+/// Sleeps to `spin_ns` before `next` (to `next` if 0), then spins to `next`: the wake-up time.
+fn wake_at(next: &libc::timespec, spin_ns: i64) -> std::io::Result<libc::timespec> {
+    let at = if spin_ns > 0 {
+        os::add_ns(next, -spin_ns)
+    } else {
+        *next
+    };
+    os::sleep_until(&at)?;
+    let mut woke = os::monotonic_now();
+    while spin_ns > 0 && os::diff_ns(&woke, next) < 0 {
+        std::hint::spin_loop();
+        woke = os::monotonic_now();
+    }
+    Ok(woke)
+}
+
+/// `cycles` cycles of the control loop's timing skeleton with no work in them: the same
+/// absolute deadlines, `spin_us` and overrun policy, the wake-up and the end-of-cycle clock
+/// reads and the statistics, but no receive, step or publish (`loop.baseline_cycles`). Its
+/// compute time is what the measurement itself costs on a core woken from sleep.
+fn no_work_loop(
+    cycles: u32,
+    next: &mut libc::timespec,
+    spin_ns: i64,
+    period: u64,
+    policy: OverrunPolicy,
+) -> LoopStats {
+    let mut stats = LoopStats::new();
+    let period_i = period as i64;
+    for _ in 0..cycles {
+        let Ok(woke) = wake_at(next, spin_ns) else {
+            break;
+        };
+        let late = os::diff_ns(&woke, next).max(0) as u64;
+        stats.record_wakeup(late, period);
+        let done = os::monotonic_now();
+        stats.record_compute(os::diff_ns(&done, &woke).max(0) as u64);
+        *next = os::add_ns(next, period_i);
+        if policy == OverrunPolicy::Skip {
+            let behind = os::diff_ns(&done, next);
+            if behind > 0 {
+                let k = behind / period_i + 1;
+                stats.skipped_deadlines += k as u64;
+                *next = os::add_ns(next, k * period_i);
+            }
+        }
+    }
+    stats
 }
 
 fn log_event(ev: &Event, rate_hz: u32) {
@@ -911,4 +986,37 @@ pub fn run(cfg: &Config, mut cycle: Cycle) -> Result<Summary, AppError> {
         r
     });
     result.map(|(summary, _)| summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_no_work_loop_keeps_the_deadlines_and_measures_only_its_clock_reads() {
+        let period = 1_000_000; // 1 kHz
+        let start = os::monotonic_now();
+        let mut next = start;
+        let stats = no_work_loop(200, &mut next, 0, period, OverrunPolicy::Skip);
+        assert_eq!(stats.compute.len(), 200);
+        assert_eq!(stats.lateness.len(), 200);
+        // 200 deadlines (and any skipped ones) later, never earlier.
+        let advanced = os::diff_ns(&next, &start);
+        let expected = (200 + stats.skipped_deadlines as i64) * period as i64;
+        assert_eq!(advanced, expected);
+        // Nothing but two clock reads between wake-up and "done": far below a period even on
+        // a loaded machine (the median; single cycles may be preempted).
+        assert!(
+            stats.compute.value_at_quantile(0.5) < period / 10,
+            "{}",
+            stats.compute.value_at_quantile(0.5)
+        );
+        let now = os::monotonic_now();
+        assert!(os::diff_ns(&now, &os::add_ns(&next, -(period as i64))) >= 0);
+        // With a spin, the wake-up is never before the deadline.
+        let mut next = os::monotonic_now();
+        let spun = no_work_loop(20, &mut next, 200_000, period, OverrunPolicy::Late);
+        assert_eq!(spun.compute.len(), 20);
+        assert_eq!(spun.skipped_deadlines, 0);
+    }
 }

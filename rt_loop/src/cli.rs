@@ -68,6 +68,10 @@ pub struct Args {
     /// Override `loop.spin_us` (wake this many us early and spin to the deadline).
     #[arg(long, value_name = "US")]
     pub spin_us: Option<u32>,
+    /// Override `loop.baseline_cycles` (after the run, this many cycles of the same loop doing
+    /// no work, reported beside the real compute time).
+    #[arg(long, value_name = "N")]
+    pub baseline: Option<u32>,
     /// Log debug messages too.
     #[arg(long)]
     pub verbose: bool,
@@ -183,6 +187,9 @@ pub fn run(args: Args) -> ExitCode {
     }
     if let Some(s) = args.spin_us {
         cfg.loop_.spin_us = s;
+    }
+    if let Some(n) = args.baseline {
+        cfg.loop_.baseline_cycles = n;
     }
     if let Err(e) = cfg.validate() {
         return config_error(e);

@@ -28,6 +28,7 @@
 //! spin_us = 0               # wake this early and spin to the deadline (0..=500; CPU cost)
 //! target_every = 10         # cycles between polls of the Target service (1..=1000)
 //! profile = false           # time every phase of the cycle (vcc-rt --profile)
+//! baseline_cycles = 0       # then this many cycles of the same loop doing no work (--baseline)
 //! [ipc]
 //! domain = "vcc"
 //! lease_wait_ms = 1000      # exit (73) if the robot names another controller this long
@@ -230,6 +231,12 @@ pub struct LoopConfig {
     /// publish, bookkeeping) into histograms and print them in the summary (`vcc-rt --profile`;
     /// costs about 6 clock reads per cycle).
     pub profile: bool,
+    /// After the run (and its shutdown ramp), this many cycles of the same loop (same period,
+    /// priority, core and `spin_us`) that do no work between the wake-up and the end-of-cycle
+    /// clock read (0..=100000, default 0 = none; `vcc-rt --baseline N`). Their "compute" time is
+    /// the floor of the measurement (a clock read on a core woken from sleep), reported beside
+    /// the real cycle's in the summary.
+    pub baseline_cycles: u32,
 }
 
 impl Default for LoopConfig {
@@ -247,6 +254,7 @@ impl Default for LoopConfig {
             spin_us: 0,
             target_every: 10,
             profile: false,
+            baseline_cycles: 0,
         }
     }
 }
@@ -690,6 +698,12 @@ impl Config {
         check_int("loop.status_every", u64::from(l.status_every), 1, 100_000)?;
         check_int("loop.spin_us", u64::from(l.spin_us), 0, 500)?;
         check_int("loop.target_every", u64::from(l.target_every), 1, 1000)?;
+        check_int(
+            "loop.baseline_cycles",
+            u64::from(l.baseline_cycles),
+            0,
+            100_000,
+        )?;
         check_range("loop.duration_s", l.duration_s, 0.0, 1e6, false)?;
         if vcc_ipc::Domain::new(&self.ipc.domain).is_err() {
             return Err(invalid(
