@@ -435,13 +435,21 @@ impl Law {
     /// <!-- step-counts:begin -->
     /// | law | instructions per step |
     /// |---|---|
-    /// | `classical` | 28,067 |
-    /// | `vcc_tri_log` | 3,578 |
-    /// | `vcc_log` | 3,610 |
-    /// | `vcc_undist_log` | 4,307 |
+    /// | `classical` | 32,402 |
+    /// | `classical_current` | 31,673 |
+    /// | `classical_desired` | 28,816 |
+    /// | `vcc_paper_printed` | 3,758 |
+    /// | `vcc_paper_T` | 3,790 |
+    /// | `vcc_log` | 3,071 |
+    /// | `vcc_undist_log` | 3,751 |
+    /// | `vcc_tri_eulerT` | 3,763 |
+    /// | `vcc_tri_log` | 3,039 |
+    /// | `vcc_kabsch_log` | 10,784 |
+    /// | `vcc_lsq_log` | 24,258 |
+    /// | `vcc_lsq_filt` | 25,521 |
     ///
     /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
-    /// under callgrind, commit 798f102, rustc 1.95.0, valgrind-3.19.0.
+    /// under callgrind, commit e300c84, rustc 1.95.0, valgrind-3.19.0.
     /// <!-- step-counts:end -->
     pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
         match self {

@@ -271,17 +271,30 @@ pub struct Summary {
     pub signalled: bool,
 }
 
+/// The loop's timing statistics a [`Summary`] reports.
+struct Timing<'a> {
+    /// The control loop's.
+    stats: &'a LoopStats,
+    /// Its phases (`loop.profile`).
+    phases: Option<&'a PhaseStats>,
+    /// The no-work loop's (`loop.baseline_cycles`).
+    baseline: Option<&'a LoopStats>,
+}
+
 impl Summary {
     fn new(
         cfg: &Config,
         rt: os::RtStatus,
-        stats: &LoopStats,
-        phases: Option<&PhaseStats>,
-        baseline: Option<&LoopStats>,
+        timing: &Timing<'_>,
         cycle: &Cycle,
         dropped: u64,
         signalled: bool,
     ) -> Self {
+        let Timing {
+            stats,
+            phases,
+            baseline,
+        } = *timing;
         let c = &cycle.counters;
         let targets = cycle.target_counters();
         let s = cycle.supervisor();
@@ -743,16 +756,12 @@ fn rt_thread(
     }
     let last = status.final_status(cycle.state() == State::Fault);
     let _ = tx.enqueue(Event::Status(last));
-    let summary = Summary::new(
-        cfg,
-        rt,
-        &stats,
-        phase_stats.as_ref(),
-        baseline.as_ref(),
-        &cycle,
-        dropped,
-        signalled,
-    );
+    let timing = Timing {
+        stats: &stats,
+        phases: phase_stats.as_ref(),
+        baseline: baseline.as_ref(),
+    };
+    let summary = Summary::new(cfg, rt, &timing, &cycle, dropped, signalled);
     drop(ports);
     drop(node);
     if let Some((holder, ns)) = lease_refused {

@@ -200,11 +200,11 @@ impl Controller {
     /// <!-- step-counts:begin -->
     /// | controller | instructions per step |
     /// |---|---|
-    /// | `smc` | 42,280 |
-    /// | `smc_pixels` | 43,128 |
+    /// | `smc` | 44,399 |
+    /// | `smc_pixels` | 44,771 |
     ///
     /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
-    /// under callgrind, commit 798f102, rustc 1.95.0, valgrind-3.19.0.
+    /// under callgrind, commit e300c84, rustc 1.95.0, valgrind-3.19.0.
     /// <!-- step-counts:end -->
     pub fn step(&mut self, inp: &ControlInputs<'_>) -> Result<(Command, Conditioning)> {
         match self {
