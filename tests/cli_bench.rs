@@ -103,7 +103,7 @@ fn worst_case_smoke_run_writes_a_consistent_report() {
         .filter(|m| matches!(m, vcc_core::servo::Method::Classical(_)))
         .count();
     let vcc_presets = vcc_core::servo::Method::ALL.len() - classical;
-    assert_eq!((classical, vcc_presets), (3, 9));
+    assert_eq!((classical, vcc_presets), (3, 10));
     let ratios = j["ratios"].as_array().expect("ratios");
     assert_eq!(ratios.len(), classical * vcc_presets);
     assert!(ratios.iter().all(|r| num(r, "p50") > 0.0));

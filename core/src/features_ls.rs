@@ -41,6 +41,41 @@ pub struct FilterConfig {
     pub beta: f64,
 }
 
+/// The switching (hybrid) law of docs/method.md §6.1 (LS-6): far from the goal the
+/// triangulated features of `vcc_kabsch_log` (no spurious equilibria under a calibration error),
+/// near it the pixel-space fit, warm-started from the previous frame (no jumps between the two
+/// minima of the planar-marker fit under noise). The distance to the goal is that of the
+/// low-pass filtered triangulated pose error.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SwitchConfig {
+    /// Position radius of the near region, m (distance `d` = the larger of the centre error over
+    /// `r_pos` and the rotation angle over `r_ang`).
+    pub r_pos: f64,
+    /// Angle radius of the near region, rad.
+    pub r_ang: f64,
+    /// The near mode is entered at `d < 1` and left at `d > hysteresis` (> 1).
+    pub hysteresis: f64,
+    /// Per-frame gain `a` in (0, 1] of the low-pass filter of the triangulated error
+    /// (`ebar += a (e - ebar)`; 1 = unfiltered).
+    pub smoothing: f64,
+    /// Gauss-Newton iterations per frame in the near mode, from the previous frame's pose (1..=8).
+    pub warm_iters: u8,
+    /// After this many exits from the near mode the law stays in the far mode (a latch: at most
+    /// `2 max_exits` switches, so the far law's convergence decides the end of every run).
+    pub max_exits: u8,
+    /// The consistency test of the near mode: it is also left when, for `persist` frames in a
+    /// row, the filtered triangulated distance exceeds `floor` and `ratio` times the fit's own
+    /// (unfiltered) distance to its goal: the fit sits at or creeps towards an equilibrium that
+    /// the triangulated features do not share (a second minimum of the pixel fit under a
+    /// calibration error). Under noise the unfiltered fit distance fluctuates frame by frame, so
+    /// the test does not hold for long.
+    pub floor: f64,
+    /// See [`SwitchConfig::floor`] (> 1).
+    pub ratio: f64,
+    /// See [`SwitchConfig::floor`], frames (>= 1).
+    pub persist: u16,
+}
+
 /// Configuration of a least-squares VCC law.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LsqConfig {
@@ -51,6 +86,10 @@ pub struct LsqConfig {
     pub gauss_newton_iters: u8,
     /// The pose filter, if any.
     pub filter: Option<FilterConfig>,
+    /// The far/near switching of LS-6, if any (then `centre` is [`CentreSource::AllRays`],
+    /// `filter` is `None` and `gauss_newton_iters` is the cold fit's count on entering the near
+    /// mode and on the taught observation).
+    pub switch: Option<SwitchConfig>,
     /// Position gain `lambda`, 1/s.
     pub lambda: f64,
     /// Orientation gain `lambda_w`, 1/s.
@@ -67,11 +106,20 @@ pub enum LsqPreset {
     Lsq,
     /// [`LsqPreset::Lsq`] with the constant-velocity filter (`alpha = 0.5`, `beta = 0.1`).
     LsqFiltered,
+    /// The switching law (LS-6): [`LsqPreset::Kabsch`]'s features while the filtered
+    /// triangulated error exceeds 20 mm or 8 deg (left at 1.5 times that), else the pixel-space
+    /// fit (six cold Gauss-Newton steps on entering, then two per frame from the previous pose).
+    Hybrid,
 }
 
 impl LsqPreset {
     /// All least-squares presets.
-    pub const ALL: [LsqPreset; 3] = [LsqPreset::Kabsch, LsqPreset::Lsq, LsqPreset::LsqFiltered];
+    pub const ALL: [LsqPreset; 4] = [
+        LsqPreset::Kabsch,
+        LsqPreset::Lsq,
+        LsqPreset::LsqFiltered,
+        LsqPreset::Hybrid,
+    ];
 
     /// The preset's name on the command line and in reports.
     pub fn name(self) -> &'static str {
@@ -79,14 +127,30 @@ impl LsqPreset {
             LsqPreset::Kabsch => "vcc_kabsch_log",
             LsqPreset::Lsq => "vcc_lsq_log",
             LsqPreset::LsqFiltered => "vcc_lsq_filt",
+            LsqPreset::Hybrid => "vcc_lsq_hyb",
         }
     }
 
     /// The configuration with gain `lambda` (1/s) for both channels.
     pub fn config(self, lambda: f64) -> LsqConfig {
+        let switch = match self {
+            LsqPreset::Hybrid => Some(SwitchConfig {
+                r_pos: 0.02,
+                r_ang: 8f64.to_radians(),
+                hysteresis: 1.5,
+                smoothing: 0.05,
+                warm_iters: 2,
+                max_exits: 1,
+                floor: 0.05,
+                ratio: 2.0,
+                persist: 50,
+            }),
+            _ => None,
+        };
         let (centre, gauss_newton_iters, filter) = match self {
             LsqPreset::Kabsch => (CentreSource::Diagonals, 0, None),
             LsqPreset::Lsq => (CentreSource::AllRays, 2, None),
+            LsqPreset::Hybrid => (CentreSource::AllRays, 6, None),
             LsqPreset::LsqFiltered => (
                 CentreSource::AllRays,
                 2,
@@ -100,6 +164,7 @@ impl LsqPreset {
             centre,
             gauss_newton_iters,
             filter,
+            switch,
             lambda,
             lambda_w: lambda,
         }
@@ -325,11 +390,42 @@ pub struct LsqLaw {
     q: [Vec3; CORNERS],
     /// `X_sd`, px.
     xs_d: Vec3,
+    /// The law's own measurement of the taught centre, m, frame 0 (LS-6's consistency test).
+    p_d: Vec3,
     /// `R_sd`: the rotation the same estimator measures on the taught observation (`I` up to
     /// rounding with the true rig; not `I` under a calibration error).
     r_sd: Mat3,
     state: Option<FilterState>,
+    /// LS-6: the taught values of the far (triangulated) features and the switching state.
+    far: FarGoal,
+    sw: SwitchState,
     diag: VccDiagnostics,
+}
+
+/// The taught values of the far features of LS-6 (those of `vcc_kabsch_log`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FarGoal {
+    /// `X_sd(o)` of the diagonals, px.
+    xs_d: Vec3,
+    /// The triangulated taught centre, m, frame 0.
+    p_d: Vec3,
+    /// The Kabsch rotation of the taught observation.
+    r_sd: Mat3,
+}
+
+/// The state of LS-6's switch.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct SwitchState {
+    /// In the near mode.
+    near: bool,
+    /// The filtered triangulated error `[p - p_d; log(R R_sd^T)]` (m, rad), once initialised.
+    ebar: Option<Vec6>,
+    /// The previous near-mode pose `(R_s, p_o)` (the warm start).
+    warm: Option<(Mat3, Vec3)>,
+    /// Exits from the near mode so far.
+    exits: u8,
+    /// Consecutive near-mode frames that failed the consistency test.
+    inconsistent: u16,
 }
 
 impl LsqLaw {
@@ -355,6 +451,27 @@ impl LsqLaw {
         if cfg.gauss_newton_iters > 8 {
             return Err(Error::InvalidParameter);
         }
+        if let Some(w) = cfg.switch {
+            let ok = w.r_pos > 0.0
+                && w.r_ang > 0.0
+                && w.hysteresis > 1.0
+                && w.smoothing > 0.0
+                && w.smoothing <= 1.0
+                && (1..=8).contains(&w.warm_iters)
+                && w.r_pos.is_finite()
+                && w.r_ang.is_finite()
+                && w.hysteresis.is_finite()
+                && w.floor.is_finite()
+                && w.floor > 0.0
+                && w.ratio.is_finite()
+                && w.ratio > 1.0
+                && w.persist >= 1
+                && cfg.filter.is_none()
+                && cfg.centre == CentreSource::AllRays;
+            if !ok {
+                return Err(Error::InvalidParameter);
+            }
+        }
         let (p, _) = triangulate_weighted(&model, desired)?;
         let mean = p.iter().fold(Vec3::zeros(), |a, b| a + b) / CORNERS as f64;
         let mut q = p;
@@ -366,19 +483,40 @@ impl LsqLaw {
             cfg,
             q,
             xs_d: Vec3::zeros(),
+            p_d: Vec3::zeros(),
             r_sd: Mat3::identity(),
             state: None,
+            far: FarGoal {
+                xs_d: Vec3::zeros(),
+                p_d: Vec3::zeros(),
+                r_sd: Mat3::identity(),
+            },
+            sw: SwitchState::default(),
             diag: VccDiagnostics::default(),
         };
+        if cfg.switch.is_some() {
+            let (r_k, p_k, xs_k) = law.measure_far(desired)?;
+            law.far = FarGoal {
+                xs_d: xs_k,
+                p_d: p_k,
+                r_sd: r_k,
+            };
+        }
         // the taught values come from the same estimator as the current ones, so that the taught
         // pixels give a zero error even with a wrong calibration (the goal is taught in the images)
         let (r_sd, p_d) = law.measure(desired)?;
         law.r_sd = r_sd;
+        law.p_d = p_d;
         law.xs_d = match cfg.centre {
             CentreSource::AllRays => law.model.features_from_point(&p_d)?,
             CentreSource::Diagonals => law.model.marker_features(desired)?.centre,
         };
         Ok(law)
+    }
+
+    /// The reference corners `q_i` (taught corners minus their mean, m, frame 0).
+    pub fn q_ref(&self) -> [Vec3; CORNERS] {
+        self.q
     }
 
     /// The configuration.
@@ -391,9 +529,109 @@ impl LsqLaw {
         &self.diag
     }
 
-    /// Forgets the filter state (the next frame initialises it).
+    /// Forgets the filter and switch state (the next frame initialises it).
     pub fn reset(&mut self) {
         self.state = None;
+        self.sw = SwitchState::default();
+    }
+
+    /// LS-6: whether the last step used the near (pixel-space fit) mode; always `false` without
+    /// a switch.
+    pub fn near_mode(&self) -> bool {
+        self.sw.near
+    }
+
+    /// The far features of LS-6 (those of `vcc_kabsch_log`): the weighted Kabsch rotation, the
+    /// triangulated centre of the diagonals (m, frame 0) and its `X_s(o)` (px).
+    fn measure_far(&self, obs: &StereoObservation) -> Result<(Mat3, Vec3, Vec3)> {
+        let (r, _) = ls_pose(&self.model, obs, &self.q, 0)?;
+        let f = self.model.marker_features(obs)?;
+        let p = self.model.triangulate(&f.centre)?;
+        Ok((r, p, f.centre))
+    }
+
+    /// One step of the LS-6 switching law.
+    fn step_switch(&mut self, sw: SwitchConfig, obs: &StereoObservation) -> Result<Twist> {
+        let (r_k, p_k, xs_k) = self.measure_far(obs)?;
+        let e_w = log(&(r_k * self.far.r_sd.transpose()))?;
+        let e_p = p_k - self.far.p_d;
+        let e = Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z);
+        let ebar = match self.sw.ebar {
+            Some(b) => b + (e - b) * sw.smoothing,
+            None => e,
+        };
+        finite(&ebar)?;
+        self.sw.ebar = Some(ebar);
+        let d_p = Vec3::new(ebar.x, ebar.y, ebar.z).norm() / sw.r_pos;
+        let d_w = Vec3::new(ebar.w, ebar.a, ebar.b).norm() / sw.r_ang;
+        let d = d_p.max(d_w);
+        let near = if self.sw.near {
+            d <= sw.hysteresis && self.sw.inconsistent < sw.persist
+        } else {
+            d < 1.0 && self.sw.exits < sw.max_exits
+        };
+        if self.sw.near && !near {
+            self.sw.exits = self.sw.exits.saturating_add(1);
+        }
+        if !near {
+            self.sw.inconsistent = 0;
+        }
+        if near {
+            let (l, r) = undistorted(&self.model, obs)?;
+            let warm = match self.sw.warm.filter(|_| self.sw.near) {
+                Some((r0, p0)) => {
+                    refine_pose(&self.model, &l, &r, &self.q, r0, p0, sw.warm_iters).ok()
+                }
+                None => None,
+            };
+            let (r_s, p_o) = match warm {
+                Some(v) => v,
+                None => self.measure(obs)?,
+            };
+            self.sw.warm = Some((r_s, p_o));
+            self.sw.near = true;
+            // the consistency test: the fit's own distance to its goal
+            let dl_p = (p_o - self.p_d).norm() / sw.r_pos;
+            let dl_w = log(&(r_s * self.r_sd.transpose()))?.norm() / sw.r_ang;
+            let d_l = dl_p.max(dl_w);
+            if d > sw.floor && d > sw.ratio * d_l {
+                self.sw.inconsistent = self.sw.inconsistent.saturating_add(1);
+            } else {
+                self.sw.inconsistent = 0;
+            }
+            let t = self.control(&r_s, &p_o)?;
+            Ok(t)
+        } else {
+            self.sw.near = false;
+            self.sw.warm = None;
+            self.control_far(&r_k, &p_k, &xs_k)
+        }
+    }
+
+    /// The far law of LS-6: eq (13) on the diagonals' `X_s(o)` and the log law on the Kabsch
+    /// rotation, against their taught values.
+    fn control_far(&mut self, r_s: &Mat3, p_o: &Vec3, xs: &Vec3) -> Result<Twist> {
+        let (_, j_x_inv, check) = self.model.jacobian_checked_inverse(p_o)?;
+        let e_p = xs - self.far.xs_d;
+        let e_w = log(&(r_s * self.far.r_sd.transpose()))?;
+        let t = Twist {
+            v: -(j_x_inv * e_p * self.cfg.lambda),
+            w: -(e_w * self.cfg.lambda_w),
+        };
+        if !t.is_finite() {
+            return Err(Error::NonFinite);
+        }
+        let a = zyz_from_rotation(r_s);
+        self.diag = VccDiagnostics {
+            cond: check.cond,
+            near_singular: check.near_singular,
+            min_depth: check.z,
+            min_virtual_depth: check.d,
+            error: Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z),
+            sin_theta: libm::sin(a.y),
+            p_o: *p_o,
+        };
+        Ok(t)
     }
 
     /// The measured pose `(R_s, p_o)` of one observation, before filtering.
@@ -416,6 +654,9 @@ impl LsqLaw {
     /// One control step from a new camera frame (for the filtered preset, one frame period after
     /// the previous one).
     pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
+        if let Some(sw) = self.cfg.switch {
+            return self.step_switch(sw, obs);
+        }
         let (r_m, p_m) = self.measure(obs)?;
         let (r, p) = match (self.cfg.filter, self.state) {
             (Some(f), Some(s)) => {

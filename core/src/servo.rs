@@ -476,7 +476,7 @@ pub enum Method {
 impl Method {
     /// All methods: `classical` (mean), `classical_current`, `classical_desired`, then the VCC
     /// presets in the order of docs/method.md §6, then the least-squares presets (§6.1).
-    pub const ALL: [Method; 12] = [
+    pub const ALL: [Method; 13] = [
         Method::Classical(LhatVariant::Mean),
         Method::Classical(LhatVariant::Current),
         Method::Classical(LhatVariant::Desired),
@@ -489,6 +489,7 @@ impl Method {
         Method::Lsq(crate::features_ls::LsqPreset::Kabsch),
         Method::Lsq(crate::features_ls::LsqPreset::Lsq),
         Method::Lsq(crate::features_ls::LsqPreset::LsqFiltered),
+        Method::Lsq(crate::features_ls::LsqPreset::Hybrid),
     ];
 
     /// The method's name on the command line and in reports.

@@ -88,9 +88,11 @@ proptest! {
         rig in 0usize..3,
         a in -1.0f64..1.0, b in -1.0f64..1.0, c in -1.0f64..1.0,
         t1 in -0.4f64..0.4, t2 in -0.4f64..0.4, t3 in -0.4f64..0.4,
+        hybrid in proptest::bool::ANY,
     ) {
         let Some((s, m, p, r)) = case(rig, (a, b, c), (t1, t2, t3)) else { return Ok(()); };
-        let law = LsqLaw::new(m, LsqPreset::Lsq.config(1.0), &observe(&s, &p, &r).unwrap()).unwrap();
+        let pr = if hybrid { LsqPreset::Hybrid } else { LsqPreset::Lsq };
+        let law = LsqLaw::new(m, pr.config(1.0), &observe(&s, &p, &r).unwrap()).unwrap();
         let j = m.jacobian(&p).unwrap();
         let h = 1e-5;
         let mut fd = Mat3::zeros();
@@ -112,10 +114,10 @@ proptest! {
         rig in 0usize..3,
         a in -1.0f64..1.0, b in -1.0f64..1.0, c in -1.0f64..1.0,
         t1 in -0.4f64..0.4, t2 in -0.4f64..0.4, t3 in -0.4f64..0.4,
-        preset in 0usize..2,
+        preset in 0usize..3,
     ) {
         let Some((s, m, p, r)) = case(rig, (a, b, c), (t1, t2, t3)) else { return Ok(()); };
-        let pr = [LsqPreset::Kabsch, LsqPreset::Lsq][preset];
+        let pr = [LsqPreset::Kabsch, LsqPreset::Lsq, LsqPreset::Hybrid][preset];
         let law = LsqLaw::new(m, pr.config(1.0), &observe(&s, &p, &r).unwrap()).unwrap();
         let h = 1e-5;
         let mut fd = Mat3::zeros();
@@ -284,4 +286,122 @@ fn the_taught_pixels_give_zero_error_with_a_wrong_calibration() {
             pr.name()
         );
     }
+}
+
+/// The switching law (LS-6): far from the goal it commands exactly `vcc_kabsch_log`'s twist,
+/// near it that of the pixel-space fit (six cold Gauss-Newton steps on the first near frame),
+/// it leaves the near mode when the triangulated error grows, and it never re-enters after
+/// `max_exits` exits (until `reset`).
+#[test]
+fn the_switch_uses_the_triangulated_law_far_and_the_fit_near_and_latches() {
+    let s = rig_o().unwrap();
+    let m = VccModel::from_setup(&s).unwrap();
+    let r_goal = facing(&s, &Vec3::new(0.1, 0.2, 0.0));
+    let goal = Vec3::new(0.02, -0.01, 0.03);
+    let desired = observe(&s, &goal, &r_goal).unwrap();
+    let far = observe(&s, &(goal + Vec3::new(0.08, 0.0, -0.05)), &r_goal).unwrap();
+    let tilt = exp(&Vec3::new(0.0, 0.3f64.to_radians(), 0.0)) * r_goal;
+    let near = observe(&s, &(goal + Vec3::new(0.002, 0.0, 0.0)), &tilt).unwrap();
+
+    let mut hyb = LsqLaw::new(m, LsqPreset::Hybrid.config(5.0), &desired).unwrap();
+    let mut kabsch = LsqLaw::new(m, LsqPreset::Kabsch.config(5.0), &desired).unwrap();
+    let t_h = hyb.step(&far).unwrap();
+    let t_k = kabsch.step(&far).unwrap();
+    assert!(!hyb.near_mode());
+    assert!(
+        (t_h.to_vec6() - t_k.to_vec6()).norm() < 1e-12,
+        "{t_h:?} {t_k:?}"
+    );
+
+    hyb.reset();
+    let mut cold = LsqPreset::Lsq.config(5.0);
+    cold.gauss_newton_iters = LsqPreset::Hybrid.config(5.0).gauss_newton_iters;
+    let mut fit = LsqLaw::new(m, cold, &desired).unwrap();
+    let t_h = hyb.step(&near).unwrap();
+    let t_f = fit.step(&near).unwrap();
+    assert!(hyb.near_mode());
+    assert!(
+        (t_h.to_vec6() - t_f.to_vec6()).norm() < 1e-9,
+        "{t_h:?} {t_f:?}"
+    );
+    // warm-started frames on the same pixels give the same converged fit
+    let t_w = hyb.step(&near).unwrap();
+    assert!(hyb.near_mode());
+    assert!(
+        (t_w.to_vec6() - t_f.to_vec6()).norm() < 1e-9,
+        "{t_w:?} {t_f:?}"
+    );
+
+    // the filtered triangulated error crosses the hysteresis radius after some far frames
+    let mut left = None;
+    for k in 0..200 {
+        hyb.step(&far).unwrap();
+        if !hyb.near_mode() {
+            left = Some(k);
+            break;
+        }
+    }
+    let k = left.expect("the near mode was never left");
+    assert!(
+        k > 0,
+        "left on the first far frame: the error is not filtered"
+    );
+    // latched: back at the near pixels it stays in the far mode
+    for _ in 0..300 {
+        hyb.step(&near).unwrap();
+        assert!(
+            !hyb.near_mode(),
+            "re-entered the near mode after max_exits exits"
+        );
+    }
+    hyb.reset();
+    hyb.step(&near).unwrap();
+    assert!(hyb.near_mode());
+}
+
+/// The switch's settings are checked.
+#[test]
+fn switch_settings_are_checked() {
+    let s = rig_o().unwrap();
+    let m = VccModel::from_setup(&s).unwrap();
+    let obs = observe(&s, &Vec3::zeros(), &facing(&s, &Vec3::new(0.1, 0.2, 0.0))).unwrap();
+    let base = LsqPreset::Hybrid.config(5.0);
+    assert!(LsqLaw::new(m, base, &obs).is_ok());
+    let sw = base.switch.unwrap();
+    let bad = [
+        vcc_core::features_ls::SwitchConfig {
+            hysteresis: 1.0,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig { r_pos: 0.0, ..sw },
+        vcc_core::features_ls::SwitchConfig {
+            r_ang: f64::NAN,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            smoothing: 1.5,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            warm_iters: 0,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig { ratio: 1.0, ..sw },
+        vcc_core::features_ls::SwitchConfig { persist: 0, ..sw },
+    ];
+    for b in bad {
+        let mut cfg = base;
+        cfg.switch = Some(b);
+        assert_eq!(
+            LsqLaw::new(m, cfg, &obs).unwrap_err(),
+            Error::InvalidParameter,
+            "{b:?}"
+        );
+    }
+    let mut cfg = base;
+    cfg.centre = vcc_core::features_ls::CentreSource::Diagonals;
+    assert_eq!(
+        LsqLaw::new(m, cfg, &obs).unwrap_err(),
+        Error::InvalidParameter
+    );
 }
