@@ -9,6 +9,8 @@ cargo fmt --all -- --check
 echo "== cargo clippy (all targets, warnings denied)"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== cargo test"
+# Includes vcc-tunnel (tunnel/): its loopback test runs the chain through two tunnel ends and
+# uses the `vcc` binary this same build makes for the root package's tests.
 cargo test --workspace --locked
 echo "== cargo bench --no-run (the benchmarks build; CI times nothing, tests/cli_bench.rs smoke-runs the harness)"
 cargo bench --workspace --no-run --locked

@@ -137,6 +137,28 @@ impl Domain {
         })
     }
 
+    /// A domain `name` (validated as in [`Domain::new`]) with an explicit iceoryx2 file prefix
+    /// instead of the one the name implies: the same service names in separate shared memory.
+    /// Used by `vcc-tunnel` to bridge two domains of one machine whose services must carry the
+    /// same names (the tunnel's wire keys derive from them). `prefix`: `[A-Za-z0-9]` ending in
+    /// one `_`, at most 32 characters, not `vcc_`: it is then never a prefix of a vcc domain's
+    /// prefix (`vcc_<name>_`) nor one of those a prefix of it.
+    pub fn with_prefix(name: &str, prefix: &str) -> Result<Self> {
+        let mut d = Self::new(name)?;
+        let body = prefix.strip_suffix('_').unwrap_or("");
+        if body.is_empty()
+            || body == "vcc"
+            || prefix.len() > 32
+            || !body.bytes().all(|b| b.is_ascii_alphanumeric())
+        {
+            return Err(IpcError::InvalidDomain {
+                reason: "iceoryx2 prefix: 1 to 31 of A-Z, a-z, 0-9 (not `vcc`) followed by one _",
+            });
+        }
+        d.config.global.prefix = FileName::new(prefix.as_bytes()).map_err(IpcError::InvalidName)?;
+        Ok(d)
+    }
+
     /// The default domain `vcc` (iceoryx2's global configuration as it is).
     pub fn default_domain() -> Self {
         Self {
