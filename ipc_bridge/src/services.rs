@@ -193,3 +193,37 @@ impl Domain {
         ServiceName::new(&self.service_name_string(kind)).map_err(IpcError::InvalidServiceName)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn with_prefix_keeps_the_names_and_changes_only_the_prefix() {
+        let d = Domain::with_prefix("vcc", "vcccam_").unwrap();
+        assert_eq!(d.name(), "vcc");
+        assert_eq!(d.config().global.prefix.as_bytes(), b"vcccam_");
+        assert_eq!(
+            d.service_name_string(ServiceKind::StereoFeatures),
+            "vcc/camera/stereo_features"
+        );
+        for bad in [
+            "",
+            "_",
+            "vcc_",
+            "a-b_",
+            "abc",
+            "a_b_",
+            &format!("{}_", "x".repeat(32)),
+        ] {
+            assert!(
+                matches!(
+                    Domain::with_prefix("vcc", bad),
+                    Err(IpcError::InvalidDomain { .. })
+                ),
+                "{bad:?}"
+            );
+        }
+        assert!(Domain::with_prefix("a_b", "ok_").is_err());
+    }
+}
