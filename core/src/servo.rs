@@ -422,14 +422,32 @@ pub enum Law {
     Classical(ClassicalLaw4),
     /// A VCC law.
     Vcc(VccLaw),
+    /// A least-squares VCC law (docs/method.md §6.1).
+    Lsq(crate::features_ls::LsqLaw),
 }
 
 impl Law {
     /// One control step; see [`VccLaw::step`] and [`ClassicalLaw::step_points`].
+    ///
+    /// Instructions per step of every law (the VCC laws with `Limits::cond_exact_above` = 300,
+    /// as in vcc-rt; `vcc bench count`):
+    ///
+    /// <!-- step-counts:begin -->
+    /// | law | instructions per step |
+    /// |---|---|
+    /// | `classical` | 28,067 |
+    /// | `vcc_tri_log` | 3,578 |
+    /// | `vcc_log` | 3,610 |
+    /// | `vcc_undist_log` | 4,307 |
+    ///
+    /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
+    /// under callgrind, commit 798f102, rustc 1.95.0, valgrind-3.19.0.
+    /// <!-- step-counts:end -->
     pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
         match self {
             Law::Classical(l) => l.step(obs),
             Law::Vcc(l) => l.step(obs),
+            Law::Lsq(l) => l.step(obs),
         }
     }
 
@@ -438,6 +456,7 @@ impl Law {
         match self {
             Law::Classical(l) => l.diagnostics().cond,
             Law::Vcc(l) => l.diagnostics().cond,
+            Law::Lsq(l) => l.diagnostics().cond,
         }
     }
 }
@@ -450,12 +469,14 @@ pub enum Method {
     Classical(LhatVariant),
     /// A VCC preset.
     Vcc(VccPreset),
+    /// A least-squares VCC preset (docs/method.md §6.1).
+    Lsq(crate::features_ls::LsqPreset),
 }
 
 impl Method {
     /// All methods: `classical` (mean), `classical_current`, `classical_desired`, then the VCC
-    /// presets in the order of docs/method.md §6.
-    pub const ALL: [Method; 9] = [
+    /// presets in the order of docs/method.md §6, then the least-squares presets (§6.1).
+    pub const ALL: [Method; 12] = [
         Method::Classical(LhatVariant::Mean),
         Method::Classical(LhatVariant::Current),
         Method::Classical(LhatVariant::Desired),
@@ -465,6 +486,9 @@ impl Method {
         Method::Vcc(VccPreset::UndistLog),
         Method::Vcc(VccPreset::TriEulerT),
         Method::Vcc(VccPreset::TriLog),
+        Method::Lsq(crate::features_ls::LsqPreset::Kabsch),
+        Method::Lsq(crate::features_ls::LsqPreset::Lsq),
+        Method::Lsq(crate::features_ls::LsqPreset::LsqFiltered),
     ];
 
     /// The method's name on the command line and in reports.
@@ -474,6 +498,7 @@ impl Method {
             Method::Classical(LhatVariant::Current) => "classical_current",
             Method::Classical(LhatVariant::Desired) => "classical_desired",
             Method::Vcc(p) => p.name(),
+            Method::Lsq(p) => p.name(),
         }
     }
 
@@ -500,6 +525,14 @@ impl Method {
             Method::Vcc(p) => {
                 let model = VccModel::from_setup(estimated)?;
                 Ok(Law::Vcc(VccLaw::new(model, p.config(lambda), desired)?))
+            }
+            Method::Lsq(p) => {
+                let model = VccModel::from_setup(estimated)?;
+                Ok(Law::Lsq(crate::features_ls::LsqLaw::new(
+                    model,
+                    p.config(lambda),
+                    desired,
+                )?))
             }
         }
     }

@@ -55,6 +55,52 @@ FAULT_IPC = 1 << 7
 FAULT_RT_SETUP = 1 << 8
 FAULT_TARGET_INVALID = 1 << 9
 
+IMAGE_MAX_WIDTH = 1280
+IMAGE_MAX_HEIGHT = 720
+IMAGE_CAPACITY = IMAGE_MAX_WIDTH * IMAGE_MAX_HEIGHT * 3
+PIXEL_MONO8 = 1
+PIXEL_BGR8 = 2
+
+CAUSE_NAMES = [
+    "none",
+    "inputs_ready",
+    "recovered",
+    "features_stale",
+    "features_invalid",
+    "stereo_mismatch",
+    "joint_state_stale",
+    "joint_state_invalid",
+    "near_singular",
+    "overrun_limit",
+    "limit_violated",
+    "position_limit",
+    "joint_jump",
+    "over_acceleration",
+    "over_torque",
+    "non_finite_output",
+    "fault_reset",
+]
+CONTROLLER_NAMES = ["kinematic", "classical", "smc", "smc-velocity"]
+REJECT_NAMES = [
+    "non_finite",
+    "out_of_range",
+    "stale",
+    "timestamp",
+    "sequence",
+    "duplicate",
+    "stereo_mismatch",
+    "malformed",
+    "unusable",
+    "other",
+]
+REJECT_CAUSES = len(REJECT_NAMES)
+for _i, _n in enumerate(CAUSE_NAMES):
+    globals()[f"CAUSE_{_n.upper()}"] = _i
+for _i, _n in enumerate(CONTROLLER_NAMES):
+    globals()[f"CONTROLLER_{_n.upper().replace('-', '_')}"] = _i
+for _i, _n in enumerate(REJECT_NAMES):
+    globals()[f"REJECT_{_n.upper()}"] = _i
+
 _CONSTANTS = [
     "MAX_POINTS",
     "JOINTS",
@@ -81,7 +127,15 @@ _CONSTANTS = [
     "FAULT_IPC",
     "FAULT_RT_SETUP",
     "FAULT_TARGET_INVALID",
+    "IMAGE_MAX_WIDTH",
+    "IMAGE_MAX_HEIGHT",
+    "IMAGE_CAPACITY",
+    "PIXEL_MONO8",
+    "PIXEL_BGR8",
 ]
+_CONSTANTS += [f"CAUSE_{n.upper()}" for n in CAUSE_NAMES]
+_CONSTANTS += [f"CONTROLLER_{n.upper().replace('-', '_')}" for n in CONTROLLER_NAMES]
+_CONSTANTS += ["REJECT_CAUSES"] + [f"REJECT_{n.upper()}" for n in REJECT_NAMES]
 
 _u32 = ctypes.c_uint32
 _u64 = ctypes.c_uint64
@@ -90,6 +144,7 @@ _Points = (_f64 * 2) * MAX_POINTS
 _Joints = _f64 * JOINTS
 _Vec3 = _f64 * 3
 _Mat3 = (_f64 * 3) * 3
+_Rejects = _u64 * REJECT_CAUSES
 
 
 class StereoFeatures(ctypes.Structure):
@@ -155,7 +210,10 @@ class JointCommand(ctypes.Structure):
 
 
 class ControllerStatus(ctypes.Structure):
-    """Controller status (168 bytes)."""
+    """Controller status (808 bytes; v2 added everything from ``controller`` on: the last
+    transition and why it waits or holds (CAUSE_NAMES codes), the visual error (px, rad), the
+    conditioning, the reference, the last command, the adaptive estimate's summary, rejections
+    by cause (REJECT_NAMES order) and timing percentiles). Values that do not exist are NaN."""
 
     _fields_ = [
         ("t_ns", _u64),
@@ -181,11 +239,50 @@ class ControllerStatus(ctypes.Structure):
         ("feature_age_max_ns", _u64),
         ("last_features_seq", _u64),
         ("last_joint_state_seq", _u64),
+        # ---- v2 ----
+        ("controller", _u32),
+        ("command_mode", _u32),
+        ("last_cause", _u32),
+        ("last_from", _u32),
+        ("last_to", _u32),
+        ("wait_cause", _u32),
+        ("transitions", _u64),
+        ("last_transition_cycle", _u64),
+        ("target_seq", _u64),
+        ("command_seq", _u64),
+        ("e", _Joints),
+        ("e_lin_px", _f64),
+        ("e_ang_rad", _f64),
+        ("cond_jx", _f64),
+        ("cond_j", _f64),
+        ("conditioning", _f64),
+        ("reference_xs", _Vec3),
+        ("reference_rotvec", _Vec3),
+        ("command", _Joints),
+        ("theta_count", _u32),
+        ("reserved", _u32),
+        ("theta_dev_norm", _f64),
+        ("theta_rel_dev", _f64),
+        ("theta_max_abs_dev", _f64),
+        ("theta_masses", _Joints),
+        ("feature_rejects", _Rejects),
+        ("joint_state_rejects", _Rejects),
+        ("target_rejects", _Rejects),
+        ("targets_accepted", _u64),
+        ("compute_p50_ns", _u64),
+        ("compute_p99_ns", _u64),
+        ("compute_p999_ns", _u64),
+        ("lateness_p50_ns", _u64),
+        ("lateness_p99_ns", _u64),
+        ("lateness_p999_ns", _u64),
+        ("joint_state_age_ns", _u64),
+        ("cycles_since_features", _u64),
+        ("cycles_since_joint_state", _u64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "vcc.ControllerStatus.v1"
+        return "vcc.ControllerStatus.v2"
 
 
 class Target(ctypes.Structure):
@@ -225,6 +322,76 @@ class MarkerPose(ctypes.Structure):
         return "vcc.MarkerPose.v1"
 
 
+class StereoImages(ctypes.Structure):
+    """Both images of one stereo frame (5 529 656 bytes). Row-major, ``stride`` = width *
+    channels bytes per row, the first stride * height bytes of ``left``/``right`` in use; pixel
+    (col, row) centred on (u, v) = (col, row) px as in OpenCV. Read it without copying with
+    ``image_views`` (numpy arrays over the sample's shared memory)."""
+
+    _fields_ = [
+        ("t_capture_ns", _u64),
+        ("t_publish_ns", _u64),
+        ("seq", _u64),
+        ("frame_id", _u64),
+        ("exposure_ns", _u64),
+        ("width", _u32),
+        ("height", _u32),
+        ("pixel_format", _u32),
+        ("stride", _u32),
+        ("left", ctypes.c_uint8 * IMAGE_CAPACITY),
+        ("right", ctypes.c_uint8 * IMAGE_CAPACITY),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vcc.StereoImages.v1"
+
+
+class TrueCorners(ctypes.Structure):
+    """True corner pixels of the rendered markers, simulation only (296 bytes): slots 0..3 =
+    c1..c4 of the flange marker (ArUco id 0), 4..7 = c1..c4 of the target marker (id 1)."""
+
+    _fields_ = [
+        ("t_capture_ns", _u64),
+        ("t_publish_ns", _u64),
+        ("seq", _u64),
+        ("frame_id", _u64),
+        ("n_points", _u32),
+        ("valid_mask", _u32),
+        ("left", _Points),
+        ("right", _Points),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "vcc.TrueCorners.v1"
+
+
+def image_views(payload_ptr):
+    """(header dict, left, right): numpy arrays of shape (height, width) (mono8) or (height,
+    width, 3) (bgr8) over the pixel bytes of a StereoImages sample **in shared memory** (no
+    copy; valid only until the sample is deleted). ``payload_ptr`` is ``sample.payload()``.
+    Raises ValueError for an unknown format or a size beyond the capacity."""
+    import numpy as np
+
+    m = payload_ptr.contents
+    channels = {PIXEL_MONO8: 1, PIXEL_BGR8: 3}.get(m.pixel_format)
+    if channels is None:
+        raise ValueError(f"unknown pixel_format {m.pixel_format}")
+    w, h = m.width, m.height
+    if not (0 < w <= IMAGE_MAX_WIDTH and 0 < h <= IMAGE_MAX_HEIGHT) or m.stride != w * channels:
+        raise ValueError(f"bad image size {w}x{h} stride {m.stride}")
+    shape = (h, w) if channels == 1 else (h, w, channels)
+    n = w * h * channels
+    base = ctypes.addressof(m)
+    views = []
+    for field in ("left", "right"):
+        buf = (ctypes.c_uint8 * n).from_address(base + getattr(StereoImages, field).offset)
+        views.append(np.ctypeslib.as_array(buf).reshape(shape))
+    header = {k: getattr(m, k) for k, _ in StereoImages._fields_[:9]}
+    return header, views[0], views[1]
+
+
 # key -> (service suffix below the domain, payload class)
 SERVICES = {
     "stereo_features": ("camera/stereo_features", StereoFeatures),
@@ -233,6 +400,8 @@ SERVICES = {
     "controller_status": ("controller/status", ControllerStatus),
     "target": ("controller/target", Target),
     "marker_pose": ("sim/marker_pose", MarkerPose),
+    "stereo_images": ("camera/stereo_images", StereoImages),
+    "true_corners": ("sim/true_corners", TrueCorners),
 }
 
 _BASE_QOS = {
@@ -254,6 +423,8 @@ QOS = {
     "controller_status": dict(_BASE_QOS, buffer=8),
     "target": dict(_BASE_QOS, buffer=4),
     "marker_pose": dict(_BASE_QOS),
+    "stereo_images": dict(_BASE_QOS, history=0, buffer=2, borrowed=1, subscribers=4),
+    "true_corners": dict(_BASE_QOS),
 }
 
 DEFAULT_DOMAIN = "vcc"
@@ -304,8 +475,18 @@ def describe() -> list:
 
 
 def load_iceoryx2():
-    """Imports the iceoryx2 package (the pinned 0.9.3 wheel) with its log level at Warn."""
-    import iceoryx2 as iox2
+    """Imports the iceoryx2 package (the pinned 0.9.3 wheel) with its log level at Warn; exits
+    with a message naming the fix if it is not installed."""
+    try:
+        import iceoryx2 as iox2
+    except ModuleNotFoundError:
+        here = __file__.rsplit("/", 1)[0] if "/" in __file__ else "."
+        sys.exit(
+            f"the iceoryx2 Python package (iceoryx2=={ICEORYX2_VERSION}) is not installed for "
+            f"{sys.executable}: create the venv with `bash {here}/setup_venv.sh` and run this "
+            "script with the python it prints on its last line, e.g. "
+            f"`$(bash {here}/setup_venv.sh) {here}/listener.py --service controller_status`"
+        )
 
     iox2.set_log_level(iox2.LogLevel.Warn)
     return iox2

@@ -30,17 +30,25 @@ pub enum ServiceKind {
     Target,
     /// [`crate::msgs::MarkerPose`], simulation only: the true marker pose from `vcc sim-robot`.
     MarkerPose,
+    /// [`crate::msgs::StereoImages`] from a camera driver (or `vcc sim-camera --render`) to the
+    /// perception process.
+    StereoImages,
+    /// [`crate::msgs::TrueCorners`], simulation only: the true corner pixels of the markers
+    /// `vcc sim-camera --render` drew (for scoring a detector).
+    TrueCorners,
 }
 
 impl ServiceKind {
     /// All services.
-    pub const ALL: [ServiceKind; 6] = [
+    pub const ALL: [ServiceKind; 8] = [
         Self::StereoFeatures,
         Self::JointState,
         Self::JointCommand,
         Self::ControllerStatus,
         Self::Target,
         Self::MarkerPose,
+        Self::StereoImages,
+        Self::TrueCorners,
     ];
 
     /// Short key (`stereo_features`, ...), used on the command line and in layout dumps.
@@ -52,6 +60,8 @@ impl ServiceKind {
             Self::ControllerStatus => "controller_status",
             Self::Target => "target",
             Self::MarkerPose => "marker_pose",
+            Self::StereoImages => "stereo_images",
+            Self::TrueCorners => "true_corners",
         }
     }
 
@@ -64,6 +74,8 @@ impl ServiceKind {
             Self::ControllerStatus => "controller/status",
             Self::Target => "controller/target",
             Self::MarkerPose => "sim/marker_pose",
+            Self::StereoImages => "camera/stereo_images",
+            Self::TrueCorners => "sim/true_corners",
         }
     }
 
@@ -77,6 +89,8 @@ impl ServiceKind {
             Self::ControllerStatus => msgs::ControllerStatus::TYPE_NAME,
             Self::Target => msgs::Target::TYPE_NAME,
             Self::MarkerPose => msgs::MarkerPose::TYPE_NAME,
+            Self::StereoImages => msgs::StereoImages::TYPE_NAME,
+            Self::TrueCorners => msgs::TrueCorners::TYPE_NAME,
         }
     }
 
@@ -126,7 +140,7 @@ impl Domain {
                 reason: "only A-Z, a-z, 0-9 and - are allowed",
             });
         }
-        let mut config = Config::global_config().clone();
+        let mut config = Self::base_config();
         if let Some(prefix) = Self::file_prefix_of(name) {
             config.global.prefix =
                 FileName::new(prefix.as_bytes()).map_err(IpcError::InvalidName)?;
@@ -159,12 +173,23 @@ impl Domain {
         Ok(d)
     }
 
-    /// The default domain `vcc` (iceoryx2's global configuration as it is).
+    /// The default domain `vcc` (iceoryx2's default configuration, see
+    /// [`Domain::base_config`]).
     pub fn default_domain() -> Self {
         Self {
             name: Self::DEFAULT.to_owned(),
-            config: Config::global_config().clone(),
+            config: Self::base_config(),
         }
+    }
+
+    /// The iceoryx2 configuration every domain starts from: iceoryx2's built-in defaults,
+    /// explicitly (the same as the Python side's `iox2.config.default()`). iceoryx2's own config
+    /// files (`config/iceoryx2.toml`, `~/.config/iceoryx2/iceoryx2.toml`,
+    /// `/etc/iceoryx2/iceoryx2.toml`) are not read: the vcc processes of a domain must agree on
+    /// it whatever their working directory, and iceoryx2's global lookup warns "No config file
+    /// was loaded" on every start, which read as if vcc's own `--config` were ignored.
+    pub fn base_config() -> Config {
+        Config::default()
     }
 
     /// The iceoryx2 file prefix a domain name sets: `None` for `vcc` (iceoryx2's own, `iox2_`

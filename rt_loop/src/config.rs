@@ -285,6 +285,12 @@ pub struct RobotConfig {
     pub base_rotvec_deg: [f64; 3],
     /// The reference configuration the goal is relative to, rad.
     pub q_ref: [f64; JOINTS],
+    /// The arm model: a URDF or a DH table in TOML (vcc-arm), relative to the configuration's
+    /// directory (else the working directory); default the built-in UR5. Its joint limits bound
+    /// `[limits]` ([`LimitsConfig::check_within_model`]).
+    pub model: Option<String>,
+    /// The URDF tip link (default `flange`, `tool0`, else the single leaf link).
+    pub tip: Option<String>,
 }
 
 /// The start configuration the automatic base placement assumes
@@ -298,6 +304,8 @@ impl Default for RobotConfig {
             base_position: [0.0; 3],
             base_rotvec_deg: [0.0; 3],
             q_ref: Q_REF_DEFAULT,
+            model: None,
+            tip: None,
         }
     }
 }
@@ -383,6 +391,48 @@ impl Default for LimitsConfig {
             position_min: vcc_core::robot::ur5::POSITION_MIN,
             position_max: vcc_core::robot::ur5::POSITION_MAX,
         }
+    }
+}
+
+impl LimitsConfig {
+    /// Checks that these limits only tighten the arm model's own (`chain`'s speed and torque
+    /// limits and joint ranges): a configuration may tighten the model's limits, never loosen
+    /// them. [`ConfigError::Invalid`] names the first entry beyond the model's, e.g.
+    /// `limits.torque[3]`. The defaults pass for the built-in UR5.
+    pub fn check_within_model(&self, chain: &vcc_core::robot::Chain) -> Result<(), ConfigError> {
+        let (speed, torque) = (chain.limits().speed, chain.limits().torque);
+        let range = chain.position_limits();
+        for j in 0..JOINTS {
+            check_range(
+                &format!("limits.velocity[{j}]"),
+                self.velocity[j],
+                0.0,
+                speed[j],
+                true,
+            )?;
+            check_range(
+                &format!("limits.torque[{j}]"),
+                self.torque[j],
+                0.0,
+                torque[j],
+                true,
+            )?;
+            check_range(
+                &format!("limits.position_min[{j}]"),
+                self.position_min[j],
+                range.min[j],
+                range.max[j],
+                false,
+            )?;
+            check_range(
+                &format!("limits.position_max[{j}]"),
+                self.position_max[j],
+                range.min[j],
+                range.max[j],
+                false,
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -805,6 +855,24 @@ impl Config {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn limits_may_tighten_the_arm_model_but_not_loosen_it() {
+        let ur5 = vcc_core::robot::Chain::ur5();
+        let mut l = LimitsConfig::default();
+        l.check_within_model(&ur5).unwrap();
+        l.velocity[0] = 3.0;
+        l.torque[4] = 10.0;
+        l.position_min[2] = -1.0;
+        l.check_within_model(&ur5).unwrap();
+        l.torque[3] = 30.0; // the UR5's wrist takes 28 N m
+        let e = l.check_within_model(&ur5).unwrap_err().to_string();
+        assert!(e.contains("limits.torque[3]"), "{e}");
+        l.torque[3] = 28.0;
+        l.velocity[5] = 3.2; // above pi rad/s
+        let e = l.check_within_model(&ur5).unwrap_err().to_string();
+        assert!(e.contains("limits.velocity[5]"), "{e}");
+    }
+
     use super::*;
 
     #[test]

@@ -9,6 +9,7 @@ pub mod ipc_common;
 pub mod jacobian;
 pub mod listen;
 pub mod map;
+pub mod monitor;
 pub mod montecarlo;
 pub mod replay;
 pub mod rig;
@@ -88,6 +89,9 @@ pub enum Command {
     /// Subscribes to the vcc services, validates and prints what it gets (latency, recording).
     #[command(long_about = listen::LONG_ABOUT)]
     Listen(listen::ListenArgs),
+    /// Live terminal view of a running domain: state, error, command, inputs, latency.
+    #[command(long_about = monitor::LONG_ABOUT)]
+    Monitor(monitor::MonitorArgs),
     /// The main demo: sim-robot, sim-camera and vcc-rt as three processes, UR5 regulation.
     #[command(long_about = demo::LONG_ABOUT)]
     Demo(demo::DemoArgs),
@@ -154,13 +158,17 @@ pub struct SetupArg {
     /// `auto` or `explicit`) and `[goal]`, as vcc-rt reads them. Conflicts with --rig.
     #[arg(long, value_name = "FILE", conflicts_with = "rig")]
     config: Option<std::path::PathBuf>,
+    /// The arm model (URDF, or a DH table in TOML; see robots/): overrides the configuration's
+    /// `robot.model` (default the built-in UR5).
+    #[arg(long, value_name = "FILE")]
+    robot: Option<std::path::PathBuf>,
 }
 
 impl SetupArg {
     /// The configuration (`--config`, or the defaults with `rig = --rig`) and its resolved set-up;
     /// a failure is a usage error (exit code 2) naming the option.
     pub fn resolve(&self) -> Result<(vcc_rt::config::Config, vcc_rt::setup::Setup), Failure> {
-        let (cfg, dir, what) = match &self.config {
+        let (mut cfg, dir, what) = match &self.config {
             Some(p) => (
                 vcc_rt::config::Config::load(p)
                     .map_err(|e| Failure::usage(anyhow::anyhow!("--config: {e}")))?,
@@ -176,10 +184,18 @@ impl SetupArg {
                 "--rig",
             ),
         };
+        if let Some(r) = &self.robot {
+            cfg.robot.model = Some(absolute(r).display().to_string());
+        }
         let setup = vcc_rt::setup::resolve(&cfg, &dir)
             .map_err(|e| Failure::usage(anyhow::anyhow!("{what}: {e}")))?;
         Ok((cfg, setup))
     }
+}
+
+/// `p` made absolute against the working directory (unchanged if that fails).
+pub fn absolute(p: &std::path::Path) -> std::path::PathBuf {
+    std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
 /// A failed command: the error to print and the process exit code.
@@ -255,6 +271,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), Failure> {
         Command::SimCamera(args) => sim_camera::run(&args, out),
         Command::Replay(args) => replay::run(&args, out),
         Command::Listen(args) => listen::run(&args, out),
+        Command::Monitor(args) => monitor::run(&args, out),
         Command::Demo(args) => demo::run(&args, out),
         Command::Target(args) => target::run(&args, out),
         Command::Rt(_) => Err(Failure::other(anyhow::anyhow!(

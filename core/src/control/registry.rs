@@ -193,6 +193,19 @@ impl Controller {
     }
 
     /// One tick: the command and the conditioning of the step.
+    ///
+    /// Instructions per step of the sliding-mode controller (torque output, regressor included;
+    /// `smc_pixels` adds the feature extraction; `vcc bench count`):
+    ///
+    /// <!-- step-counts:begin -->
+    /// | controller | instructions per step |
+    /// |---|---|
+    /// | `smc` | 42,280 |
+    /// | `smc_pixels` | 43,128 |
+    ///
+    /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
+    /// under callgrind, commit 798f102, rustc 1.95.0, valgrind-3.19.0.
+    /// <!-- step-counts:end -->
     pub fn step(&mut self, inp: &ControlInputs<'_>) -> Result<(Command, Conditioning)> {
         match self {
             Self::Kinematic(k) => {

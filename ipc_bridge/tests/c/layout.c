@@ -22,6 +22,11 @@
            key, P##_SAFE_OVERFLOW, P##_HISTORY, P##_BUFFER, VCC_QOS_BASE_BORROWED,               \
            P##_PUBLISHERS, VCC_QOS_BASE_SUBSCRIBERS, VCC_QOS_BASE_NODES,                         \
            VCC_QOS_BASE_LOANED)
+#define QOS_FULL(key, P)                                                                         \
+    printf("qos %s overflow=%d history=%d buffer=%d borrowed=%d publishers=%d subscribers=%d "  \
+           "nodes=%d loaned=%d\n",                                                               \
+           key, P##_SAFE_OVERFLOW, P##_HISTORY, P##_BUFFER, P##_BORROWED, P##_PUBLISHERS,        \
+           P##_SUBSCRIBERS, VCC_QOS_BASE_NODES, VCC_QOS_BASE_LOANED)
 
 int main(void) {
     STRUCT(StereoFeatures, VCC_STEREO_FEATURES_TYPE_NAME);
@@ -79,6 +84,44 @@ int main(void) {
     FIELD(ControllerStatus, feature_age_max_ns);
     FIELD(ControllerStatus, last_features_seq);
     FIELD(ControllerStatus, last_joint_state_seq);
+    FIELD(ControllerStatus, controller);
+    FIELD(ControllerStatus, command_mode);
+    FIELD(ControllerStatus, last_cause);
+    FIELD(ControllerStatus, last_from);
+    FIELD(ControllerStatus, last_to);
+    FIELD(ControllerStatus, wait_cause);
+    FIELD(ControllerStatus, transitions);
+    FIELD(ControllerStatus, last_transition_cycle);
+    FIELD(ControllerStatus, target_seq);
+    FIELD(ControllerStatus, command_seq);
+    FIELD(ControllerStatus, e);
+    FIELD(ControllerStatus, e_lin_px);
+    FIELD(ControllerStatus, e_ang_rad);
+    FIELD(ControllerStatus, cond_jx);
+    FIELD(ControllerStatus, cond_j);
+    FIELD(ControllerStatus, conditioning);
+    FIELD(ControllerStatus, reference_xs);
+    FIELD(ControllerStatus, reference_rotvec);
+    FIELD(ControllerStatus, command);
+    FIELD(ControllerStatus, theta_count);
+    FIELD(ControllerStatus, reserved);
+    FIELD(ControllerStatus, theta_dev_norm);
+    FIELD(ControllerStatus, theta_rel_dev);
+    FIELD(ControllerStatus, theta_max_abs_dev);
+    FIELD(ControllerStatus, theta_masses);
+    FIELD(ControllerStatus, feature_rejects);
+    FIELD(ControllerStatus, joint_state_rejects);
+    FIELD(ControllerStatus, target_rejects);
+    FIELD(ControllerStatus, targets_accepted);
+    FIELD(ControllerStatus, compute_p50_ns);
+    FIELD(ControllerStatus, compute_p99_ns);
+    FIELD(ControllerStatus, compute_p999_ns);
+    FIELD(ControllerStatus, lateness_p50_ns);
+    FIELD(ControllerStatus, lateness_p99_ns);
+    FIELD(ControllerStatus, lateness_p999_ns);
+    FIELD(ControllerStatus, joint_state_age_ns);
+    FIELD(ControllerStatus, cycles_since_features);
+    FIELD(ControllerStatus, cycles_since_joint_state);
 
     STRUCT(Target, VCC_TARGET_TYPE_NAME);
     FIELD(Target, t_ns);
@@ -97,6 +140,29 @@ int main(void) {
     FIELD(MarkerPose, seq);
     FIELD(MarkerPose, position);
     FIELD(MarkerPose, rotation);
+
+    STRUCT(StereoImages, VCC_STEREO_IMAGES_TYPE_NAME);
+    FIELD(StereoImages, t_capture_ns);
+    FIELD(StereoImages, t_publish_ns);
+    FIELD(StereoImages, seq);
+    FIELD(StereoImages, frame_id);
+    FIELD(StereoImages, exposure_ns);
+    FIELD(StereoImages, width);
+    FIELD(StereoImages, height);
+    FIELD(StereoImages, pixel_format);
+    FIELD(StereoImages, stride);
+    FIELD(StereoImages, left);
+    FIELD(StereoImages, right);
+
+    STRUCT(TrueCorners, VCC_TRUE_CORNERS_TYPE_NAME);
+    FIELD(TrueCorners, t_capture_ns);
+    FIELD(TrueCorners, t_publish_ns);
+    FIELD(TrueCorners, seq);
+    FIELD(TrueCorners, frame_id);
+    FIELD(TrueCorners, n_points);
+    FIELD(TrueCorners, valid_mask);
+    FIELD(TrueCorners, left);
+    FIELD(TrueCorners, right);
 
     CONST("MAX_POINTS", VCC_MAX_POINTS);
     CONST("JOINTS", VCC_JOINTS);
@@ -123,6 +189,43 @@ int main(void) {
     CONST("FAULT_IPC", VCC_FAULT_IPC);
     CONST("FAULT_RT_SETUP", VCC_FAULT_RT_SETUP);
     CONST("FAULT_TARGET_INVALID", VCC_FAULT_TARGET_INVALID);
+    CONST("IMAGE_MAX_WIDTH", VCC_IMAGE_MAX_WIDTH);
+    CONST("IMAGE_MAX_HEIGHT", VCC_IMAGE_MAX_HEIGHT);
+    CONST("IMAGE_CAPACITY", VCC_IMAGE_CAPACITY);
+    CONST("PIXEL_MONO8", VCC_PIXEL_MONO8);
+    CONST("PIXEL_BGR8", VCC_PIXEL_BGR8);
+    CONST("CAUSE_NONE", VCC_CAUSE_NONE);
+    CONST("CAUSE_INPUTS_READY", VCC_CAUSE_INPUTS_READY);
+    CONST("CAUSE_RECOVERED", VCC_CAUSE_RECOVERED);
+    CONST("CAUSE_FEATURES_STALE", VCC_CAUSE_FEATURES_STALE);
+    CONST("CAUSE_FEATURES_INVALID", VCC_CAUSE_FEATURES_INVALID);
+    CONST("CAUSE_STEREO_MISMATCH", VCC_CAUSE_STEREO_MISMATCH);
+    CONST("CAUSE_JOINT_STATE_STALE", VCC_CAUSE_JOINT_STATE_STALE);
+    CONST("CAUSE_JOINT_STATE_INVALID", VCC_CAUSE_JOINT_STATE_INVALID);
+    CONST("CAUSE_NEAR_SINGULAR", VCC_CAUSE_NEAR_SINGULAR);
+    CONST("CAUSE_OVERRUN_LIMIT", VCC_CAUSE_OVERRUN_LIMIT);
+    CONST("CAUSE_LIMIT_VIOLATED", VCC_CAUSE_LIMIT_VIOLATED);
+    CONST("CAUSE_POSITION_LIMIT", VCC_CAUSE_POSITION_LIMIT);
+    CONST("CAUSE_JOINT_JUMP", VCC_CAUSE_JOINT_JUMP);
+    CONST("CAUSE_OVER_ACCELERATION", VCC_CAUSE_OVER_ACCELERATION);
+    CONST("CAUSE_OVER_TORQUE", VCC_CAUSE_OVER_TORQUE);
+    CONST("CAUSE_NON_FINITE_OUTPUT", VCC_CAUSE_NON_FINITE_OUTPUT);
+    CONST("CAUSE_FAULT_RESET", VCC_CAUSE_FAULT_RESET);
+    CONST("CONTROLLER_KINEMATIC", VCC_CONTROLLER_KINEMATIC);
+    CONST("CONTROLLER_CLASSICAL", VCC_CONTROLLER_CLASSICAL);
+    CONST("CONTROLLER_SMC", VCC_CONTROLLER_SMC);
+    CONST("CONTROLLER_SMC_VELOCITY", VCC_CONTROLLER_SMC_VELOCITY);
+    CONST("REJECT_CAUSES", VCC_REJECT_CAUSES);
+    CONST("REJECT_NON_FINITE", VCC_REJECT_NON_FINITE);
+    CONST("REJECT_OUT_OF_RANGE", VCC_REJECT_OUT_OF_RANGE);
+    CONST("REJECT_STALE", VCC_REJECT_STALE);
+    CONST("REJECT_TIMESTAMP", VCC_REJECT_TIMESTAMP);
+    CONST("REJECT_SEQUENCE", VCC_REJECT_SEQUENCE);
+    CONST("REJECT_DUPLICATE", VCC_REJECT_DUPLICATE);
+    CONST("REJECT_STEREO_MISMATCH", VCC_REJECT_STEREO_MISMATCH);
+    CONST("REJECT_MALFORMED", VCC_REJECT_MALFORMED);
+    CONST("REJECT_UNUSABLE", VCC_REJECT_UNUSABLE);
+    CONST("REJECT_OTHER", VCC_REJECT_OTHER);
 
     SERVICE("stereo_features", VCC_SERVICE_STEREO_FEATURES, VCC_STEREO_FEATURES_TYPE_NAME);
     QOS("stereo_features", VCC_QOS_STEREO_FEATURES);
@@ -136,5 +239,9 @@ int main(void) {
     QOS("target", VCC_QOS_TARGET);
     SERVICE("marker_pose", VCC_SERVICE_MARKER_POSE, VCC_MARKER_POSE_TYPE_NAME);
     QOS("marker_pose", VCC_QOS_MARKER_POSE);
+    SERVICE("stereo_images", VCC_SERVICE_STEREO_IMAGES, VCC_STEREO_IMAGES_TYPE_NAME);
+    QOS_FULL("stereo_images", VCC_QOS_STEREO_IMAGES);
+    SERVICE("true_corners", VCC_SERVICE_TRUE_CORNERS, VCC_TRUE_CORNERS_TYPE_NAME);
+    QOS("true_corners", VCC_QOS_TRUE_CORNERS);
     return 0;
 }
