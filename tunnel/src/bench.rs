@@ -1,8 +1,9 @@
-//! `vcc-tunnel bench`: one-way latency of `StereoFeatures` through the tunnel beside local
-//! shared memory, in one run, with loss and the tunnel's CPU time per MB.
+//! `vcc-tunnel bench`: one-way latency of `StereoFeatures` and `StereoImages` through the tunnel
+//! beside local shared memory, in one run, with loss and the tunnel's CPU time per MB.
 //!
 //! The bench starts both ends as child processes (`vcc-tunnel run`), publishes `StereoFeatures`
-//! in the producing end's domain at a fixed rate with `t_publish_ns` = now, and receives every
+//! and/or `StereoImages` (bgr8 of the chosen size, written in place) in the producing end's
+//! domain, each at its fixed rate with `t_publish_ns` = the send time, and receives every
 //! sample twice: with a subscriber in the same domain (shared memory) and with one in the other
 //! end's domain (through both tunnel ends and Zenoh on the configured endpoints). Latency is
 //! receive time minus `t_publish_ns` (one `CLOCK_MONOTONIC`: the bench runs on one machine, so
@@ -17,20 +18,30 @@ use hdrhistogram::Histogram;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use vcc_ipc::msgs::StereoFeatures;
-use vcc_ipc::{ServiceKind, Topic};
+use vcc_ipc::msgs::images::{
+    IMAGE_HEADER_BYTES, ImageHeader, ImagePublisher, ImageSubscriber, PixelFormat,
+};
+use vcc_ipc::msgs::{StereoFeatures, StereoImages};
+use vcc_ipc::{Publisher, ServiceKind, Subscriber, Topic};
 
 /// Settings of one bench run.
 #[derive(Debug, Clone)]
 pub struct BenchSettings {
-    /// The tunnel configuration file (must carry `stereo_features`, clock `shared`).
+    /// The tunnel configuration file (must carry the measured services from one producing end,
+    /// clock `shared`).
     pub config: PathBuf,
     /// The `vcc-tunnel` executable that runs the ends.
     pub exe: PathBuf,
-    /// Publication rate, Hz.
-    pub rate_hz: f64,
-    /// Measured samples.
-    pub count: u64,
+    /// `StereoFeatures` publication rate, Hz (0: not measured).
+    pub features_hz: f64,
+    /// `StereoImages` publication rate, Hz (0: not measured).
+    pub images_hz: f64,
+    /// Width of the published images, px (bgr8).
+    pub image_width: u32,
+    /// Height of the published images, px.
+    pub image_height: u32,
+    /// Measured window, s.
+    pub duration_s: f64,
     /// Directory for the ends' logs.
     pub log_dir: PathBuf,
 }
@@ -50,19 +61,32 @@ pub struct PathStats {
     pub max_us: f64,
 }
 
-/// The result of a bench run.
+/// One measured service.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
-pub struct BenchReport {
+pub struct LaneReport {
+    /// The service key (`stereo_features`, `stereo_images`).
+    pub service: String,
+    /// Publication rate, Hz.
+    pub rate_hz: f64,
     /// Samples published in the measured window.
     pub published: u64,
-    /// Rate, Hz.
-    pub rate_hz: f64,
-    /// Payload size, bytes.
+    /// Bytes of one sample as the tunnel carries it (the whole message type), B.
     pub payload_bytes: usize,
+    /// Bytes of one sample in use (header and the pixels of both images), B.
+    pub used_bytes: usize,
     /// The local shared-memory path.
     pub shm: PathStats,
     /// Through the tunnel.
     pub tunnel: PathStats,
+}
+
+/// The result of a bench run.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct BenchReport {
+    /// The measured services.
+    pub lanes: Vec<LaneReport>,
+    /// Image size, px (width, height; bgr8), if images were measured.
+    pub image_size: Option<(u32, u32)>,
     /// CPU time (user + system) of the producing end over the window, s.
     pub cpu_producer_end_s: f64,
     /// CPU time of the consuming end, s.
@@ -73,6 +97,10 @@ pub struct BenchReport {
     pub tunnel_mb: f64,
     /// CPU seconds of both ends per MB carried.
     pub cpu_s_per_mb: f64,
+    /// `/proc/loadavg` (1, 5, 15 min) when the window started.
+    pub load_avg: [f64; 3],
+    /// CPUs available to this process.
+    pub cpus: usize,
 }
 
 struct EndProc(Child);
@@ -141,6 +169,150 @@ fn stats(h: &Histogram<u64>, published: u64) -> PathStats {
     }
 }
 
+fn load_avg() -> [f64; 3] {
+    let s = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let mut v = s
+        .split_whitespace()
+        .map(|x| x.parse::<f64>().unwrap_or(f64::NAN));
+    [
+        v.next().unwrap_or(f64::NAN),
+        v.next().unwrap_or(f64::NAN),
+        v.next().unwrap_or(f64::NAN),
+    ]
+}
+
+fn histogram() -> Result<Histogram<u64>> {
+    Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| TunnelError::Io {
+        what: format!("histogram: {e}"),
+        source: std::io::Error::other("histogram"),
+    })
+}
+
+/// One service's publisher, its two subscribers (local and through the tunnel) and counters.
+struct Lane {
+    kind: ServiceKind,
+    period: Duration,
+    next: Instant,
+    seq: u64,
+    first: u64,
+    published: u64,
+    local_h: Histogram<u64>,
+    remote_h: Histogram<u64>,
+    ports: Ports,
+}
+
+enum Ports {
+    Features {
+        publisher: Publisher<StereoFeatures>,
+        local: Subscriber<StereoFeatures>,
+        remote: Subscriber<StereoFeatures>,
+    },
+    Images {
+        publisher: ImagePublisher,
+        local: ImageSubscriber,
+        remote: ImageSubscriber,
+        header: ImageHeader,
+    },
+}
+
+impl Lane {
+    fn publish(&mut self) -> Result<()> {
+        self.seq += 1;
+        let now = vcc_ipc::clock::monotonic_ns();
+        match &self.ports {
+            Ports::Features { publisher, .. } => {
+                let m = StereoFeatures {
+                    t_capture_ns: now,
+                    t_publish_ns: now,
+                    seq: self.seq,
+                    frame_id: self.seq,
+                    n_points: 4,
+                    valid_mask: 0xf,
+                    ..Default::default()
+                };
+                publisher.publish(&m)?;
+            }
+            Ports::Images {
+                publisher, header, ..
+            } => {
+                let h = ImageHeader {
+                    t_capture_ns: now,
+                    t_publish_ns: 0,
+                    seq: self.seq,
+                    frame_id: self.seq,
+                    ..*header
+                };
+                let seq = self.seq;
+                publisher.publish_with(&h, |_, px| {
+                    // One byte per row differs per frame: the pixels are not all zero.
+                    for row in px.left.chunks_mut(h.stride().max(1)) {
+                        if let Some(b) = row.first_mut() {
+                            *b = seq as u8;
+                        }
+                    }
+                })?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Receives everything pending on both subscribers; with `record`, the latencies of the
+    /// samples of the measured window. Returns the samples that came through the tunnel.
+    fn drain(&mut self, record: bool) -> Result<u64> {
+        let first = self.first;
+        let mut through = 0;
+        let rec = |h: &mut Histogram<u64>, seq: u64, t_publish_ns: u64| {
+            if record && seq >= first {
+                let now = vcc_ipc::clock::monotonic_ns();
+                let _ = h.record(now.saturating_sub(t_publish_ns).max(1));
+            }
+        };
+        match &self.ports {
+            Ports::Features { local, remote, .. } => {
+                while let Some(r) = local.receive()? {
+                    rec(&mut self.local_h, r.msg.seq, r.msg.t_publish_ns);
+                }
+                while let Some(r) = remote.receive()? {
+                    rec(&mut self.remote_h, r.msg.seq, r.msg.t_publish_ns);
+                    through += 1;
+                }
+            }
+            Ports::Images { local, remote, .. } => {
+                while let Some((s, t)) = local.receive_with(|h, _, _| (h.seq, h.t_publish_ns))? {
+                    rec(&mut self.local_h, s, t);
+                }
+                while let Some((s, t)) = remote.receive_with(|h, _, _| (h.seq, h.t_publish_ns))? {
+                    rec(&mut self.remote_h, s, t);
+                    through += 1;
+                }
+            }
+        }
+        Ok(through)
+    }
+
+    fn report(&self) -> LaneReport {
+        let (payload_bytes, used_bytes) = match &self.ports {
+            Ports::Features { .. } => (
+                core::mem::size_of::<StereoFeatures>(),
+                core::mem::size_of::<StereoFeatures>(),
+            ),
+            Ports::Images { header, .. } => (
+                core::mem::size_of::<StereoImages>(),
+                IMAGE_HEADER_BYTES + 2 * header.image_bytes(),
+            ),
+        };
+        LaneReport {
+            service: self.kind.key().to_owned(),
+            rate_hz: 1.0 / self.period.as_secs_f64(),
+            published: self.published,
+            payload_bytes,
+            used_bytes,
+            shm: stats(&self.local_h, self.published),
+            tunnel: stats(&self.remote_h, self.published),
+        }
+    }
+}
+
 /// Runs the bench (module docs).
 pub fn run(s: &BenchSettings) -> Result<BenchReport> {
     let cfg = TunnelConfig::load(&s.config)?;
@@ -150,15 +322,51 @@ pub fn run(s: &BenchSettings) -> Result<BenchReport> {
             reason: "the bench compares time stamps of one clock: use clock = \"shared\"".into(),
         });
     }
-    let producer = cfg
-        .services
-        .iter()
-        .find(|(k, _)| *k == ServiceKind::StereoFeatures)
-        .map(|(_, e)| e.clone())
-        .ok_or_else(|| TunnelError::ConfigValue {
-            key: "services.stereo_features".into(),
-            reason: "the bench needs stereo_features in the tunnel".into(),
-        })?;
+    if !(s.duration_s > 0.0 && s.duration_s < 1e6) {
+        return Err(TunnelError::ConfigValue {
+            key: "--duration".into(),
+            reason: format!("must be a positive number of seconds, got {}", s.duration_s),
+        });
+    }
+    let mut wanted = Vec::new();
+    for (kind, hz) in [
+        (ServiceKind::StereoFeatures, s.features_hz),
+        (ServiceKind::StereoImages, s.images_hz),
+    ] {
+        if hz == 0.0 {
+            continue;
+        }
+        if !(hz > 0.0 && hz <= 100_000.0) {
+            return Err(TunnelError::ConfigValue {
+                key: format!("rate of {}", kind.key()),
+                reason: format!("in (0, 100000] Hz, got {hz}"),
+            });
+        }
+        wanted.push((kind, hz));
+    }
+    let mut producer: Option<String> = None;
+    for (kind, _) in &wanted {
+        let p = cfg
+            .services
+            .iter()
+            .find(|(k, _)| k == kind)
+            .map(|(_, e)| e.clone())
+            .ok_or_else(|| TunnelError::ConfigValue {
+                key: format!("services.{}", kind.key()),
+                reason: "the bench measures it: it must be tunneled".into(),
+            })?;
+        if producer.as_ref().is_some_and(|q| *q != p) {
+            return Err(TunnelError::ConfigValue {
+                key: "services".into(),
+                reason: "the measured services must be produced by the same end".into(),
+            });
+        }
+        producer = Some(p);
+    }
+    let producer = producer.ok_or_else(|| TunnelError::ConfigValue {
+        key: "--features-hz/--images-hz".into(),
+        reason: "nothing to measure (both rates 0)".into(),
+    })?;
     let consumer = cfg
         .ends
         .iter()
@@ -171,38 +379,68 @@ pub fn run(s: &BenchSettings) -> Result<BenchReport> {
 
     let (node_a, _) = vcc_ipc::create_node(&da, "vcc-tunnel-bench-a")?;
     let (node_b, _) = vcc_ipc::create_node(&db, "vcc-tunnel-bench-b")?;
-    let topic_a = Topic::<StereoFeatures>::open(&node_a, &da)?;
-    let publisher = topic_a.publisher()?;
-    let local = topic_a.subscriber(None)?;
-    let topic_b = Topic::<StereoFeatures>::open(&node_b, &db)?;
-    let remote = topic_b.subscriber(None)?;
+    let now = Instant::now();
+    let mut lanes = Vec::new();
+    for (kind, hz) in &wanted {
+        let ports = match kind {
+            ServiceKind::StereoImages => {
+                let header = ImageHeader {
+                    width: s.image_width,
+                    height: s.image_height,
+                    format: Some(PixelFormat::Bgr8),
+                    ..Default::default()
+                };
+                header.check()?;
+                let ta = Topic::<StereoImages>::open(&node_a, &da)?;
+                let tb = Topic::<StereoImages>::open(&node_b, &db)?;
+                Ports::Images {
+                    publisher: ImagePublisher::new(&ta)?,
+                    local: ImageSubscriber::new(&ta)?,
+                    remote: ImageSubscriber::new(&tb)?,
+                    header,
+                }
+            }
+            _ => {
+                let ta = Topic::<StereoFeatures>::open(&node_a, &da)?;
+                let tb = Topic::<StereoFeatures>::open(&node_b, &db)?;
+                Ports::Features {
+                    publisher: ta.publisher()?,
+                    local: ta.subscriber(None)?,
+                    remote: tb.subscriber(None)?,
+                }
+            }
+        };
+        lanes.push(Lane {
+            kind: *kind,
+            period: Duration::from_secs_f64(1.0 / hz),
+            next: now,
+            seq: 0,
+            first: u64::MAX,
+            published: 0,
+            local_h: histogram()?,
+            remote_h: histogram()?,
+            ports,
+        });
+    }
 
     let end_a = spawn_end(s, &producer)?;
     let end_b = spawn_end(s, &consumer)?;
-    // Warm-up: until a sample makes it through (both sessions connected, the ends' ports up).
+    // Warm-up: every 50 ms until a sample of every lane made it through (both sessions
+    // connected, the ends' ports up).
     let t0 = Instant::now();
-    let mut seq = 0u64;
-    let mut through = false;
-    while t0.elapsed() < Duration::from_secs(30) && !through {
-        seq += 1;
-        let now = vcc_ipc::clock::monotonic_ns();
-        let m = StereoFeatures {
-            t_capture_ns: now,
-            t_publish_ns: now,
-            seq,
-            frame_id: seq,
-            ..Default::default()
-        };
-        publisher.publish(&m)?;
-        std::thread::sleep(Duration::from_millis(20));
-        while local.receive()?.is_some() {}
-        while remote.receive()?.is_some() {
-            through = true;
+    let mut through = vec![false; lanes.len()];
+    while t0.elapsed() < Duration::from_secs(30) && through.iter().any(|t| !t) {
+        for (l, t) in lanes.iter_mut().zip(&mut through) {
+            l.publish()?;
+            std::thread::sleep(Duration::from_millis(50));
+            if l.drain(false)? > 0 {
+                *t = true;
+            }
         }
     }
-    if !through {
+    if let Some(l) = lanes.iter().zip(&through).find(|(_, t)| !**t) {
         return Err(TunnelError::Forward {
-            service: ServiceKind::StereoFeatures,
+            service: l.0.kind,
             reason: format!(
                 "nothing came through the tunnel within 30 s (logs in {})",
                 s.log_dir.display()
@@ -210,83 +448,64 @@ pub fn run(s: &BenchSettings) -> Result<BenchReport> {
         });
     }
     // Let the warm-up's stragglers arrive, then measure.
-    std::thread::sleep(Duration::from_millis(200));
-    while local.receive()?.is_some() {}
-    while remote.receive()?.is_some() {}
-    let first = seq + 1;
-    let mut h_local =
-        Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| TunnelError::Io {
-            what: format!("histogram: {e}"),
-            source: std::io::Error::other("histogram"),
-        })?;
-    let mut h_remote = h_local.clone();
+    std::thread::sleep(Duration::from_millis(300));
+    for l in &mut lanes {
+        l.drain(false)?;
+        l.first = l.seq + 1;
+    }
+    let load = load_avg();
     let (cpu_a0, cpu_b0) = (cpu_seconds(end_a.0.id())?, cpu_seconds(end_b.0.id())?);
-    let period = Duration::from_secs_f64(1.0 / s.rate_hz);
     let start = Instant::now();
-    let mut record = |h: &mut Histogram<u64>, m: &StereoFeatures| {
-        if m.seq >= first {
-            let now = vcc_ipc::clock::monotonic_ns();
-            let _ = h.record(now.saturating_sub(m.t_publish_ns).max(1));
+    let stop = start + Duration::from_secs_f64(s.duration_s);
+    for l in &mut lanes {
+        l.next = start;
+    }
+    // One loop publishes every lane when due and polls all subscribers (both paths see the
+    // same poll granularity, ~20 µs plus the time an image publication takes).
+    loop {
+        let now = Instant::now();
+        if now >= stop {
+            break;
         }
-    };
-    let drain_until = |deadline: Instant,
-                       h_local: &mut Histogram<u64>,
-                       h_remote: &mut Histogram<u64>,
-                       record: &mut dyn FnMut(&mut Histogram<u64>, &StereoFeatures)|
-     -> Result<()> {
-        loop {
-            while let Some(r) = local.receive()? {
-                record(h_local, &r.msg);
+        for l in &mut lanes {
+            if now >= l.next {
+                l.publish()?;
+                l.published += 1;
+                l.next += l.period;
             }
-            while let Some(r) = remote.receive()? {
-                record(h_remote, &r.msg);
-            }
-            if Instant::now() >= deadline {
-                return Ok(());
-            }
-            std::thread::sleep(Duration::from_micros(20));
         }
-    };
-    for i in 0..s.count {
-        seq += 1;
-        let now = vcc_ipc::clock::monotonic_ns();
-        let m = StereoFeatures {
-            t_capture_ns: now,
-            t_publish_ns: now,
-            seq,
-            frame_id: seq,
-            n_points: 4,
-            valid_mask: 0xf,
-            ..Default::default()
-        };
-        publisher.publish(&m)?;
-        let next = start + period.mul_f64((i + 1) as f64);
-        drain_until(next, &mut h_local, &mut h_remote, &mut record)?;
+        for l in &mut lanes {
+            l.drain(true)?;
+        }
+        std::thread::sleep(Duration::from_micros(20));
     }
     let window = start.elapsed().as_secs_f64();
-    drain_until(
-        Instant::now() + Duration::from_millis(500),
-        &mut h_local,
-        &mut h_remote,
-        &mut record,
-    )?;
+    let drain_end = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < drain_end {
+        for l in &mut lanes {
+            l.drain(true)?;
+        }
+        std::thread::sleep(Duration::from_micros(20));
+    }
     let (cpu_a1, cpu_b1) = (cpu_seconds(end_a.0.id())?, cpu_seconds(end_b.0.id())?);
     drop((end_a, end_b));
-    let payload = core::mem::size_of::<StereoFeatures>();
-    let tunnel = stats(&h_remote, s.count);
-    let mb = (tunnel.received as f64) * payload as f64 / 1e6;
+    let reports: Vec<LaneReport> = lanes.iter().map(Lane::report).collect();
+    let mb = reports
+        .iter()
+        .map(|r| r.tunnel.received as f64 * r.payload_bytes as f64)
+        .sum::<f64>()
+        / 1e6;
     let cpu = (cpu_a1 - cpu_a0) + (cpu_b1 - cpu_b0);
     Ok(BenchReport {
-        published: s.count,
-        rate_hz: s.rate_hz,
-        payload_bytes: payload,
-        shm: stats(&h_local, s.count),
-        tunnel,
+        image_size: (s.images_hz > 0.0).then_some((s.image_width, s.image_height)),
+        lanes: reports,
         cpu_producer_end_s: cpu_a1 - cpu_a0,
         cpu_consumer_end_s: cpu_b1 - cpu_b0,
         window_s: window,
         tunnel_mb: mb,
         cpu_s_per_mb: if mb > 0.0 { cpu / mb } else { f64::NAN },
+        load_avg: load,
+        cpus: std::thread::available_parallelism().map_or(0, |n| n.get()),
     })
 }
 
@@ -294,20 +513,36 @@ pub fn run(s: &BenchSettings) -> Result<BenchReport> {
 pub fn format_report(r: &BenchReport, config: &Path) -> String {
     let row = |name: &str, p: &PathStats| {
         format!(
-            "{name:<22} received {:>7}  lost {:>5}  p50 {:>9.1} µs  p99 {:>9.1} µs  max {:>9.1} µs\n",
+            "  {name:<20} received {:>7}  lost {:>5}  p50 {:>9.1} µs  p99 {:>9.1} µs  max {:>9.1} µs\n",
             p.received, p.lost, p.p50_us, p.p99_us, p.max_us
         )
     };
-    format!(
-        "vcc-tunnel bench: {} StereoFeatures ({} B) at {} Hz, config {}\n{}{}\
-         tunnel ends' CPU: producer end {:.3} s, consumer end {:.3} s over {:.1} s \
-         ({:.1} % + {:.1} % of one core); {:.3} MB carried: {:.1} CPU-s per MB\n",
-        r.published,
-        r.payload_bytes,
-        r.rate_hz,
+    let mut s = format!(
+        "vcc-tunnel bench: config {}, {:.1} s window, load average {:.2} {:.2} {:.2} on {} CPUs\n",
         config.display(),
-        row("local shared memory", &r.shm),
-        row("through the tunnel", &r.tunnel),
+        r.window_s,
+        r.load_avg[0],
+        r.load_avg[1],
+        r.load_avg[2],
+        r.cpus
+    );
+    for l in &r.lanes {
+        let size = match (l.service.as_str(), r.image_size) {
+            ("stereo_images", Some((w, h))) => {
+                format!(", {w}x{h} bgr8 ({} B in use)", l.used_bytes)
+            }
+            _ => String::new(),
+        };
+        s += &format!(
+            "{}: {} published at {:.1} Hz, {} B per sample{size}\n",
+            l.service, l.published, l.rate_hz, l.payload_bytes
+        );
+        s += &row("local shared memory", &l.shm);
+        s += &row("through the tunnel", &l.tunnel);
+    }
+    s += &format!(
+        "tunnel ends' CPU: producer end {:.3} s, consumer end {:.3} s over {:.1} s \
+         ({:.1} % + {:.1} % of one core); {:.3} MB carried: {:.4} CPU-s per MB\n",
         r.cpu_producer_end_s,
         r.cpu_consumer_end_s,
         r.window_s,
@@ -315,5 +550,6 @@ pub fn format_report(r: &BenchReport, config: &Path) -> String {
         100.0 * r.cpu_consumer_end_s / r.window_s,
         r.tunnel_mb,
         r.cpu_s_per_mb,
-    )
+    );
+    s
 }

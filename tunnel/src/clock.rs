@@ -8,7 +8,7 @@
 //! `CLOCK_REALTIME`; they only slew the monotonic clock's rate). So across hosts the receiving
 //! end re-stamps every sample on arrival in its own clock ([`ClockMode::Arrival`]):
 //!
-//! * `StereoFeatures`: `t_publish_ns` = arrival time, `t_capture_ns` = arrival time minus the
+//! * `StereoFeatures`, `StereoImages`, `TrueCorners`: `t_publish_ns` = arrival time, `t_capture_ns` = arrival time minus the
 //!   producer's own capture-to-publish age (`t_publish_ns - t_capture_ns` as the producer
 //!   stamped it, a difference on one clock and therefore valid). The controller's feature age
 //!   is then the producer's pipeline age plus the local delivery; the network transit is not in
@@ -20,7 +20,8 @@
 use serde::Deserialize;
 use vcc_ipc::ServiceKind;
 use vcc_ipc::msgs::{
-    ControllerStatus, JointCommand, JointState, MarkerPose, StereoFeatures, Target,
+    ControllerStatus, JointCommand, JointState, MarkerPose, StereoFeatures, StereoImages, Target,
+    TrueCorners,
 };
 
 /// How the receiving end treats the producer's time stamps (module docs).
@@ -50,6 +51,30 @@ fn edit<M: Copy>(bytes: &mut [u8], f: impl FnOnce(&mut M)) -> bool {
     true
 }
 
+/// Re-stamps the `t_capture_ns`/`t_publish_ns` pair at byte offsets `cap`/`publ` of a payload of
+/// `size` bytes **in place** (for [`StereoImages`], 5.5 MB: never copied); `false` if the
+/// payload is not `size` bytes long.
+fn restamp_pair(bytes: &mut [u8], size: usize, cap: usize, publ: usize, now_ns: u64) -> bool {
+    if bytes.len() != size {
+        return false;
+    }
+    let get = |b: &[u8], at: usize| {
+        b.get(at..at + 8)
+            .and_then(|s| <[u8; 8]>::try_from(s).ok())
+            .map(u64::from_ne_bytes)
+    };
+    let (Some(c), Some(p)) = (get(bytes, cap), get(bytes, publ)) else {
+        return false;
+    };
+    let age = p.saturating_sub(c);
+    for (at, v) in [(publ, now_ns), (cap, now_ns.saturating_sub(age))] {
+        if let Some(d) = bytes.get_mut(at..at + 8) {
+            d.copy_from_slice(&v.to_ne_bytes());
+        }
+    }
+    true
+}
+
 /// Re-stamps the payload `bytes` of one `kind` sample for arrival at `now_ns` (module docs).
 /// `false` (bytes untouched) if the payload is not the size of `kind`'s message.
 pub fn restamp_on_arrival(kind: ServiceKind, bytes: &mut [u8], now_ns: u64) -> bool {
@@ -64,6 +89,20 @@ pub fn restamp_on_arrival(kind: ServiceKind, bytes: &mut [u8], now_ns: u64) -> b
         ServiceKind::ControllerStatus => edit::<ControllerStatus>(bytes, |m| m.t_ns = now_ns),
         ServiceKind::Target => edit::<Target>(bytes, |m| m.t_ns = now_ns),
         ServiceKind::MarkerPose => edit::<MarkerPose>(bytes, |m| m.t_ns = now_ns),
+        ServiceKind::StereoImages => restamp_pair(
+            bytes,
+            core::mem::size_of::<StereoImages>(),
+            core::mem::offset_of!(StereoImages, t_capture_ns),
+            core::mem::offset_of!(StereoImages, t_publish_ns),
+            now_ns,
+        ),
+        ServiceKind::TrueCorners => restamp_pair(
+            bytes,
+            core::mem::size_of::<TrueCorners>(),
+            core::mem::offset_of!(TrueCorners, t_capture_ns),
+            core::mem::offset_of!(TrueCorners, t_publish_ns),
+            now_ns,
+        ),
     }
 }
 
@@ -108,6 +147,36 @@ mod tests {
             (77, 80, 4, 0b1011)
         );
         assert_eq!(g.left, f.left);
+    }
+
+    #[test]
+    fn images_are_restamped_in_place_pixels_untouched() {
+        let n = core::mem::size_of::<StereoImages>();
+        let mut v = vec![7u8; n];
+        let cap = core::mem::offset_of!(StereoImages, t_capture_ns);
+        let publ = core::mem::offset_of!(StereoImages, t_publish_ns);
+        v[cap..cap + 8].copy_from_slice(&1_000u64.to_ne_bytes());
+        v[publ..publ + 8].copy_from_slice(&3_000u64.to_ne_bytes());
+        assert!(restamp_on_arrival(
+            ServiceKind::StereoImages,
+            &mut v,
+            50_000
+        ));
+        let at = |o: usize| u64::from_ne_bytes(v[o..o + 8].try_into().unwrap());
+        assert_eq!((at(cap), at(publ)), (48_000, 50_000));
+        let px = core::mem::offset_of!(StereoImages, left);
+        assert!(v[px..].iter().all(|b| *b == 7));
+        let c = TrueCorners {
+            t_capture_ns: 10,
+            t_publish_ns: 30,
+            seq: 5,
+            ..Default::default()
+        };
+        let mut w = bytes_of(&c);
+        assert!(restamp_on_arrival(ServiceKind::TrueCorners, &mut w, 100));
+        let d: TrueCorners = of(&w);
+        assert_eq!((d.t_capture_ns, d.t_publish_ns, d.seq), (80, 100, 5));
+        assert!(!restamp_on_arrival(ServiceKind::StereoImages, &mut w, 100));
     }
 
     #[test]

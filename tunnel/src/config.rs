@@ -3,6 +3,7 @@
 //! ```toml
 //! clock = "shared"            # shared | arrival (see crate::clock)
 //! poll_us = 100               # µs between polls of the local subscribers and the Zenoh relays
+//! wire_domain = "vcc"         # the service names on the wire (default `vcc`)
 //!
 //! [services]                  # service key = the end whose local process publishes it
 //! stereo_features = "camera"
@@ -18,12 +19,18 @@
 //! connect = ["tcp/camera-host:7447"]
 //! ```
 //!
+//! **Names on the wire.** iceoryx2's Zenoh backend keys a service by the hash of its name
+//! (`iox2/publish_subscribe/<hash>`), so both ends must agree on the names. They are those of the
+//! domain `wire_domain` (`vcc/camera/stereo_features`, ...); an end whose own domain has another
+//! name (e.g. two domains on one machine, `cam` and `ctl`) carries its local
+//! `cam/camera/stereo_features` under the wire name of `vcc/camera/stereo_features`.
+//!
 //! Per end: `listen` / `connect` (Zenoh endpoints, e.g. `tcp/192.168.1.20:7447`), or
 //! `zenoh_config` (a Zenoh JSON5 configuration file, for TLS, QUIC, ...; relative to this file)
-//! to which `listen`/`connect` are added; `iceoryx2_prefix` (optional) gives the end's domain
-//! another iceoryx2 file prefix, so two ends can live on one machine with the same service names
-//! (the tunnel's wire keys derive from the names). Zenoh's multicast scouting is switched off:
-//! an end only talks to the endpoints written here.
+//! to which `listen`/`connect` are added; `domain` (default `vcc`) the end's vcc-ipc domain,
+//! `iceoryx2_prefix` (optional) another iceoryx2 file prefix for it than the one its name
+//! implies (processes started by the `vcc` tool always use the implied one). Zenoh's multicast
+//! scouting is switched off: an end only talks to the endpoints written here.
 //!
 //! Services: the keys of [`vcc_ipc::ServiceKind::key`]. `joint_command` is refused unless
 //! `allow_joint_command = true`: motion commands from another host bypass the command lease's
@@ -48,6 +55,8 @@ struct RawConfig {
     poll_us: u64,
     #[serde(default)]
     allow_joint_command: bool,
+    #[serde(default = "default_domain")]
+    wire_domain: String,
     services: BTreeMap<String, String>,
     ends: BTreeMap<String, RawEnd>,
 }
@@ -144,6 +153,8 @@ pub struct TunnelConfig {
     pub clock: ClockMode,
     /// Poll period of an end, µs.
     pub poll_us: u64,
+    /// The domain whose service names travel on the wire (module docs).
+    pub wire_domain: String,
     /// The tunneled services and the end that produces each.
     pub services: Vec<(ServiceKind, String)>,
     /// The two ends.
@@ -179,6 +190,7 @@ impl TunnelConfig {
                 format!("1..=100000 µs, got {}", raw.poll_us),
             ));
         }
+        Domain::new(&raw.wire_domain).map_err(|e| value("wire_domain", e.to_string()))?;
         if raw.ends.len() != 2 {
             return Err(value(
                 "ends",
@@ -223,8 +235,8 @@ impl TunnelConfig {
         {
             return Err(value(
                 "ends",
-                "both ends use the same domain and iceoryx2 prefix on this machine: give one an \
-                 `iceoryx2_prefix` (the tunnel would feed its own shared memory)",
+                "both ends use the same domain and iceoryx2 prefix on this machine: give them \
+                 different `domain`s (the tunnel would feed its own shared memory)",
             ));
         }
         if raw.services.is_empty() {
@@ -258,6 +270,7 @@ impl TunnelConfig {
         Ok(Self {
             clock: raw.clock,
             poll_us: raw.poll_us,
+            wire_domain: raw.wire_domain,
             services,
             ends,
         })
@@ -373,6 +386,10 @@ mod tests {
             "ends.camera.domain"
         );
         assert_eq!(err_key(&format!("poll_us = 0\n{OK}")), "poll_us");
+        assert_eq!(
+            err_key(&format!("wire_domain = \"a_b\"\n{OK}")),
+            "wire_domain"
+        );
         let unknown = format!("{OK}\nfoo = 1\n");
         assert!(matches!(
             TunnelConfig::from_toml(&unknown, Path::new(".")),
@@ -385,7 +402,10 @@ mod tests {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
         let l = TunnelConfig::load(&root.join("tunnel-loopback.toml")).unwrap();
         assert_eq!(l.clock, ClockMode::Shared);
-        assert_eq!(l.plan("camera").unwrap().outbound.len(), 2);
+        assert_eq!(l.wire_domain, "vcc");
+        let cam = l.plan("camera").unwrap();
+        assert_eq!(cam.outbound.len(), 2);
+        assert_ne!(cam.end.domain, l.plan("controller").unwrap().end.domain);
         let t = TunnelConfig::load(&root.join("tunnel-two-hosts.toml")).unwrap();
         assert_eq!(t.clock, ClockMode::Arrival);
         assert!(

@@ -31,7 +31,8 @@ use iceoryx2_services_tunnel_backend::types::publish_subscribe::{
 };
 use std::time::{Duration, Instant};
 use vcc_ipc::msgs::{
-    ControllerStatus, JointCommand, JointState, MarkerPose, StereoFeatures, Target,
+    ControllerStatus, JointCommand, JointState, MarkerPose, StereoFeatures, StereoImages, Target,
+    TrueCorners,
 };
 use vcc_ipc::{Domain, IpcNode, ServiceKind, Topic};
 
@@ -115,7 +116,22 @@ fn open_checked(
         ServiceKind::ControllerStatus => open_typed::<ControllerStatus>(node, domain),
         ServiceKind::Target => open_typed::<Target>(node, domain),
         ServiceKind::MarkerPose => open_typed::<MarkerPose>(node, domain),
+        ServiceKind::StereoImages => open_typed::<StereoImages>(node, domain),
+        ServiceKind::TrueCorners => open_typed::<TrueCorners>(node, domain),
     }
+}
+
+/// The static configurations of `kinds` as services of the domain `wire_domain` (the names the
+/// relays key on, crate::config "Names on the wire"): opened with the same QoS and type in
+/// shared memory of this process's own (iceoryx2 prefix `vcctw<pid>_`, no ports) and read back;
+/// that scratch service is removed again when this returns.
+fn wire_configs(wire_domain: &str, kinds: &[ServiceKind]) -> Result<Vec<StaticConfig>> {
+    let scratch = Domain::with_prefix(wire_domain, &format!("vcctw{}_", std::process::id()))?;
+    let (node, _) = vcc_ipc::create_node(&scratch, "vcc-tunnel-wire-names")?;
+    kinds
+        .iter()
+        .map(|k| open_checked(&node, &scratch, *k).map(|(sc, _)| sc))
+        .collect()
 }
 
 type RawFactory =
@@ -182,16 +198,25 @@ impl End {
         let backend = <ZenohBackend<Svc> as Backend<Svc>>::create(&zcfg)
             .map_err(|e| TunnelError::Backend(e.to_string()))?;
         let mut lanes = Vec::new();
-        let all = plan
+        let all: Vec<(ServiceKind, Direction)> = plan
             .outbound
             .iter()
             .map(|k| (*k, Direction::Outbound))
-            .chain(plan.inbound.iter().map(|k| (*k, Direction::Inbound)));
-        for (kind, dir) in all {
+            .chain(plan.inbound.iter().map(|k| (*k, Direction::Inbound)))
+            .collect();
+        let kinds: Vec<ServiceKind> = all.iter().map(|(k, _)| *k).collect();
+        let wire = if domain.name() == cfg.wire_domain {
+            None
+        } else {
+            Some(wire_configs(&cfg.wire_domain, &kinds)?)
+        };
+        for (i, (kind, dir)) in all.into_iter().enumerate() {
             let (sc, raw) = open_checked(&node, &domain, kind)?;
+            // The local service's own configuration when its name is the wire name.
+            let wire_sc = wire.as_ref().and_then(|w| w.get(i)).unwrap_or(&sc);
             let relay = backend
                 .relay_builder()
-                .publish_subscribe(&sc)
+                .publish_subscribe(wire_sc)
                 .create()
                 .map_err(|e| TunnelError::Relay {
                     service: kind,
@@ -210,7 +235,7 @@ impl End {
                         .map_err(|e| port("subscriber", &e))?;
                     backend
                         .discovery()
-                        .announce(&sc)
+                        .announce(wire_sc)
                         .map_err(|e| TunnelError::Relay {
                             service: kind,
                             reason: format!("announcement: {e}"),

@@ -41,18 +41,25 @@ enum Cmd {
         #[arg(long, value_name = "FILE")]
         config: PathBuf,
     },
-    /// Measures StereoFeatures latency through the tunnel beside local shared memory (starts
-    /// both ends itself; needs nothing else running in the two domains).
+    /// Measures StereoFeatures and/or StereoImages latency through the tunnel beside local
+    /// shared memory, in one run (starts both ends itself; needs nothing else running in the two
+    /// domains).
     Bench {
-        /// The tunnel configuration (stereo_features tunneled, clock = "shared").
+        /// The tunnel configuration (the measured services tunneled, clock = "shared").
         #[arg(long, value_name = "FILE")]
         config: PathBuf,
-        /// Publication rate, Hz.
+        /// StereoFeatures rate, Hz (0: not measured).
         #[arg(long, default_value_t = 100.0, value_name = "HZ")]
-        rate: f64,
-        /// Measured samples.
-        #[arg(long, default_value_t = 2000)]
-        count: u64,
+        features_hz: f64,
+        /// StereoImages rate, Hz (0: not measured).
+        #[arg(long, default_value_t = 0.0, value_name = "HZ")]
+        images_hz: f64,
+        /// Image size, px (bgr8), WIDTHxHEIGHT.
+        #[arg(long, default_value = "640x480", value_name = "WxH")]
+        image_size: String,
+        /// Measured window, s.
+        #[arg(long, default_value_t = 20.0, value_name = "S")]
+        duration: f64,
         /// Also write the report as JSON.
         #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
@@ -163,16 +170,21 @@ fn run(cli: Cli) -> Result<(), TunnelError> {
         }
         Cmd::Bench {
             config,
-            rate,
-            count,
+            features_hz,
+            images_hz,
+            image_size,
+            duration,
             json,
         } => {
-            if !(rate > 0.0 && rate <= 100_000.0) || count == 0 {
-                return Err(TunnelError::ConfigValue {
-                    key: "--rate/--count".into(),
-                    reason: "rate in (0, 100000] Hz and count > 0".into(),
-                });
-            }
+            let bad_size = || TunnelError::ConfigValue {
+                key: "--image-size".into(),
+                reason: format!("WIDTHxHEIGHT in px, e.g. 640x480, got `{image_size}`"),
+            };
+            let (w, h) = image_size.split_once('x').ok_or_else(bad_size)?;
+            let (image_width, image_height) = (
+                w.parse::<u32>().map_err(|_| bad_size())?,
+                h.parse::<u32>().map_err(|_| bad_size())?,
+            );
             let exe = std::env::current_exe().map_err(|source| TunnelError::Io {
                 what: "current executable".into(),
                 source,
@@ -180,8 +192,11 @@ fn run(cli: Cli) -> Result<(), TunnelError> {
             let s = BenchSettings {
                 config: config.clone(),
                 exe,
-                rate_hz: rate,
-                count,
+                features_hz,
+                images_hz,
+                image_width,
+                image_height,
+                duration_s: duration,
                 log_dir: std::env::temp_dir()
                     .join(format!("vcc-tunnel-bench-{}", std::process::id())),
             };

@@ -1,19 +1,23 @@
 //! The chain across two iceoryx2 domains of this machine, bridged by two `vcc-tunnel` ends over
 //! Zenoh on loopback: `vcc sim-camera` in the camera domain; `vcc rt` and `vcc sim-robot` in the
-//! controller domain. Both domains carry the same service names (`vcc/...`) in separate shared
-//! memory (iceoryx2 prefixes from `config/iceoryx2.toml` in each side's working directory).
+//! controller domain. The domains have names (and shared memory) of their own; the services
+//! travel under the names of a third, the tunnel's `wire_domain`.
 //!
-//! The demo must converge through the tunnel (|e_lin| < 2 px, < 1 deg, servoing for 1 s);
-//! killing both tunnel ends must bring the controller to Holding; restarting them, back to
-//! servoing. `JointCommand` never appears in the camera domain.
+//! The demo must converge through the tunnel (the controller's own |e_lin| < 2 px and angle
+//! error < 1 deg while servoing, for 1 s, from its ControllerStatus); killing both tunnel ends
+//! must bring the controller to Holding; restarting them, back to servoing. `JointCommand` never
+//! appears in the camera domain; the status comes back to it.
 //!
-//! Needs the `vcc` binary next to this test's target directory (`cargo test --workspace`
-//! builds it; alone: `cargo build -p vcc-servo --bin vcc` first).
+//! The three processes are the root workspace's `vcc` binary (this workspace must not link
+//! vcc-rt: it would bring iceoryx2's `log` logger beside the backend's `console` one). It is
+//! `$VCC_EXE` if set, else `vcc` in this test's target directory (the root's `cargo test` or
+//! `cargo build --bin vcc` with the same CARGO_TARGET_DIR puts it there), else
+//! `../target/debug/vcc`; if none exists, it is built with `cargo build --bin vcc` in the root.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use vcc_ipc::msgs::{ControllerState, ControllerStatus, MarkerPose};
+use vcc_ipc::msgs::{ControllerState, ControllerStatus};
 use vcc_ipc::{Domain, ServiceKind, Topic};
 
 struct Proc {
@@ -66,18 +70,44 @@ impl Drop for Proc {
     }
 }
 
-fn vcc_exe() -> PathBuf {
+fn vcc_candidates() -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    if let Some(p) = std::env::var_os("VCC_EXE") {
+        return vec![PathBuf::from(p)];
+    }
     // target/<profile>/deps/loopback_demo-HASH -> target/<profile>/vcc
-    let me = std::env::current_exe().unwrap();
-    let dir = me.parent().and_then(Path::parent).unwrap();
-    let vcc = dir.join("vcc");
-    assert!(
-        vcc.exists(),
-        "{} is missing: build it first (`cargo build -p vcc-servo --bin vcc`; `cargo test \
-         --workspace` does)",
-        vcc.display()
-    );
-    vcc
+    if let Some(dir) = std::env::current_exe()
+        .ok()
+        .as_deref()
+        .and_then(Path::parent)
+        .and_then(Path::parent)
+    {
+        v.push(dir.join("vcc"));
+    }
+    v.push(root().join("target/debug/vcc"));
+    v
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn vcc_exe() -> PathBuf {
+    if let Some(p) = vcc_candidates().into_iter().find(|p| p.is_file()) {
+        return p;
+    }
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    eprintln!("no vcc binary in {:?}: building it", vcc_candidates());
+    let st = Command::new(cargo)
+        .args(["build", "--bin", "vcc", "--manifest-path"])
+        .arg(root().join("Cargo.toml"))
+        .status()
+        .expect("running cargo build --bin vcc");
+    assert!(st.success(), "cargo build --bin vcc failed");
+    vcc_candidates()
+        .into_iter()
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| panic!("no vcc binary in {:?} after building it", vcc_candidates()))
 }
 
 fn check_alive(procs: &mut [Proc], ends: &mut [Proc], tmp: &Path) {
@@ -117,51 +147,36 @@ fn demo_converges_through_the_tunnel_holds_without_it_and_recovers() {
     let tunnel = PathBuf::from(env!("CARGO_BIN_EXE_vcc-tunnel"));
     let pid = std::process::id();
     let tmp = std::env::temp_dir().join(format!("vcc-tunnel-test-{pid}"));
-    let (dir_a, dir_b) = (tmp.join("camera"), tmp.join("controller"));
-    let (prefix_a, prefix_b) = (format!("vcctA{pid}_"), format!("vcctB{pid}_"));
-    for (d, p) in [(&dir_a, &prefix_a), (&dir_b, &prefix_b)] {
-        std::fs::create_dir_all(d.join("config")).unwrap();
-        // iceoryx2 reads ./config/iceoryx2.toml first: the processes started in `d` use the
-        // default domain `vcc` with this prefix.
-        std::fs::write(
-            d.join("config/iceoryx2.toml"),
-            format!("[global]\nprefix = \"{p}\"\n"),
-        )
-        .unwrap();
-    }
+    std::fs::create_dir_all(&tmp).unwrap();
+    let (cam, ctl, wire) = (
+        format!("tcam-{pid}"),
+        format!("tctl-{pid}"),
+        format!("twire-{pid}"),
+    );
     let port = free_port();
     let tunnel_cfg = tmp.join("tunnel.toml");
     std::fs::write(
         &tunnel_cfg,
         format!(
             "clock = \"shared\"\n\
+             wire_domain = \"{wire}\"\n\
              [services]\n\
              stereo_features = \"camera\"\n\
              target = \"camera\"\n\
              marker_pose = \"controller\"\n\
              controller_status = \"controller\"\n\
              [ends.camera]\n\
-             iceoryx2_prefix = \"{prefix_a}\"\n\
+             domain = \"{cam}\"\n\
              listen = [\"tcp/127.0.0.1:{port}\"]\n\
              [ends.controller]\n\
-             iceoryx2_prefix = \"{prefix_b}\"\n\
+             domain = \"{ctl}\"\n\
              connect = [\"tcp/127.0.0.1:{port}\"]\n"
         ),
     )
     .unwrap();
-
-    // The demo's configuration, resolved once (robot base) as `vcc demo` does.
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let text = std::fs::read_to_string(root.join("configs/rt-demo.toml")).unwrap();
-    let cfg = vcc_rt::config::Config::from_toml(&text).unwrap();
-    let first = vcc_rt::setup::resolve(&cfg, &root.join("configs")).unwrap();
-    let effective = vcc_rt::setup::effective_toml(&text, &first).unwrap();
-    let rt_cfg = tmp.join("rt.toml");
-    std::fs::write(&rt_cfg, effective).unwrap();
-    let cfg = vcc_rt::config::Config::load(&rt_cfg).unwrap();
-    let setup = vcc_rt::setup::resolve(&cfg, &tmp).unwrap();
-    let reference = setup.reference.expect("goal valid for the VCC model");
-    let rt_cfg_s = rt_cfg.display().to_string();
+    // The demo's configuration as it is (robot base "auto": every process places the robot the
+    // same way from the same file).
+    let rt_cfg_s = root().join("configs/rt-demo.toml").display().to_string();
     let tunnel_cfg_s = tunnel_cfg.display().to_string();
 
     let start_end = |end: &str| {
@@ -189,19 +204,19 @@ fn demo_converges_through_the_tunnel_holds_without_it_and_recovers() {
             &[
                 "sim-robot",
                 "--domain",
-                "vcc",
+                &ctl,
                 "--config",
                 &rt_cfg_s,
                 "--quiet",
             ],
-            &dir_b,
+            &tmp,
             &tmp.join("sim-robot.log"),
         ),
         Proc::spawn(
             "vcc-rt",
             &vcc,
-            &["rt", "--domain", "vcc", "--config", &rt_cfg_s],
-            &dir_b,
+            &["rt", "--domain", &ctl, "--config", &rt_cfg_s],
+            &tmp,
             &tmp.join("vcc-rt.log"),
         ),
         Proc::spawn(
@@ -210,7 +225,7 @@ fn demo_converges_through_the_tunnel_holds_without_it_and_recovers() {
             &[
                 "sim-camera",
                 "--domain",
-                "vcc",
+                &cam,
                 "--config",
                 &rt_cfg_s,
                 "--source",
@@ -219,26 +234,25 @@ fn demo_converges_through_the_tunnel_holds_without_it_and_recovers() {
                 "0.05",
                 "--quiet",
             ],
-            &dir_a,
+            &tmp,
             &tmp.join("sim-camera.log"),
         ),
     ];
 
-    // The observer watches the controller domain directly (this process has no ./config).
-    let dom_b = Domain::with_prefix("vcc", &prefix_b).unwrap();
-    let dom_a = Domain::with_prefix("vcc", &prefix_a).unwrap();
-    let (node, _) = vcc_ipc::create_node(&dom_b, "tunnel-test-observer").unwrap();
-    let status = Topic::<ControllerStatus>::open(&node, &dom_b)
+    let dom_b = Domain::new(&ctl).unwrap();
+    let dom_a = Domain::new(&cam).unwrap();
+    let (node_b, _) = vcc_ipc::create_node(&dom_b, "tunnel-test-observer").unwrap();
+    let (node_a, _) = vcc_ipc::create_node(&dom_a, "tunnel-test-observer").unwrap();
+    let status = Topic::<ControllerStatus>::open(&node_b, &dom_b)
         .unwrap()
         .subscriber(None)
         .unwrap();
-    let pose = Topic::<MarkerPose>::open(&node, &dom_b)
+    let status_at_camera = Topic::<ControllerStatus>::open(&node_a, &dom_a)
         .unwrap()
         .subscriber(None)
         .unwrap();
-    let model = setup.chain.model();
-    let mut last_state: Option<ControllerState> = None;
-    // Waits until `pred(state, px, deg)` holds for `hold`, within `timeout`.
+    let mut last: Option<ControllerStatus> = None;
+    // Waits until `pred(state, |e_lin| px, angle deg)` holds for `hold`, within `timeout`.
     let mut wait_for = |what: &str,
                         timeout: Duration,
                         hold: Duration,
@@ -248,22 +262,16 @@ fn demo_converges_through_the_tunnel_holds_without_it_and_recovers() {
      -> f64 {
         let t0 = Instant::now();
         let mut since: Option<Instant> = None;
-        let (mut px, mut deg) = (f64::INFINITY, f64::INFINITY);
         while t0.elapsed() < timeout {
             std::thread::sleep(Duration::from_millis(10));
             check_alive(procs, ends, &tmp);
             while let Ok(Some((s, _))) = status.receive_latest() {
-                last_state = s.msg.controller_state();
+                last = Some(s.msg);
             }
-            if let Ok(Some((m, _))) = pose.receive_latest() {
-                let p = vcc_core::Vec3::from(m.msg.position);
-                let r = vcc_ipc::msgs::rotation_matrix(&m.msg.rotation);
-                if let Ok(xs) = model.features_from_point(&p) {
-                    px = (xs - reference.xs).norm();
-                    deg = vcc_core::so3::angle(&(r * setup.goal.r.transpose())).to_degrees();
-                }
-            }
-            if pred(last_state, px, deg) {
+            let (state, px, deg) = last.map_or((None, f64::INFINITY, f64::INFINITY), |s| {
+                (s.controller_state(), s.e_lin_px, s.e_ang_rad.to_degrees())
+            });
+            if pred(state, px, deg) {
                 let s = *since.get_or_insert_with(Instant::now);
                 if s.elapsed() >= hold {
                     return t0.elapsed().as_secs_f64();
@@ -272,8 +280,9 @@ fn demo_converges_through_the_tunnel_holds_without_it_and_recovers() {
                 since = None;
             }
         }
+        let l = last.map(|s| (s.state_name(), s.e_lin_px, s.e_ang_rad.to_degrees()));
         panic!(
-            "{what}: not within {timeout:?} (state {last_state:?}, |e_lin| {px:.2} px, {deg:.2} deg)\n{}",
+            "{what}: not within {timeout:?} (last status: state, |e_lin| px, deg {l:?})\n{}",
             logs(&tmp)
         );
     };
@@ -287,6 +296,16 @@ fn demo_converges_through_the_tunnel_holds_without_it_and_recovers() {
         &|s, px, deg| servoing(s) && px < 2.0 && deg < 1.0,
     );
     eprintln!("converged through the tunnel after {t:.1} s");
+
+    // The status crossed back to the camera domain.
+    let t0 = Instant::now();
+    let mut back = None;
+    while back.is_none() && t0.elapsed() < Duration::from_secs(5) {
+        back = status_at_camera.receive_latest().ok().flatten();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let (back, _) = back.expect("no ControllerStatus in the camera domain");
+    assert!(back.msg.cycles > 0, "{:?}", back.msg.state_name());
 
     // Joint commands never crossed: the camera domain has no such service.
     let jc = dom_a.service_name(ServiceKind::JointCommand).unwrap();
@@ -326,13 +345,13 @@ fn demo_converges_through_the_tunnel_holds_without_it_and_recovers() {
     );
     eprintln!("servoing {t:.2} s after the tunnel restarted");
     drop(status);
-    drop(pose);
+    drop(status_at_camera);
     for p in procs.iter_mut().rev() {
         p.term();
     }
     for e in &mut ends {
         e.term();
     }
-    drop(node);
+    drop((node_a, node_b));
     let _ = std::fs::remove_dir_all(&tmp);
 }
