@@ -151,6 +151,28 @@ impl Domain {
         })
     }
 
+    /// A domain `name` (validated as in [`Domain::new`]) with an explicit iceoryx2 file prefix
+    /// instead of the one the name implies: the same service names in separate shared memory.
+    /// Used by `vcc-tunnel` to bridge two domains of one machine whose services must carry the
+    /// same names (the tunnel's wire keys derive from them). `prefix`: `[A-Za-z0-9]` ending in
+    /// one `_`, at most 32 characters, not `vcc_`: it is then never a prefix of a vcc domain's
+    /// prefix (`vcc_<name>_`) nor one of those a prefix of it.
+    pub fn with_prefix(name: &str, prefix: &str) -> Result<Self> {
+        let mut d = Self::new(name)?;
+        let body = prefix.strip_suffix('_').unwrap_or("");
+        if body.is_empty()
+            || body == "vcc"
+            || prefix.len() > 32
+            || !body.bytes().all(|b| b.is_ascii_alphanumeric())
+        {
+            return Err(IpcError::InvalidDomain {
+                reason: "iceoryx2 prefix: 1 to 31 of A-Z, a-z, 0-9 (not `vcc`) followed by one _",
+            });
+        }
+        d.config.global.prefix = FileName::new(prefix.as_bytes()).map_err(IpcError::InvalidName)?;
+        Ok(d)
+    }
+
     /// The default domain `vcc` (iceoryx2's default configuration, see
     /// [`Domain::base_config`]).
     pub fn default_domain() -> Self {
@@ -194,5 +216,39 @@ impl Domain {
     /// The iceoryx2 service name of `kind` in this domain.
     pub fn service_name(&self, kind: ServiceKind) -> Result<ServiceName> {
         ServiceName::new(&self.service_name_string(kind)).map_err(IpcError::InvalidServiceName)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn with_prefix_keeps_the_names_and_changes_only_the_prefix() {
+        let d = Domain::with_prefix("vcc", "vcccam_").unwrap();
+        assert_eq!(d.name(), "vcc");
+        assert_eq!(d.config().global.prefix.as_bytes(), b"vcccam_");
+        assert_eq!(
+            d.service_name_string(ServiceKind::StereoFeatures),
+            "vcc/camera/stereo_features"
+        );
+        for bad in [
+            "",
+            "_",
+            "vcc_",
+            "a-b_",
+            "abc",
+            "a_b_",
+            &format!("{}_", "x".repeat(32)),
+        ] {
+            assert!(
+                matches!(
+                    Domain::with_prefix("vcc", bad),
+                    Err(IpcError::InvalidDomain { .. })
+                ),
+                "{bad:?}"
+            );
+        }
+        assert!(Domain::with_prefix("a_b", "ok_").is_err());
     }
 }
