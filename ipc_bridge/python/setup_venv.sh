@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Creates (or reuses) a Python virtual environment with the pinned iceoryx2 wheel from PyPI
 # (the version of the Rust side, see ipc_bridge/README.md; 0.9 and 0.10 do not interoperate),
-# and the pinned numpy and OpenCV (headless) wheels of the ArUco perception process
-# (ipc_bridge/python/perception.py).
+# the pinned numpy and OpenCV (headless) wheels of the ArUco perception process
+# (ipc_bridge/python/perception.py) and the pinned MuJoCo wheel of the MuJoCo plant
+# (ipc_bridge/python/mujoco_plant.py, `vcc sim-robot --backend mujoco`).
 #
 #   bash ipc_bridge/python/setup_venv.sh [VENV_DIR]
 #
@@ -14,15 +15,17 @@ set -euo pipefail
 VERSION=0.9.3
 NUMPY=2.2.6
 OPENCV=4.12.0.88
+MUJOCO=4.0.0
 here=$(cd "$(dirname "$0")" && pwd)
 repo=$(cd "$here/../.." && pwd)
 venv=${1:-${VCC_IOX2_VENV:-$repo/target/iceoryx2-venv}}
 py=${PYTHON:-python3}
 
 has_version() {
-    [ -x "$venv/bin/python" ] && "$venv/bin/python" - "$VERSION" "$NUMPY" "$OPENCV" <<'PY' 2>/dev/null
+    [ -x "$venv/bin/python" ] && "$venv/bin/python" - "$VERSION" "$NUMPY" "$OPENCV" "$MUJOCO" <<'PY' 2>/dev/null
 import importlib.metadata as m, sys
-want = {"iceoryx2": sys.argv[1], "numpy": sys.argv[2], "opencv-python-headless": sys.argv[3]}
+want = {"iceoryx2": sys.argv[1], "numpy": sys.argv[2], "opencv-python-headless": sys.argv[3],
+        "mujoco": sys.argv[4]}
 sys.exit(0 if all(m.version(k) == v for k, v in want.items()) else 1)
 PY
 }
@@ -45,9 +48,9 @@ if ! "$py" -m venv "$venv" >&2; then
     "$py" -m venv "$venv" >&2
 fi
 "$venv/bin/python" -m pip install --disable-pip-version-check --no-input -q \
-    "iceoryx2==$VERSION" "numpy==$NUMPY" "opencv-python-headless==$OPENCV" >&2
+    "iceoryx2==$VERSION" "numpy==$NUMPY" "opencv-python-headless==$OPENCV" "mujoco==$MUJOCO" >&2
 has_version || {
-    echo "setup_venv: iceoryx2==$VERSION numpy==$NUMPY opencv-python-headless==$OPENCV did not install" >&2
+    echo "setup_venv: iceoryx2==$VERSION numpy==$NUMPY opencv-python-headless==$OPENCV mujoco==$MUJOCO did not install" >&2
     exit 1
 }
 echo "$venv/bin/python"

@@ -47,6 +47,11 @@
 //! hold_deceleration = 2.0   # rad/s^2, the ramp to standstill
 //! position_min = [...]      # rad per joint, default the UR5's -2 pi
 //! position_max = [...]      # rad per joint, default the UR5's 2 pi
+//! [marker]                  # the flange marker (vcc_arm::mount::MarkerConfig)
+//! side_m = 0.15             # full side length, m
+//! aruco_id = 0              # its ArUco id (DICT_4X4_50)
+//! mount_xyz_m = [0.0, 0.0, 0.05]  # marker centre in flange coordinates, m
+//! mount_rpy_rad = [3.141592653589793, 0.0, 0.0]  # marker axes, URDF roll-pitch-yaw
 //! [safety]
 //! frame_rate_hz = 30.0
 //! feature_stale_frames = 2
@@ -549,6 +554,9 @@ pub struct Config {
     pub limits: LimitsConfig,
     /// `[safety]`.
     pub safety: SafetyConfig,
+    /// `[marker]`: the flange marker's side length, ArUco id and flange-to-marker transform
+    /// (default: today's 0.15 m square 5 cm off the flange, facing back along its z axis).
+    pub marker: vcc_arm::mount::MarkerConfig,
 }
 
 /// The `rig` key (default `o`).
@@ -671,6 +679,21 @@ impl Config {
 
     /// Checks every value; the first violation is returned.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        if let Err(e) = self.marker.validate() {
+            return Err(invalid(
+                "marker",
+                "a side > 0 m and a finite mount",
+                e.to_string(),
+            ));
+        }
+        // DICT_4X4_50 has ids 0..50; id 1 is the target marker of sim-camera and perception
+        if self.marker.aruco_id >= 50 || self.marker.aruco_id == 1 {
+            return Err(invalid(
+                "marker.aruco_id",
+                "0 or 2..=49 (DICT_4X4_50; 1 is the target marker)",
+                self.marker.aruco_id,
+            ));
+        }
         let l = &self.loop_;
         if !RATES_HZ.contains(&l.rate_hz) {
             return Err(invalid("loop.rate_hz", "one of 125, 500, 1000", l.rate_hz));

@@ -60,7 +60,7 @@ impl Goal {
 /// The configuration's goal marker pose (relative to the marker pose at `robot.q_ref`, in its
 /// axes) and its goal (see [`Goal`]), with the controller's model.
 pub fn goal(cfg: &Config, chain: &VisualChain) -> Result<Goal, vcc_core::Error> {
-    Goal::of_pose(chain, &SquareMarker::default(), goal_pose(cfg, chain)?)
+    Goal::of_pose(chain, &cfg.marker.marker(), goal_pose(cfg, chain)?)
 }
 
 /// The goal marker pose of the configuration (frame 0): `p = p_ref + R_ref offset_m`,

@@ -64,8 +64,12 @@ pub struct Setup {
     pub base: Pose,
     /// Where the base came from.
     pub source: BaseSource,
-    /// The marker on the flange.
+    /// The marker on the flange (`[marker]` mount_xyz_m / mount_rpy_rad).
     pub mount: MarkerMount,
+    /// The flange marker's square (`[marker] side_m`).
+    pub marker: SquareMarker,
+    /// The flange marker's ArUco id (`[marker] aruco_id`).
+    pub aruco_id: u32,
     /// The marker's pose (frame 0) with the arm at [`Q_START`] on this base (for an automatic
     /// base exactly the pose the search chose, [`vcc_core::robot::placement::facing_pose`]).
     pub start: Pose,
@@ -191,8 +195,8 @@ pub fn resolve(cfg: &Config, config_dir: &Path) -> Result<Setup, ConfigError> {
     let spec = rig_spec(config_dir, &cfg.rig.0);
     let rig = resolve_rig_document(&spec).map_err(|e| setup_error("rig", e))?;
     let setup = rig.setup;
-    let mount = MarkerMount::default();
-    let marker = SquareMarker::default();
+    let mount = cfg.marker.mount();
+    let marker = cfg.marker.marker();
     let (base, found) = match cfg.robot.base {
         BaseMode::Auto => {
             match auto_placement(
@@ -283,6 +287,8 @@ pub fn resolve(cfg: &Config, config_dir: &Path) -> Result<Setup, ConfigError> {
         base,
         source,
         mount,
+        marker,
+        aruco_id: cfg.marker.aruco_id,
         start,
         chain,
         arm,

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use vcc_core::control::ControllerKind;
-use vcc_servo::demo::{self, DemoError, DemoOptions, Perception};
+use vcc_servo::demo::{self, DemoError, DemoOptions, Perception, Plant};
 
 use super::Failure;
 
@@ -94,6 +94,10 @@ pub struct DemoArgs {
     /// statistics (detection error, latency split) to this file at exit (--perception aruco).
     #[arg(long, value_name = "FILE")]
     perception_score: Option<PathBuf>,
+    /// The plant of vcc sim-robot: `builtin` (the project's RK4 plant) or `mujoco` (MuJoCo on
+    /// the arm's URDF, ipc_bridge/python/mujoco_plant.py with --python).
+    #[arg(long, value_enum, default_value_t = Plant::Builtin)]
+    plant: Plant,
 }
 
 impl DemoArgs {
@@ -114,6 +118,7 @@ impl DemoArgs {
             perception: self.perception,
             python: self.python.clone(),
             perception_score: self.perception_score.clone(),
+            plant: self.plant,
         }
     }
 }

@@ -10,7 +10,7 @@ use clap::{Args, ValueEnum};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use vcc_core::marker::{CORNERS, SquareMarker};
+use vcc_core::marker::CORNERS;
 use vcc_core::pose::Pose;
 use vcc_core::so3::exp;
 use vcc_core::{Mat3, Vec3};
@@ -215,7 +215,7 @@ pub fn run(args: &SimCameraArgs, out: &mut dyn Write) -> Result<(), Failure> {
     }
     let latency = Duration::from_secs_f64(args.latency_ms / 1e3);
     let rig = doc.setup.rig;
-    let marker = SquareMarker::default();
+    let marker = setup.marker;
     let path = ScriptedPath::new(&setup.start);
     let noise = Normal::new(0.0, args.noise.max(f64::MIN_POSITIVE))
         .map_err(|e| Failure::usage(anyhow::anyhow!("--noise: {e}")))?;
@@ -466,7 +466,7 @@ fn run_render(
             "--render: the rig's {w}x{h} images do not fit a StereoImages sample: {e}"
         ))
     })?;
-    let marker = SquareMarker::default();
+    let marker = setup.marker;
     let path = ScriptedPath::new(&setup.start);
     let target_of = |t: f64| -> Option<(Vec3, Mat3)> {
         match args.target_marker {
@@ -583,7 +583,7 @@ fn run_render(
             let mut set = Vec::with_capacity(2);
             if let Some((p, r)) = flange_at(dt) {
                 set.push(MarkerDraw {
-                    id: 0,
+                    id: setup.aruco_id as usize,
                     half: marker.half,
                     p,
                     r,

@@ -60,6 +60,17 @@ pub enum LoopArg {
     Ideal,
 }
 
+/// Which plant `vcc sim-robot` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BackendArg {
+    /// The project's own plant (vcc_sim::ur5, RK4), in this process.
+    Builtin,
+    /// MuJoCo (the `mujoco` package from PyPI) loading the arm's URDF: this process resolves the
+    /// set-up and replaces itself with ipc_bridge/python/mujoco_plant.py (same services, same
+    /// command semantics, the built-in plant's mass/payload/friction mismatch).
+    Mujoco,
+}
+
 /// Arguments of `vcc sim-robot`.
 #[derive(Debug, Clone, Args)]
 pub struct SimRobotArgs {
@@ -86,6 +97,131 @@ pub struct SimRobotArgs {
     /// No status lines.
     #[arg(long)]
     quiet: bool,
+    /// The plant: `builtin` (vcc_sim::ur5, RK4) or `mujoco` (ipc_bridge/python/mujoco_plant.py
+    /// on the arm's URDF; needs the venv of ipc_bridge/python/setup_venv.sh).
+    #[arg(long, value_enum, default_value_t = BackendArg::Builtin)]
+    backend: BackendArg,
+    /// Python of the MuJoCo plant (default: $VCC_PYTHON, else this checkout's
+    /// target/iceoryx2-venv).
+    #[arg(long, value_name = "FILE")]
+    python: Option<std::path::PathBuf>,
+}
+
+/// The MuJoCo plant script of this checkout.
+pub const MUJOCO_PLANT_SCRIPT: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/ipc_bridge/python/mujoco_plant.py"
+);
+
+/// The URDF of the built-in UR5 (the same model as `Chain::ur5()`).
+const UR5_URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/robots/ur5.urdf");
+
+fn list(v: impl IntoIterator<Item = f64>) -> String {
+    v.into_iter()
+        .map(|x| format!("{x:e}"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// A pose as the plant's 12 numbers: position (m), then the rotation's rows.
+fn pose_arg(r: &vcc_core::Mat3, t: &Vec3) -> String {
+    let mut v: Vec<f64> = t.iter().copied().collect();
+    for i in 0..3 {
+        v.extend((0..3).map(|k| r[(i, k)]));
+    }
+    list(v)
+}
+
+/// The arguments of the MuJoCo plant for this set-up (the model's URDF and tip, the base, the
+/// mount, Q_START, the armature, the limits and the built-in plant's mismatch).
+fn mujoco_args(
+    args: &SimRobotArgs,
+    domain: &str,
+    setup: &vcc_rt::setup::Setup,
+    scene: &Ur5Scene,
+) -> Result<Vec<String>, Failure> {
+    let urdf = match &setup.arm_spec {
+        None => UR5_URDF.to_owned(),
+        Some(p) if p.ends_with(".toml") => {
+            return Err(Failure::usage(anyhow::anyhow!(
+                "--backend mujoco: the arm model {p} is a DH table; MuJoCo needs a URDF"
+            )));
+        }
+        Some(p) => p.clone(),
+    };
+    let chain = setup.chain.chain();
+    let params = PlantParams::default();
+    let pay = &params.payload;
+    let g = chain.base().r.transpose() * chain.gravity_vector();
+    let v = [
+        MUJOCO_PLANT_SCRIPT.to_owned(),
+        "--urdf".into(),
+        urdf,
+        "--tip".into(),
+        setup.arm.tip_link.clone(),
+        "--domain".into(),
+        domain.to_owned(),
+        "--rate".into(),
+        format!("{}", args.rate),
+        "--command-timeout-ms".into(),
+        format!("{}", args.command_timeout_ms),
+        "--lease-timeout-ms".into(),
+        format!("{}", args.lease_timeout_ms),
+        "--velocity-loop".into(),
+        match args.velocity_loop {
+            LoopArg::Pi => "pi",
+            LoopArg::Ideal => "ideal",
+        }
+        .into(),
+        "--duration".into(),
+        format!("{}", args.duration),
+        "--q0".into(),
+        list(scene.q0.iter().copied()),
+        "--base".into(),
+        pose_arg(&scene.base.r, &scene.base.t),
+        "--mount".into(),
+        pose_arg(&scene.mount.rot_fo, &scene.mount.r_fo),
+        "--armature".into(),
+        list(setup.arm.armature.iter().copied()),
+        "--speed".into(),
+        list(chain.limits().speed.iter().copied()),
+        "--gravity".into(),
+        list(g.iter().copied()),
+        "--mass-scale".into(),
+        format!("{}", params.mass_scale),
+        "--payload".into(),
+        list([
+            pay.mass,
+            pay.com.x,
+            pay.com.y,
+            pay.com.z,
+            pay.inertia_com[(0, 0)],
+            pay.inertia_com[(1, 1)],
+            pay.inertia_com[(2, 2)],
+        ]),
+        "--viscous".into(),
+        list(params.friction.viscous.iter().copied()),
+        "--coulomb".into(),
+        list(params.friction.coulomb.iter().copied()),
+    ];
+    // `--flag=value`: argparse would take a value starting with `-` for an option
+    let mut argv = vec![v[0].clone()];
+    argv.extend(v[1..].chunks(2).map(|p| p.join("=")));
+    if args.quiet {
+        argv.push("--quiet".into());
+    }
+    Ok(argv)
+}
+
+/// Replaces this process with the MuJoCo plant (returns only on failure).
+fn exec_mujoco(python: &std::path::Path, argv: &[String]) -> Failure {
+    use std::os::unix::process::CommandExt;
+    let e = std::process::Command::new(python).args(argv).exec();
+    Failure::other(anyhow::anyhow!(
+        "--backend mujoco: cannot run {} {MUJOCO_PLANT_SCRIPT}: {e} (create the venv with \
+         `bash ipc_bridge/python/setup_venv.sh`, or pass --python)",
+        python.display()
+    ))
 }
 
 /// The node name of `vcc sim-robot`.
@@ -149,6 +285,22 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let torque_limit = nominal.limits().torque;
     let speed_limit = nominal.limits().speed;
     let t_fo = Pose::new(scene.mount.rot_fo, scene.mount.r_fo).map_err(|e| core_err("mount", e))?;
+    if args.backend == BackendArg::Mujoco {
+        let argv = mujoco_args(args, &args.domain.domain, &setup, &scene)?;
+        let python = args
+            .python
+            .clone()
+            .unwrap_or_else(vcc_servo::demo::default_python);
+        writeln!(
+            out,
+            "sim-robot: backend mujoco: {} {}\nsim-robot: {}",
+            python.display(),
+            argv.join(" "),
+            setup.base_summary()
+        )?;
+        out.flush()?;
+        return Err(exec_mujoco(&python, &argv));
+    }
 
     let node = ipc_common::start_node(&domain, NODE_NAME)?;
     let state_topic = ipc_common::open::<JointState>(&node, &domain)?;

@@ -64,6 +64,18 @@ pub struct DemoOptions {
     /// The perception process writes its JSON statistics (detection error, latency split) to
     /// this file at exit ([`Perception::Aruco`] only).
     pub perception_score: Option<PathBuf>,
+    /// The plant `vcc sim-robot` runs (`--backend`; MuJoCo uses [`DemoOptions::python`] too).
+    pub plant: Plant,
+}
+
+/// Plants of `vcc demo --plant` (`vcc sim-robot --backend`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Plant {
+    /// The project's RK4 plant (vcc_sim::ur5).
+    #[default]
+    Builtin,
+    /// MuJoCo on the arm's URDF (ipc_bridge/python/mujoco_plant.py).
+    Mujoco,
 }
 
 /// Feature sources of `vcc demo --perception`.
@@ -334,20 +346,26 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         writeln!(out, "demo: warning: {w}")?;
     }
     out.flush()?;
-    let mut robot = Proc::spawn(
+    let python_str = args
+        .python
+        .clone()
+        .unwrap_or_else(default_python)
+        .display()
+        .to_string();
+    let mut robot_args = vec![
         "sim-robot",
-        &vcc,
-        &[
-            "sim-robot",
-            "--domain",
-            &domain_name,
-            "--config",
-            &config_str,
-            "--quiet",
-        ],
-        &tmp.join("sim-robot.log"),
-    )?;
+        "--domain",
+        &domain_name,
+        "--config",
+        &config_str,
+        "--quiet",
+    ];
+    if args.plant == Plant::Mujoco {
+        robot_args.extend(["--backend", "mujoco", "--python", python_str.as_str()]);
+    }
+    let mut robot = Proc::spawn("sim-robot", &vcc, &robot_args, &tmp.join("sim-robot.log"))?;
     let aruco = args.perception == Perception::Aruco;
+    let flange_id = first.aruco_id.to_string();
     let mut camera_args = vec![
         "sim-camera",
         "--domain",
@@ -375,7 +393,15 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         .map(|p| p.display().to_string());
     let mut perception = if aruco {
         let python = args.python.clone().unwrap_or_else(default_python);
-        let mut pargs = vec![PERCEPTION_SCRIPT, "--domain", &domain_name, "--quiet"];
+        // the flange marker's id of `[marker] aruco_id`
+        let mut pargs = vec![
+            PERCEPTION_SCRIPT,
+            "--domain",
+            &domain_name,
+            "--quiet",
+            "--flange-id",
+            &flange_id,
+        ];
         if let Some(s) = &score_str {
             pargs.extend(["--score", s.as_str()]);
         }
