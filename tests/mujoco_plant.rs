@@ -250,8 +250,9 @@ fn summary_numbers(text: &str) -> (f64, f64, f64) {
 }
 
 /// The adaptive SMC (torque output) regulates the MuJoCo arm in the three-process demo. Bounds
-/// from the measurements in the README (converged after 4.9-5.6 s including ~2 s of start-up,
-/// final 0.3-0.6 px, 1.2-1.6 mm) with a margin for a loaded machine.
+/// from the measurements in the README (converged after 2.8-2.9 s counted from the demo's start,
+/// final 0.47 px, 1.18 mm; 4.9 s with one servo interruption on a heavily loaded machine) with a
+/// margin: 20 s, 2 px (the demo's own threshold), 5 mm.
 #[test]
 fn smc_demo_converges_on_the_mujoco_plant() {
     let python = venv_python();

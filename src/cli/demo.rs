@@ -86,7 +86,7 @@ pub struct DemoArgs {
     /// process ipc_bridge/python/perception.py detects the marker in them: four processes).
     #[arg(long, value_enum, default_value_t = Perception::Sim)]
     perception: Perception,
-    /// Python of the perception process (default: $VCC_PYTHON, else the venv of
+    /// Python of the perception process and of the MuJoCo plant (default: $VCC_PYTHON, else the venv of
     /// ipc_bridge/python/setup_venv.sh in this checkout's target/iceoryx2-venv).
     #[arg(long, value_name = "FILE")]
     python: Option<PathBuf>,

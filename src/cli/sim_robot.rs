@@ -49,7 +49,15 @@ torque N m, the seq of the last applied command, the active mode) and \
 <domain>/sim/marker_pose (MarkerPose: the true marker pose in frame 0, for vcc sim-camera).
 
 Stops on SIGINT/SIGTERM (or after --duration), removing its iceoryx2 resources; on start it \
-removes the stale resources of dead nodes of its domain. Prints a status line every second.";
+removes the stale resources of dead nodes of its domain. Prints a status line every second.
+
+--backend mujoco: a plant nobody in this project wrote. The set-up is resolved as above, then this \
+process replaces itself with ipc_bridge/python/mujoco_plant.py (run by --python, default the venv \
+of ipc_bridge/python/setup_venv.sh): MuJoCo compiles the arm's URDF (robot.model / --robot, the \
+built-in UR5 as robots/ur5.urdf), with the model's armature, the URDF's damping, friction and \
+effort limits (motor ctrlrange) and the same mismatch as the built-in plant (links 20 % heavier, \
+the 1 kg payload, viscous and dry friction as MuJoCo damping and frictionloss); the same \
+services, lease, validation, modes and command timeout; SCHED_FIFO 60 when allowed.";
 
 /// How velocity commands reach the joints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
