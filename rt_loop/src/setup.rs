@@ -428,6 +428,40 @@ mod tests {
     }
 
     #[test]
+    fn the_marker_section_sets_the_mount_the_square_and_the_start() {
+        let auto = resolve(&cfg("rig = \"o\"\n"), Path::new(".")).unwrap();
+        assert_eq!(auto.mount, MarkerMount::default());
+        assert_eq!(auto.marker, SquareMarker::default());
+        let rv = log(&auto.base.r).unwrap().map(f64::to_degrees);
+        let p = auto.base.t;
+        let text = format!(
+            "rig = \"o\"\n[robot]\nbase = \"explicit\"\nbase_position = [{}, {}, {}]\n\
+             base_rotvec_deg = [{}, {}, {}]\n[marker]\nside_m = 0.1\naruco_id = 4\n\
+             mount_xyz_m = [0.0, 0.03, 0.09]\nmount_rpy_rad = [3.141592653589793, 0.0, 0.0]\n",
+            p.x, p.y, p.z, rv.x, rv.y, rv.z
+        );
+        let s = resolve(&cfg(&text), Path::new(".")).unwrap();
+        assert_eq!(s.marker.half, 0.05);
+        assert_eq!(s.aruco_id, 4);
+        assert_eq!(s.mount.r_fo, Vec3::new(0.0, 0.03, 0.09));
+        // same base and flange: the start moves by the flange-frame offset (0, 0.03, 0.04)
+        let flange = s
+            .base
+            .compose(&s.chain.chain().flange(&Vec6::from(Q_START)).unwrap());
+        let d = s.start.t - auto.start.t;
+        assert!(
+            (d - flange.r * Vec3::new(0.0, 0.03, 0.04)).norm() < 1e-12,
+            "{d:?}"
+        );
+        // the ids DICT_4X4_50 cannot draw, and the target marker's, are refused
+        for id in [1, 50] {
+            let bad = text.replace("aruco_id = 4", &format!("aruco_id = {id}"));
+            let e = Config::from_toml(&bad).unwrap_err();
+            assert!(e.to_string().contains("marker.aruco_id"), "{e}");
+        }
+    }
+
+    #[test]
     fn explicit_base_is_used_and_its_motion_checked() {
         let auto = resolve(&cfg("rig = \"o\"\n"), Path::new(".")).unwrap();
         let rv = log(&auto.base.r).unwrap().map(f64::to_degrees);
