@@ -38,6 +38,17 @@ orientation error < 1 deg have held for 1 s (converged), or after --timeout, it 
 cycles, overruns, wake-up latency and compute time p50/p99/max, state transitions. It writes a \
 plot (PNG) and the sampled errors (CSV).
 
+--perception aruco runs four processes: vcc sim-camera --render publishes images and \
+ipc_bridge/python/perception.py detects the ArUco marker in them. With --track the task is the \
+paper's tracking one: vcc sim-camera also draws the target marker (ArUco id 1) moving along the \
+path of `vcc scenario ur5-track`, started where its composite features are X_s(flange) - \
+--target-offset; the perception process publishes a Target (its detected corners shifted in each \
+image so that the offset is exact at the start) and vcc-rt follows it. The demo scores the \
+tracking error |X_s - X_sd| (px) and the orientation error from the true corners after \
+--track-settle s for --track-duration s, and prints their RMS. Every run with --perception \
+aruco also prints the latency from capture to the first joint command that used the frame \
+(p50/p99/max) and its split.
+
 Works without real-time privileges: vcc-rt then warns and runs with normal scheduling, and the \
 summary says so. Exit codes: 0 converged, 1 not converged or a process failed, 2 bad arguments \
 or a configuration that cannot be set up (e.g. no automatic placement of the robot for the rig).";
@@ -98,6 +109,23 @@ pub struct DemoArgs {
     /// the arm's URDF, ipc_bridge/python/mujoco_plant.py with --python).
     #[arg(long, value_enum, default_value_t = Plant::Builtin)]
     plant: Plant,
+    /// Track the moving target marker (ArUco id 1, moved by vcc sim-camera along the path of
+    /// `vcc scenario ur5-track`) with the visual offset --target-offset instead of regulating
+    /// (--perception aruco): the perception process publishes the Target, vcc-rt follows it, the
+    /// demo scores the tracking error from the true corners after --track-settle s for
+    /// --track-duration s and reports its RMS. Exit 0 when the window completed.
+    #[arg(long)]
+    track: bool,
+    /// The visual offset of --track on X_s(o) = (u_l, v_l, u_rv), px (the paper's).
+    #[arg(long, value_name = "DU,DV,DW", allow_hyphen_values = true, default_value = "118,20,-100",
+          value_parser = |s: &str| super::jacobian::parse_vec3(s, "px"))]
+    target_offset: vcc_core::Vec3,
+    /// --track: seconds from the first servoing to the target until the error is scored.
+    #[arg(long, default_value_t = 5.0, value_name = "S")]
+    track_settle: f64,
+    /// --track: seconds of scored tracking.
+    #[arg(long, default_value_t = 20.0, value_name = "S")]
+    track_duration: f64,
 }
 
 impl DemoArgs {
@@ -119,6 +147,10 @@ impl DemoArgs {
             python: self.python.clone(),
             perception_score: self.perception_score.clone(),
             plant: self.plant,
+            track: self.track,
+            target_offset: self.target_offset,
+            track_settle: self.track_settle,
+            track_duration: self.track_duration,
         }
     }
 }
@@ -145,6 +177,13 @@ fn failure(e: DemoError) -> Failure {
 /// Runs `vcc demo`: exit code 0 converged, 1 not converged or a process failed, 2 bad arguments.
 pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let outcome = demo::run(&args.options(std::env::current_exe()?), out).map_err(failure)?;
+    if args.track {
+        return match (&outcome.failure, &outcome.tracking) {
+            (None, Some(_)) => Ok(()),
+            (Some(f), _) => Err(Failure::other(anyhow::anyhow!("tracking stopped: {f}"))),
+            (None, None) => Err(Failure::other(anyhow::anyhow!("no tracking frame scored"))),
+        };
+    }
     if outcome.converged_at_s.is_some() {
         Ok(())
     } else {
