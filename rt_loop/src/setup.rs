@@ -64,8 +64,12 @@ pub struct Setup {
     pub base: Pose,
     /// Where the base came from.
     pub source: BaseSource,
-    /// The marker on the flange.
+    /// The marker on the flange (`[marker]` mount_xyz_m / mount_rpy_rad).
     pub mount: MarkerMount,
+    /// The flange marker's square (`[marker] side_m`).
+    pub marker: SquareMarker,
+    /// The flange marker's ArUco id (`[marker] aruco_id`).
+    pub aruco_id: u32,
     /// The marker's pose (frame 0) with the arm at [`Q_START`] on this base (for an automatic
     /// base exactly the pose the search chose, [`vcc_core::robot::placement::facing_pose`]).
     pub start: Pose,
@@ -191,8 +195,8 @@ pub fn resolve(cfg: &Config, config_dir: &Path) -> Result<Setup, ConfigError> {
     let spec = rig_spec(config_dir, &cfg.rig.0);
     let rig = resolve_rig_document(&spec).map_err(|e| setup_error("rig", e))?;
     let setup = rig.setup;
-    let mount = MarkerMount::default();
-    let marker = SquareMarker::default();
+    let mount = cfg.marker.mount();
+    let marker = cfg.marker.marker();
     let (base, found) = match cfg.robot.base {
         BaseMode::Auto => {
             match auto_placement(
@@ -283,6 +287,8 @@ pub fn resolve(cfg: &Config, config_dir: &Path) -> Result<Setup, ConfigError> {
         base,
         source,
         mount,
+        marker,
+        aruco_id: cfg.marker.aruco_id,
         start,
         chain,
         arm,
@@ -418,6 +424,40 @@ mod tests {
                 "{name}"
             );
             assert_eq!(s.start, start, "{name}");
+        }
+    }
+
+    #[test]
+    fn the_marker_section_sets_the_mount_the_square_and_the_start() {
+        let auto = resolve(&cfg("rig = \"o\"\n"), Path::new(".")).unwrap();
+        assert_eq!(auto.mount, MarkerMount::default());
+        assert_eq!(auto.marker, SquareMarker::default());
+        let rv = log(&auto.base.r).unwrap().map(f64::to_degrees);
+        let p = auto.base.t;
+        let text = format!(
+            "rig = \"o\"\n[robot]\nbase = \"explicit\"\nbase_position = [{}, {}, {}]\n\
+             base_rotvec_deg = [{}, {}, {}]\n[marker]\nside_m = 0.1\naruco_id = 4\n\
+             mount_xyz_m = [0.0, 0.03, 0.09]\nmount_rpy_rad = [3.141592653589793, 0.0, 0.0]\n",
+            p.x, p.y, p.z, rv.x, rv.y, rv.z
+        );
+        let s = resolve(&cfg(&text), Path::new(".")).unwrap();
+        assert_eq!(s.marker.half, 0.05);
+        assert_eq!(s.aruco_id, 4);
+        assert_eq!(s.mount.r_fo, Vec3::new(0.0, 0.03, 0.09));
+        // same base and flange: the start moves by the flange-frame offset (0, 0.03, 0.04)
+        let flange = s
+            .base
+            .compose(&s.chain.chain().flange(&Vec6::from(Q_START)).unwrap());
+        let d = s.start.t - auto.start.t;
+        assert!(
+            (d - flange.r * Vec3::new(0.0, 0.03, 0.04)).norm() < 1e-12,
+            "{d:?}"
+        );
+        // the ids DICT_4X4_50 cannot draw, and the target marker's, are refused
+        for id in [1, 50] {
+            let bad = text.replace("aruco_id = 4", &format!("aruco_id = {id}"));
+            let e = Config::from_toml(&bad).unwrap_err();
+            assert!(e.to_string().contains("marker.aruco_id"), "{e}");
         }
     }
 

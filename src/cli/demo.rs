@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use vcc_core::control::ControllerKind;
-use vcc_servo::demo::{self, DemoError, DemoOptions, Perception};
+use vcc_servo::demo::{self, DemoError, DemoOptions, Perception, Plant};
 
 use super::Failure;
 
@@ -97,7 +97,7 @@ pub struct DemoArgs {
     /// process ipc_bridge/python/perception.py detects the marker in them: four processes).
     #[arg(long, value_enum, default_value_t = Perception::Sim)]
     perception: Perception,
-    /// Python of the perception process (default: $VCC_PYTHON, else the venv of
+    /// Python of the perception process and of the MuJoCo plant (default: $VCC_PYTHON, else the venv of
     /// ipc_bridge/python/setup_venv.sh in this checkout's target/iceoryx2-venv).
     #[arg(long, value_name = "FILE")]
     python: Option<PathBuf>,
@@ -105,6 +105,10 @@ pub struct DemoArgs {
     /// statistics (detection error, latency split) to this file at exit (--perception aruco).
     #[arg(long, value_name = "FILE")]
     perception_score: Option<PathBuf>,
+    /// The plant of vcc sim-robot: `builtin` (the project's RK4 plant) or `mujoco` (MuJoCo on
+    /// the arm's URDF, ipc_bridge/python/mujoco_plant.py with --python).
+    #[arg(long, value_enum, default_value_t = Plant::Builtin)]
+    plant: Plant,
     /// Track the moving target marker (ArUco id 1, moved by vcc sim-camera along the path of
     /// `vcc scenario ur5-track`) with the visual offset --target-offset instead of regulating
     /// (--perception aruco): the perception process publishes the Target, vcc-rt follows it, the
@@ -142,6 +146,7 @@ impl DemoArgs {
             perception: self.perception,
             python: self.python.clone(),
             perception_score: self.perception_score.clone(),
+            plant: self.plant,
             track: self.track,
             target_offset: self.target_offset,
             track_settle: self.track_settle,

@@ -78,6 +78,18 @@ pub struct DemoOptions {
     pub track_settle: f64,
     /// Tracking: seconds of scored tracking, then the demo stops (s, > 0).
     pub track_duration: f64,
+    /// The plant `vcc sim-robot` runs (`--backend`; MuJoCo uses [`DemoOptions::python`] too).
+    pub plant: Plant,
+}
+
+/// Plants of `vcc demo --plant` (`vcc sim-robot --backend`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Plant {
+    /// The project's RK4 plant (vcc_sim::ur5).
+    #[default]
+    Builtin,
+    /// MuJoCo on the arm's URDF (ipc_bridge/python/mujoco_plant.py).
+    Mujoco,
 }
 
 /// Feature sources of `vcc demo --perception`.
@@ -378,19 +390,25 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         writeln!(out, "demo: warning: {w}")?;
     }
     out.flush()?;
-    let mut robot = Proc::spawn(
+    let python_str = args
+        .python
+        .clone()
+        .unwrap_or_else(default_python)
+        .display()
+        .to_string();
+    let mut robot_args = vec![
         "sim-robot",
-        &vcc,
-        &[
-            "sim-robot",
-            "--domain",
-            &domain_name,
-            "--config",
-            &config_str,
-            "--quiet",
-        ],
-        &tmp.join("sim-robot.log"),
-    )?;
+        "--domain",
+        &domain_name,
+        "--config",
+        &config_str,
+        "--quiet",
+    ];
+    if args.plant == Plant::Mujoco {
+        robot_args.extend(["--backend", "mujoco", "--python", python_str.as_str()]);
+    }
+    let mut robot = Proc::spawn("sim-robot", &vcc, &robot_args, &tmp.join("sim-robot.log"))?;
+    let flange_id = first.aruco_id.to_string();
     let mut camera_args = vec![
         "sim-camera",
         "--domain",
@@ -425,7 +443,15 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
     let perception_offset = plan.map(|p| p.perception_arg());
     let mut perception = if aruco {
         let python = args.python.clone().unwrap_or_else(default_python);
-        let mut pargs = vec![PERCEPTION_SCRIPT, "--domain", &domain_name, "--quiet"];
+        // the flange marker's id of `[marker] aruco_id`
+        let mut pargs = vec![
+            PERCEPTION_SCRIPT,
+            "--domain",
+            &domain_name,
+            "--quiet",
+            "--flange-id",
+            &flange_id,
+        ];
         if let Some(s) = &score_str {
             pargs.extend(["--score", s.as_str()]);
         }
