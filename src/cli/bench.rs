@@ -100,9 +100,9 @@ pub struct WorstCaseArgs {
     /// Timed steps per controller.
     #[arg(long, value_name = "N", default_value_t = 100_000, value_parser = clap::value_parser!(u64).range(1..))]
     steps: u64,
-    /// Controller: one of classical, classical_current, classical_desired, vcc_paper_printed,
-    /// vcc_paper_T, vcc_log, vcc_undist_log, vcc_tri_eulerT, vcc_tri_log, smc, smc_pixels, a
-    /// comma-separated list, or `all` (`vcc bench list`).
+    /// Controller: any name `vcc bench list` prints (every classical and VCC law of the
+    /// registry, e.g. classical, vcc_tri_log, vcc_lsq_hyb, and the arm controllers smc and
+    /// smc_pixels), a comma-separated list of them, or `all`.
     #[arg(long, value_name = "NAME|all", default_value = "all", value_parser = parse_laws)]
     law: LawList,
     /// Untimed steps before each timed block.
