@@ -38,7 +38,6 @@
 use super::visual_chain::{ChainOptions, MarkerMount, VisualMeasurement, VisualReference};
 use crate::error::{Error, Result, finite};
 use crate::linalg::{Lu, cond6};
-use crate::orientation::{checked_frame, orientation_error};
 use crate::pose::Pose;
 use crate::robot::{Chain, Jacobian, JointMat, JointVec};
 use crate::vcc::{MarkerFeatures, VccModel};
@@ -493,21 +492,7 @@ impl<const N: usize> RedundantLaw<N> {
         f: &MarkerFeatures,
         reference: &VisualReference,
     ) -> Result<VisualMeasurement> {
-        finite(&reference.xs)?;
-        let m = self.model.check_marker(f)?;
-        let r_s = checked_frame(&self.model, f, &m, self.opts.frame, self.opts.ysign)?;
-        let e_w = orientation_error(self.opts.error, &r_s, &reference.r_s)?;
-        let e_p = f.centre - reference.xs;
-        Ok(VisualMeasurement {
-            e: Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z),
-            xs: f.centre,
-            r_s,
-            p_o: m.p_o,
-            j_x: m.j_x,
-            cond_jx: m.check.cond,
-            min_depth: m.min_depth,
-            min_virtual_depth: m.min_virtual_depth,
-        })
+        super::visual_chain::measure_visual(&self.model, &self.opts, f, reference)
     }
 
     /// The flange twist `u = Ad^-1 J_img^-1 w_s` (m/s, rad/s, base frame b) that makes the

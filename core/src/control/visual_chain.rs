@@ -436,21 +436,7 @@ impl VisualChain {
         f: &MarkerFeatures,
         reference: &VisualReference,
     ) -> Result<VisualMeasurement> {
-        finite(&reference.xs)?;
-        let m = self.model.check_marker(f)?;
-        let r_s = checked_frame(&self.model, f, &m, self.opts.frame, self.opts.ysign)?;
-        let e_w = orientation_error(self.opts.error, &r_s, &reference.r_s)?;
-        let e_p = f.centre - reference.xs;
-        Ok(VisualMeasurement {
-            e: Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z),
-            xs: f.centre,
-            r_s,
-            p_o: m.p_o,
-            j_x: m.j_x,
-            cond_jx: m.check.cond,
-            min_depth: m.min_depth,
-            min_virtual_depth: m.min_virtual_depth,
-        })
+        measure_visual(&self.model, &self.opts, f, reference)
     }
 
     /// Factorises `J_s(q, p_o)` after the guard: the §2.4 checks of `J_X(p_o)` and the band on
@@ -513,4 +499,30 @@ impl VisualChain {
         let pdot = tw.fixed_rows::<3>(0).into_owned();
         self.jdot_with(q, qdot, p_o, &pdot, qdot_r)
     }
+}
+
+/// The visual error `e = [X_s(o) - X_sd(o); e_w]` of `f` against `reference` (docs/method.md §7
+/// step 1) after the §2.4 checks of o and of every corner, with the frame and orientation error
+/// of `opts`: the measurement step shared by [`VisualChain::measure`] and the redundant law.
+pub(crate) fn measure_visual(
+    model: &VccModel,
+    opts: &ChainOptions,
+    f: &MarkerFeatures,
+    reference: &VisualReference,
+) -> Result<VisualMeasurement> {
+    finite(&reference.xs)?;
+    let m = model.check_marker(f)?;
+    let r_s = checked_frame(model, f, &m, opts.frame, opts.ysign)?;
+    let e_w = orientation_error(opts.error, &r_s, &reference.r_s)?;
+    let e_p = f.centre - reference.xs;
+    Ok(VisualMeasurement {
+        e: Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z),
+        xs: f.centre,
+        r_s,
+        p_o: m.p_o,
+        j_x: m.j_x,
+        cond_jx: m.check.cond,
+        min_depth: m.min_depth,
+        min_virtual_depth: m.min_virtual_depth,
+    })
 }
