@@ -4,54 +4,22 @@
 //! Jacobian, its derivative, M(q), g(q), C qd and C(q, qd) qd_r must agree to 1e-9 relative
 //! (the largest entry difference over the largest reference entry of the quantity).
 
+mod common;
+
+use common::{nums, reference_doc, rel, root, row_major};
 use serde_json::Value;
-use std::path::PathBuf;
 use vcc_arm::ArmModelN;
 use vcc_core::robot::JointVec;
 
 const TOL: f64 = 1e-9;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn nums(v: &Value, key: &str) -> Vec<f64> {
-    v[key]
-        .as_array()
-        .unwrap_or_else(|| panic!("{key}"))
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 fn q7(v: &Value, key: &str) -> JointVec<7> {
     JointVec::<7>::from_row_slice(&nums(v, key))
 }
 
-/// Relative difference `max |a - b| / max |b|`.
-fn rel(a: &[f64], b: &[f64]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300);
-    a.iter()
-        .zip(b)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale
-}
-
-fn row_major<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec<f64> {
-    let mut out = Vec::with_capacity(R * C);
-    for i in 0..R {
-        for j in 0..C {
-            out.push(m[(i, j)]);
-        }
-    }
-    out
-}
-
 #[test]
 fn panda_agrees_with_pinocchio() {
-    let text = std::fs::read_to_string(root().join("arm/tests/data/panda_reference.json")).unwrap();
-    let doc: Value = serde_json::from_str(&text).unwrap();
+    let doc = reference_doc("panda_reference.json");
     let path = root().join(doc["urdf"].as_str().unwrap());
     let arm = ArmModelN::<7>::load_urdf(&path, doc["tip"].as_str()).unwrap();
     let c = arm.chain;

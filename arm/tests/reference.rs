@@ -4,8 +4,10 @@
 //! `tests/reference/gen_reference.py` into `tests/data/reference.json`. Everything must agree to
 //! 1e-9 relative (the largest entry difference over the largest reference entry of the quantity).
 
+mod common;
+
+use common::{nums, reference_doc, rel, root, row_major};
 use serde_json::Value;
-use std::path::PathBuf;
 use vcc_arm::ArmModel;
 use vcc_arm::serial::params_in_frame;
 use vcc_core::robot::Theta;
@@ -13,48 +15,13 @@ use vcc_core::{Mat3, Mat6, Vec3, Vec6};
 
 const TOL: f64 = 1e-9;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn nums(v: &Value, key: &str) -> Vec<f64> {
-    v[key]
-        .as_array()
-        .unwrap_or_else(|| panic!("{key}"))
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 fn vec6(v: &Value, key: &str) -> Vec6 {
     Vec6::from_row_slice(&nums(v, key))
 }
 
-/// Relative difference `max |a - b| / max(max |b|, 1e-300)` of two slices.
-fn rel(a: &[f64], b: &[f64]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300);
-    a.iter()
-        .zip(b)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale
-}
-
-/// Row-major entries of a matrix.
-fn row_major<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec<f64> {
-    let mut out = Vec::with_capacity(R * C);
-    for i in 0..R {
-        for j in 0..C {
-            out.push(m[(i, j)]);
-        }
-    }
-    out
-}
-
 #[test]
 fn loaded_urdfs_agree_with_pinocchio() {
-    let text = std::fs::read_to_string(root().join("arm/tests/data/reference.json")).unwrap();
-    let doc: Value = serde_json::from_str(&text).unwrap();
+    let doc = reference_doc("reference.json");
     let mut worst: Vec<(String, f64)> = Vec::new();
     for m in doc["models"].as_array().unwrap() {
         let path = root().join(m["urdf"].as_str().unwrap());
