@@ -124,53 +124,46 @@ const PX_R: &str = "right-image pixels [u, v] per slot, px";
 const N_POINTS: &str = "point slots in use (<= 8)";
 const MASK: &str = "bit i set = slot i valid";
 
-impl Recorded for StereoFeatures {
-    const TITLE: &'static str = "Stereo corner features of the marker";
-    const FIELDS: &'static [(&'static str, &'static str)] = &[
-        ("t_capture_ns", T_CAPTURE),
-        ("t_publish_ns", T_PUBLISH),
-        ("seq", SEQ),
-        ("frame_id", "camera frame counter"),
-        ("n_points", N_POINTS),
-        ("valid_mask", MASK),
-        ("left", PX_L),
-        ("right", PX_R),
-    ];
-    fn to_json(&self) -> Value {
-        json!({
-            "t_capture_ns": self.t_capture_ns, "t_publish_ns": self.t_publish_ns,
-            "seq": self.seq, "frame_id": self.frame_id, "n_points": self.n_points,
-            "valid_mask": self.valid_mask, "left": pts(&self.left), "right": pts(&self.right),
-        })
-    }
-    fn publish_ns(&self) -> u64 {
-        self.t_publish_ns
-    }
+/// `Recorded` for a point-set message (`StereoFeatures`, `TrueCorners`: the same fields, the same
+/// JSON), with its channel title and what its `frame_id` counts.
+macro_rules! recorded_point_set {
+    ($ty:ty, $title:expr, $frame_id:expr) => {
+        impl Recorded for $ty {
+            const TITLE: &'static str = $title;
+            const FIELDS: &'static [(&'static str, &'static str)] = &[
+                ("t_capture_ns", T_CAPTURE),
+                ("t_publish_ns", T_PUBLISH),
+                ("seq", SEQ),
+                ("frame_id", $frame_id),
+                ("n_points", N_POINTS),
+                ("valid_mask", MASK),
+                ("left", PX_L),
+                ("right", PX_R),
+            ];
+            fn to_json(&self) -> Value {
+                json!({
+                    "t_capture_ns": self.t_capture_ns, "t_publish_ns": self.t_publish_ns,
+                    "seq": self.seq, "frame_id": self.frame_id, "n_points": self.n_points,
+                    "valid_mask": self.valid_mask, "left": pts(&self.left), "right": pts(&self.right),
+                })
+            }
+            fn publish_ns(&self) -> u64 {
+                self.t_publish_ns
+            }
+        }
+    };
 }
 
-impl Recorded for TrueCorners {
-    const TITLE: &'static str = "True corner pixels of the rendered markers (simulation)";
-    const FIELDS: &'static [(&'static str, &'static str)] = &[
-        ("t_capture_ns", T_CAPTURE),
-        ("t_publish_ns", T_PUBLISH),
-        ("seq", SEQ),
-        ("frame_id", "frame counter of the rendered frame"),
-        ("n_points", N_POINTS),
-        ("valid_mask", MASK),
-        ("left", PX_L),
-        ("right", PX_R),
-    ];
-    fn to_json(&self) -> Value {
-        json!({
-            "t_capture_ns": self.t_capture_ns, "t_publish_ns": self.t_publish_ns,
-            "seq": self.seq, "frame_id": self.frame_id, "n_points": self.n_points,
-            "valid_mask": self.valid_mask, "left": pts(&self.left), "right": pts(&self.right),
-        })
-    }
-    fn publish_ns(&self) -> u64 {
-        self.t_publish_ns
-    }
-}
+recorded_point_set!(
+    StereoFeatures,
+    "Stereo corner features of the marker",
+    "camera frame counter"
+);
+recorded_point_set!(
+    TrueCorners,
+    "True corner pixels of the rendered markers (simulation)",
+    "frame counter of the rendered frame"
+);
 
 fn mode_name(m: u32) -> &'static str {
     CommandMode::from_u32(m).map_or("unknown", CommandMode::name)
