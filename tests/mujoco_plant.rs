@@ -39,6 +39,27 @@ const REL_TOL: f64 = 1e-9;
 fn compare_dynamics(file: &str) {
     let path = format!("{ROBOTS}/{file}");
     let arm = vcc_arm::ArmModel::load(std::path::Path::new(&path), None).expect("load URDF");
+    compare_model_dynamics(file, &arm, &path);
+}
+
+/// A DH table as `vcc sim-robot --backend mujoco` gives it to MuJoCo: its serial form written as
+/// URDF (vcc_arm::export) into a file of the test's own; compared with the project's model of the
+/// table (`ArmModel::from_dh_str`: for a standard all-revolute table the core's DH path, not the
+/// serial form the URDF is written from).
+fn compare_dh_dynamics(label: &str, text: &str) {
+    let arm = vcc_arm::ArmModel::from_dh_str(text).expect("load DH table");
+    let serial = vcc_arm::dh::DhTable::from_toml(text)
+        .and_then(|t| t.to_serial())
+        .expect("serial form");
+    let dir = std::env::temp_dir().join(format!("vcc-mj-dh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{label}.urdf"));
+    std::fs::write(&path, vcc_arm::export::to_urdf(&arm.name, &serial)).unwrap();
+    compare_model_dynamics(label, &arm, &path.display().to_string());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn compare_model_dynamics(file: &str, arm: &vcc_arm::ArmModel, path: &str) {
     let python = venv_python();
     let list = |v: &[f64]| {
         v.iter()
@@ -108,6 +129,102 @@ fn mujoco_dynamics_of_the_ur5_urdf_match_the_model() {
 #[test]
 fn mujoco_dynamics_of_the_ur10e_urdf_match_the_model() {
     compare_dynamics("ur10e.urdf");
+}
+
+#[test]
+fn mujoco_dynamics_of_the_ur5_dh_table_match_the_model() {
+    compare_dh_dynamics(
+        "ur5_dh",
+        &std::fs::read_to_string(format!("{ROBOTS}/ur5_dh.toml")).unwrap(),
+    );
+}
+
+/// A modified (Craig) table with a prismatic joint, joint offsets and full inertia tensors.
+const MODIFIED_DH: &str = r#"
+name = "modified-test"
+convention = "modified"
+
+[[joint]]
+d = 0.3
+a = 0.0
+alpha = 0.0
+theta = 0.2
+lower = -3.0
+upper = 3.0
+velocity = 2.0
+effort = 150.0
+mass = 4.0
+com = [0.01, -0.03, 0.1]
+inertia = [0.02, 0.001, -0.002, 0.03, 0.003, 0.015]
+
+[[joint]]
+d = 0.05
+a = 0.1
+alpha = 1.5707963267948966
+theta = -0.4
+lower = -3.0
+upper = 3.0
+velocity = 2.0
+effort = 150.0
+mass = 6.0
+com = [0.2, 0.01, -0.02]
+inertia = [0.03, -0.002, 0.001, 0.12, 0.0, 0.11]
+
+[[joint]]
+kind = "prismatic"
+d = 0.1
+a = 0.4
+alpha = -1.5707963267948966
+theta = 0.3
+lower = -0.2
+upper = 0.8
+velocity = 0.5
+effort = 400.0
+mass = 2.5
+com = [0.0, 0.02, 0.15]
+inertia = [0.03, 0.0, 0.001, 0.03, -0.001, 0.004]
+
+[[joint]]
+d = 0.12
+a = 0.0
+alpha = 1.5707963267948966
+lower = -3.0
+upper = 3.0
+velocity = 3.0
+effort = 28.0
+mass = 1.2
+com = [0.0, -0.01, 0.02]
+inertia = [0.002, 0.0001, 0.0, 0.002, 0.0, 0.0012]
+
+[[joint]]
+d = 0.09
+a = 0.02
+alpha = -1.5707963267948966
+theta = 1.0
+lower = -3.0
+upper = 3.0
+velocity = 3.0
+effort = 28.0
+mass = 1.1
+com = [0.01, 0.0, 0.015]
+inertia = [0.0021, 0.0, 0.0002, 0.0019, 0.0, 0.0011]
+
+[[joint]]
+d = 0.08
+a = 0.0
+alpha = 1.5707963267948966
+lower = -3.0
+upper = 3.0
+velocity = 3.0
+effort = 28.0
+mass = 0.3
+com = [0.0, 0.0, -0.01]
+inertia = [0.0001, 0.0, 0.0, 0.0001, 0.0, 0.00015]
+"#;
+
+#[test]
+fn mujoco_dynamics_of_a_modified_dh_table_with_a_prismatic_joint_match_the_model() {
+    compare_dh_dynamics("modified_dh", MODIFIED_DH);
 }
 
 fn latest_state(sub: &vcc_ipc::Subscriber<JointState>) -> Option<JointState> {
@@ -228,6 +345,9 @@ fn the_mujoco_plant_takes_commands_like_the_built_in_one() {
     drop(plant);
 }
 
+/// One demo of this file at a time (each is 3-4 processes on a 2-core machine).
+static ONE_DEMO: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Parses `after X s` and the final `|e_lin|` (px) and Cartesian error (mm) of a demo summary.
 fn summary_numbers(text: &str) -> (f64, f64, f64) {
     let after = |key: &str| -> f64 {
@@ -255,6 +375,7 @@ fn summary_numbers(text: &str) -> (f64, f64, f64) {
 /// margin: 20 s, 2 px (the demo's own threshold), 5 mm.
 #[test]
 fn smc_demo_converges_on_the_mujoco_plant() {
+    let _one = ONE_DEMO.lock().unwrap_or_else(|e| e.into_inner());
     let python = venv_python();
     let d = TestDomain::new("mj-demo");
     let out = Command::new(VCC)
@@ -285,4 +406,193 @@ fn smc_demo_converges_on_the_mujoco_plant() {
     assert!(px < 2.0, "final |e_lin| {px} px: {text}");
     assert!(mm < 5.0, "final Cartesian error {mm} mm: {text}");
     assert!(text.contains("waiting->servoing x1"), "{text}");
+}
+
+/// The MuJoCo plant's command sequence check (`Sequences` in mujoco_plant.py) decides as the
+/// Rust plant's `Validator` (ipc_bridge/src/validate.rs) on the same streams: per publisher,
+/// serial-number arithmetic across the 64-bit wrap, duplicates, a lower `seq` rejected once and
+/// accepted as a restart at the second lower one (a restarted controller keeping its publisher),
+/// and the least recently seen of more than 8 publishers forgotten.
+#[test]
+fn the_mujoco_plant_checks_command_seq_like_the_rust_validator() {
+    use rand::{Rng, SeedableRng};
+    use vcc_ipc::IpcError;
+    use vcc_ipc::ports::PublisherId;
+    use vcc_ipc::validate::{JointCommandRules, Validator};
+
+    // Hand-written cases first (origin, seq), then random streams of 10 publishers with
+    // increments, repeats, restarts and jumps across the wrap.
+    let mut stream: Vec<(u128, u64)> = vec![
+        (1, 5),
+        (1, 6),
+        (1, 6), // duplicate
+        (1, 3), // lower: rejected, candidate restart
+        (1, 4), // second lower and newer than 3: the restart, accepted
+        (1, 5),
+        (2, 100), // another publisher: its own sequence
+        (1, 2),   // lower: rejected
+        (1, 1),   // lower but not newer than 2: rejected, the new candidate
+        (1, 2),   // restart from 1
+        (3, u64::MAX - 1),
+        (3, u64::MAX),
+        (3, 0), // wraps: newer
+        (3, 1),
+    ];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
+    let mut last = [0u64; 10];
+    for _ in 0..3000 {
+        let o = rng.random_range(0..10usize);
+        let s = match rng.random_range(0..10) {
+            0 => last[o],                                      // repeat
+            1 => last[o].wrapping_sub(rng.random_range(1..5)), // lower
+            2 => rng.random(),                                 // anywhere
+            3 => last[o].wrapping_add(1 << 63),                // half the circle away
+            _ => last[o].wrapping_add(rng.random_range(1..4)),
+        };
+        last[o] = s;
+        stream.push((o as u128 + 10, s));
+    }
+    let mut v = Validator::<JointCommand>::new(JointCommandRules::UR5);
+    let now = monotonic_ns();
+    let rust: Vec<String> = stream
+        .iter()
+        .map(|&(o, seq)| {
+            let msg = JointCommand {
+                t_ns: now,
+                seq,
+                mode: CommandMode::Hold as u32,
+                ..JointCommand::default()
+            };
+            match v.accept_from(&msg, Some(PublisherId(o)), now) {
+                Ok(a) if a.restarted => "restart".into(),
+                Ok(_) => "ok".into(),
+                Err(IpcError::DuplicateSequence { .. }) => "duplicate".into(),
+                Err(IpcError::SequenceNotIncreasing { .. }) => "lower".into(),
+                Err(e) => format!("other {e}"),
+            }
+        })
+        .collect();
+    let kinds = |r: &[String]| {
+        ["ok", "restart", "duplicate", "lower"].map(|k| r.iter().filter(|x| *x == k).count())
+    };
+    let counts = kinds(&rust);
+    assert!(
+        counts.iter().all(|&c| c >= 5),
+        "streams too tame: {counts:?}"
+    );
+
+    let input = serde_json::to_string(
+        &stream
+            .iter()
+            .map(|&(o, s)| (o as u64, s))
+            .collect::<Vec<_>>(),
+    )
+    .unwrap();
+    let script = format!(
+        "import json, sys\nsys.path.insert(0, {PY_DIR:?})\nimport mujoco_plant as m\n\
+         s = m.Sequences()\nout = []\nfor o, q in json.load(sys.stdin):\n    \
+         why, r = s.accept(q, o)\n    \
+         out.append('restart' if r else 'ok' if not why else \
+         'duplicate' if why.startswith('duplicate') else 'lower')\nprint(json.dumps(out))\n"
+    );
+    let mut child = Command::new(venv_python())
+        .args(["-c", &script])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run python");
+    use std::io::Write as _;
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let python: Vec<String> = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(python.len(), rust.len());
+    for (i, (r, p)) in rust.iter().zip(&python).enumerate() {
+        assert_eq!(
+            r,
+            p,
+            "sample {i} {:?}: Rust {r}, Python {p} (streams so far {:?})",
+            stream[i],
+            &stream[..=i.min(20)]
+        );
+    }
+    eprintln!("seq policy: {counts:?} of ok/restart/duplicate/lower agree on both sides");
+}
+
+fn number_after(text: &str, key: &str) -> Option<f64> {
+    let rest = &text[text.find(key)? + key.len()..];
+    let end = rest
+        .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-'))
+        .unwrap_or(rest.len());
+    rest[..end].parse().ok()
+}
+
+/// The adaptive SMC follows the moving target marker on the MuJoCo plant
+/// (`vcc demo --plant mujoco --perception aruco --track --controller smc`, a short window: 3 s of
+/// settling, 8 s scored). Measured in the README's run (20 s window, load average 17 on 2
+/// cores): RMS 13.2 px against 34.5 px for an arm left at its start (the demo's motionless-arm
+/// baseline over the same frames), 0.38x. Bounds: below 0.75x that baseline (an arm ignoring the
+/// target scores 1x) and below 40 px (tests/ipc_track.rs's bound on the built-in plant).
+#[test]
+fn smc_tracks_the_moving_target_on_the_mujoco_plant() {
+    let _one = ONE_DEMO.lock().unwrap_or_else(|e| e.into_inner());
+    let python = venv_python();
+    let d = TestDomain::new("mj-track");
+    let out = Command::new(VCC)
+        .args([
+            "demo",
+            "--plant",
+            "mujoco",
+            "--perception",
+            "aruco",
+            "--track",
+            "--controller",
+            "smc",
+            "--track-settle",
+            "3",
+            "--track-duration",
+            "8",
+            "--python",
+            &python,
+            "--domain",
+            &d.name,
+            "--timeout",
+            "90",
+            "--no-plot",
+        ])
+        .output()
+        .expect("run vcc demo");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "vcc demo --plant mujoco --track --controller smc failed: {text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("window complete"), "{text}");
+    let rms = number_after(&text, "|e_lin| RMS ").unwrap_or(f64::INFINITY);
+    let still = number_after(&text, "an arm left at its start: RMS ").unwrap_or(0.0);
+    let frames = number_after(&text, "settling, ").unwrap_or(0.0);
+    let idle = number_after(&text, "frames not servoing ").unwrap_or(f64::INFINITY);
+    eprintln!(
+        "tracking on MuJoCo: RMS {rms} px, motionless {still} px, {frames} frames, {idle} idle"
+    );
+    assert!(frames >= 60.0, "only {frames} frames scored: {text}");
+    assert!(
+        idle <= 0.8 * frames,
+        "{idle} of {frames} frames not servoing: {text}"
+    );
+    assert!(
+        rms < 0.75 * still && rms < 40.0,
+        "tracking RMS {rms} px against {still} px for a motionless arm: {text}"
+    );
 }

@@ -8,6 +8,7 @@
 //!   limits (position, velocity, effort), `<dynamics>` damping/friction and link inertials.
 //! * [`dh`]: DH tables in TOML, standard or modified convention.
 //! * [`serial`]: the file-independent form both produce and its conversion to the core chain.
+//! * [`export`]: a [`Serial`] arm written back as URDF (DH tables for URDF-only programs).
 //! * [`mount`]: the marker (side length, ArUco id) and the flange-to-marker transform.
 //! * [`limits`]: joint limits from the model, which a configuration may tighten but not loosen.
 //!
@@ -16,6 +17,7 @@
 
 pub mod dh;
 pub mod error;
+pub mod export;
 pub mod limits;
 pub mod mount;
 pub mod serial;

@@ -11,8 +11,10 @@ its frame), adds what URDF has no element for and runs the plant at ``--rate`` (
   session and publisher take it while it is free; it ends after ``--lease-timeout-ms`` without a
   command of the holder or when the holder's node is gone; a publisher that commands while the
   holder is active is banned), the validation of ``JointCommandRules`` (known mode, finite values
-  within the torque / speed limits, seq increasing per publisher, not older than 50 ms nor more
-  than 1 ms ahead), modes torque (N m, held over the tick, clamped to the effort limits), velocity
+  within the torque / speed limits, not older than 50 ms nor more than 1 ms ahead) and the
+  ``Validator``'s sequence policy (``Sequences``: seq newer per publisher in 64-bit serial-number
+  arithmetic, duplicates rejected, a counter restarted within one publisher accepted at its second
+  lower seq), modes torque (N m, held over the tick, clamped to the effort limits), velocity
   (rad/s clamped to the speed limits, through the driver's joint-velocity PI on the *nominal*
   model: ``tau = g(q) + diag(M(q) + armature) (w e + w^2/4 E)``, w = 100 rad/s, or ideal
   tracking) and hold (the PI with zero command); without a valid command for
@@ -271,8 +273,66 @@ class Lease:
         return True
 
 
-def check_command(msg, last_seq: dict, origin: int, torque_max, speed_max, now_ns: int) -> str:
-    """JointCommandRules + the Validator's sequence policy; '' if valid, else why not."""
+# Publishers whose sequence is remembered (validate.rs PUBLISHER_SLOTS).
+PUBLISHER_SLOTS = 8
+
+
+def newer(seq: int, last: int) -> bool:
+    """``seq`` is newer than ``last`` in 64-bit serial-number arithmetic (``0 < seq - last <
+    2^63``, wrapping): validate.rs ``newer``."""
+    d = (seq - last) % (1 << 64)
+    return d != 0 and d < (1 << 63)
+
+
+class Sequences:
+    """The sequence policy of ipc_bridge/src/validate.rs ``Validator`` for commands that passed
+    the content checks, per publisher (``origin``, iceoryx2's publisher id):
+
+    * the first command of a publisher not seen before starts its sequence (up to
+      ``PUBLISHER_SLOTS`` publishers are remembered, the least recently seen is forgotten);
+    * from a known publisher ``seq`` must be newer than its last accepted one (``newer``: a
+      64-bit counter that wraps to 0 goes on);
+    * the same ``seq`` again is a duplicate: rejected;
+    * a lower ``seq`` is rejected and remembered as a candidate restart; if the publisher's next
+      ``seq`` is again not newer than its last accepted one but newer than that candidate, the
+      controller restarted its counter (a restarted controller keeping its publisher): accepted
+      (``restarts`` counts them) and the sequence continues from it.
+    """
+
+    def __init__(self):
+        # origin -> [last accepted seq, pending candidate or None, clock when last seen]
+        self.streams = {}
+        self.clock = 0
+        self.restarts = 0
+
+    def accept(self, seq: int, origin: int):
+        """``('', restarted)`` if ``seq`` is accepted from ``origin``, else ``(why, False)``."""
+        self.clock += 1
+        s = self.streams.get(origin)
+        if s is None:
+            if len(self.streams) >= PUBLISHER_SLOTS:
+                del self.streams[min(self.streams, key=lambda o: self.streams[o][2])]
+            self.streams[origin] = [seq, None, self.clock]
+            return "", False
+        s[2] = self.clock
+        last, pending = s[0], s[1]
+        if seq == last:
+            return f"duplicate seq {seq}", False
+        restarted = False
+        if not newer(seq, last):
+            if pending is not None and newer(seq, pending):
+                restarted = True
+                self.restarts += 1
+            else:
+                s[1] = seq
+                return f"seq {seq} not increasing (last {last})", False
+        s[0], s[1] = seq, None
+        return "", restarted
+
+
+def check_command(msg, seqs: Sequences, origin: int, torque_max, speed_max, now_ns: int) -> str:
+    """JointCommandRules + the Validator's sequence policy (``Sequences``); '' if valid, else
+    why not."""
     vals = list(msg.values)
     if msg.mode == vcc_msgs.MODE_TORQUE:
         lim = torque_max
@@ -290,14 +350,11 @@ def check_command(msg, last_seq: dict, origin: int, torque_max, speed_max, now_n
         return f"stale: {(now_ns - msg.t_ns) * 1e-6:.1f} ms old"
     if msg.t_ns > now_ns + MAX_FUTURE_NS:
         return "timestamp in the future"
-    last = last_seq.get(origin)
-    if last is not None:
-        if msg.seq == last:
-            return f"duplicate seq {msg.seq}"
-        if msg.seq < last:
-            return f"seq {msg.seq} not increasing (last {last})"
-    last_seq[origin] = msg.seq
-    return ""
+    why, restarted = seqs.accept(int(msg.seq), origin)
+    if restarted:
+        print(f"sim-robot: command seq restarted at {msg.seq} (publisher {origin:#x})",
+              file=sys.stderr)
+    return why
 
 
 def rotation(rows):
@@ -350,6 +407,9 @@ def main() -> int:
     ap.add_argument("--priority", type=int, default=60,
                     help="SCHED_FIFO priority of the plant like a robot controller's (0 = none; "
                          "a refusal is a warning)")
+    ap.add_argument("--remove-urdf", action="store_true",
+                    help="delete --urdf once compiled (a file generated for this run, e.g. "
+                         "from a DH table by vcc sim-robot)")
     ap.add_argument("--print-dynamics", action="store_true")
     ap.add_argument("--q", action="append", default=[], help="with --print-dynamics: a q, rad")
     args = ap.parse_args()
@@ -381,6 +441,11 @@ def main() -> int:
 
     true_model, tip_id, effort = build(mujoco, args, true_arm=True)
     nominal = Nominal(mujoco, build(mujoco, args, true_arm=False)[0])
+    if args.remove_urdf:
+        try:
+            os.remove(args.urdf)
+        except OSError as e:
+            print(f"sim-robot: warning: cannot remove {args.urdf}: {e}", file=sys.stderr)
     data = mujoco.MjData(true_model)
     data.qpos[:] = args.q0
     mujoco.mj_forward(true_model, data)
@@ -419,7 +484,7 @@ def main() -> int:
 
     timeout_ns = int(args.command_timeout_ms * 1e6)
     lease = Lease(int(args.lease_timeout_ms * 1e6), timeout_ns)
-    last_seq = {}
+    seqs = Sequences()
     active = vcc_msgs.MODE_HOLD
     values = np.zeros(n)
     last_cmd_ns = last_cmd_seq = 0
@@ -459,7 +524,7 @@ def main() -> int:
             now = vcc_msgs.monotonic_ns()
             why = lease.admit(msg.session, origin, now)
             if not why:
-                why = check_command(msg, last_seq, origin, effort, speed, now)
+                why = check_command(msg, seqs, origin, effort, speed, now)
             if why:
                 rejected += 1
                 if shown < 10:
@@ -546,7 +611,8 @@ def main() -> int:
         if wait > 0:
             time.sleep(wait * 1e-9)
     print(f"sim-robot: stopped after {seq} ticks; commands accepted {accepted} rejected "
-          f"{rejected}; {timeouts} command timeouts; {missed} missed ticks", flush=True)
+          f"{rejected} ({seqs.restarts} seq restarts); {timeouts} command timeouts; {missed} missed "
+          "ticks", flush=True)
     print(f"sim-robot: lease: granted {lease.granted} expired {lease.expired} released "
           f"{lease.released}; denied {lease.denied}; {lease.bans} publisher(s) banned",
           flush=True)

@@ -54,7 +54,7 @@ removes the stale resources of dead nodes of its domain. Prints a status line ev
 --backend mujoco: a plant nobody in this project wrote. The set-up is resolved as above, then this \
 process replaces itself with ipc_bridge/python/mujoco_plant.py (run by --python, default the venv \
 of ipc_bridge/python/setup_venv.sh): MuJoCo compiles the arm's URDF (robot.model / --robot, the \
-built-in UR5 as robots/ur5.urdf), with the model's armature, the URDF's damping, friction and \
+built-in UR5 as robots/ur5.urdf; a DH table in TOML is first written as a URDF of the same links, inertials and joints to $TMPDIR/vcc-mujoco-<pid>-<name>.urdf, frames in arm/src/export.rs, deleted once compiled), with the model's armature, the URDF's damping, friction and \
 effort limits (motor ctrlrange) and the same mismatch as the built-in plant (links 20 % heavier, \
 the 1 kg payload, viscous and dry friction as MuJoCo damping and frictionloss); the same \
 services, lease, validation, modes and command timeout; SCHED_FIFO 60 when allowed.";
@@ -140,6 +140,32 @@ fn pose_arg(r: &vcc_core::Mat3, t: &Vec3) -> String {
     list(v)
 }
 
+/// A DH table (TOML) for the MuJoCo plant, which reads URDF only: the table's [`Serial`] form
+/// (vcc_arm::dh::DhTable::to_serial, the same links, inertials and joints the project's model is
+/// built from) written as URDF (vcc_arm::export, frames stated there) to
+/// `$TMPDIR/vcc-mujoco-<pid>-<name>.urdf` (deleted by the plant once compiled); returns that path.
+///
+/// [`Serial`]: vcc_arm::Serial
+fn dh_as_urdf(path: &str, name: &str) -> Result<String, Failure> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Failure::usage(anyhow::anyhow!("--backend mujoco: {path}: {e}")))?;
+    let serial = vcc_arm::dh::DhTable::from_toml(&text)
+        .and_then(|t| t.to_serial())
+        .map_err(|e| Failure::usage(anyhow::anyhow!("--backend mujoco: {path}: {e}")))?;
+    let safe: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    let out = std::env::temp_dir().join(format!("vcc-mujoco-{}-{safe}.urdf", std::process::id()));
+    std::fs::write(&out, vcc_arm::export::to_urdf(name, &serial)).map_err(|e| {
+        Failure::other(anyhow::anyhow!(
+            "--backend mujoco: writing {}: {e}",
+            out.display()
+        ))
+    })?;
+    Ok(out.display().to_string())
+}
+
 /// The arguments of the MuJoCo plant for this set-up (the model's URDF and tip, the base, the
 /// mount, Q_START, the armature, the limits and the built-in plant's mismatch).
 fn mujoco_args(
@@ -148,13 +174,13 @@ fn mujoco_args(
     setup: &vcc_rt::setup::Setup,
     scene: &Ur5Scene,
 ) -> Result<Vec<String>, Failure> {
+    let generated = setup
+        .arm_spec
+        .as_ref()
+        .is_some_and(|p| p.ends_with(".toml"));
     let urdf = match &setup.arm_spec {
         None => UR5_URDF.to_owned(),
-        Some(p) if p.ends_with(".toml") => {
-            return Err(Failure::usage(anyhow::anyhow!(
-                "--backend mujoco: the arm model {p} is a DH table; MuJoCo needs a URDF"
-            )));
-        }
+        Some(p) if generated => dh_as_urdf(p, &setup.arm.name)?,
         Some(p) => p.clone(),
     };
     let chain = setup.chain.chain();
@@ -217,6 +243,10 @@ fn mujoco_args(
     argv.extend(v[1..].chunks(2).map(|p| p.join("=")));
     if args.quiet {
         argv.push("--quiet".into());
+    }
+    if generated {
+        // the plant deletes the generated URDF once MuJoCo has compiled it
+        argv.push("--remove-urdf".into());
     }
     Ok(argv)
 }

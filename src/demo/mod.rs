@@ -559,6 +559,7 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
                     continue;
                 };
                 track_last = Some(e);
+                tracker.seen(&e);
                 if let Some(ts) = track_start
                     && ts.elapsed() >= settle
                 {
@@ -642,6 +643,8 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
                     px: f64::NAN,
                     deg: f64::NAN,
                     offset_drift_px: f64::NAN,
+                    xs: Vec3::repeat(f64::NAN),
+                    xs_d: Vec3::repeat(f64::NAN),
                 });
                 writeln!(
                     out,
@@ -721,7 +724,8 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
                     out,
                     "tracking error after {} s of settling, {} frames over {} s: |e_lin| RMS \
                      {:.2} px (p50 {:.2}, p99 {:.2}, max {:.2}), |e_w| RMS {:.3} deg (max {:.3}); \
-                     frames not servoing {}; offset drift of the constant shifts RMS {:.2} px",
+                     frames not servoing {}; offset drift of the constant shifts RMS {:.2} px; \
+                     an arm left at its start: RMS {:.2} px",
                     args.track_settle,
                     tr.frames,
                     args.track_duration,
@@ -732,7 +736,8 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
                     tr.rms_deg,
                     tr.max_deg,
                     tr.not_servoing,
-                    tr.offset_drift_rms_px
+                    tr.offset_drift_rms_px,
+                    tr.still_rms_px
                 )?,
                 None => writeln!(out, "tracking error: no frame scored")?,
             }

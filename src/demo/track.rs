@@ -85,6 +85,10 @@ pub struct TrackError {
     /// `|(X_sd - X_s(target)) - xs_offset|`: how far the constant image shifts are from the
     /// nominal offset on `X_s` in this frame, px.
     pub offset_drift_px: f64,
+    /// The flange marker's `X_s` in this frame, px.
+    pub xs: Vec3,
+    /// The desired `X_sd` in this frame, px.
+    pub xs_d: Vec3,
 }
 
 fn observation(t: &TrueCorners, base: usize, shift: (Vec2, Vec2)) -> Option<StereoObservation> {
@@ -121,6 +125,8 @@ pub fn track_error(chain: &VisualChain, plan: &TrackPlan, t: &TrueCorners) -> Op
         px: (rf.xs - rd.xs).norm(),
         deg: angle(&(rf.r_s * rd.r_s.transpose())).to_degrees(),
         offset_drift_px: ((fd.centre - ft.centre) - plan.xs_offset).norm(),
+        xs: rf.xs,
+        xs_d: rd.xs,
     })
 }
 
@@ -155,6 +161,9 @@ pub struct Tracking {
     pub max_deg: f64,
     /// RMS of the offset drift ([`TrackError::offset_drift_px`]), px.
     pub offset_drift_rms_px: f64,
+    /// RMS of `|X_s(start) - X_sd|` over the same frames: the error of an arm left where it
+    /// started (ignoring the target), px; `NaN` without a start.
+    pub still_rms_px: f64,
 }
 
 /// Accumulates [`TrackError`]s of the window.
@@ -162,11 +171,21 @@ pub struct Tracking {
 pub struct TrackMeter {
     errors: Vec<TrackError>,
     not_servoing: usize,
+    start: Option<Vec3>,
 }
 
 impl TrackMeter {
-    /// Adds one frame (`servoing`: vcc-rt's state when it arrived).
+    /// Any frame before or in the window: the first one fixes the start `X_s` of the
+    /// motionless-arm baseline ([`Tracking::still_rms_px`]).
+    pub fn seen(&mut self, e: &TrackError) {
+        if self.start.is_none() {
+            self.start = Some(e.xs);
+        }
+    }
+
+    /// Adds one frame of the window (`servoing`: vcc-rt's state when it arrived).
     pub fn add(&mut self, e: TrackError, servoing: bool) {
+        self.seen(&e);
         self.errors.push(e);
         if !servoing {
             self.not_servoing += 1;
@@ -191,6 +210,15 @@ impl TrackMeter {
             rms_deg: rms(|e| e.deg),
             max_deg: self.errors.iter().map(|e| e.deg).fold(0.0, f64::max),
             offset_drift_rms_px: rms(|e| e.offset_drift_px),
+            still_rms_px: self.start.map_or(f64::NAN, |x0| {
+                (self
+                    .errors
+                    .iter()
+                    .map(|e| (x0 - e.xs_d).norm_squared())
+                    .sum::<f64>()
+                    / n as f64)
+                    .sqrt()
+            }),
         })
     }
 }
@@ -255,6 +283,25 @@ impl LatencyMeter {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_still_baseline_is_the_start_against_the_desired_view() {
+        let e = |xs: [f64; 3], xs_d: [f64; 3]| TrackError {
+            px: (Vec3::from(xs) - Vec3::from(xs_d)).norm(),
+            deg: 0.0,
+            offset_drift_px: 0.0,
+            xs: Vec3::from(xs),
+            xs_d: Vec3::from(xs_d),
+        };
+        let mut m = TrackMeter::default();
+        m.seen(&e([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]));
+        m.add(e([3.0, 4.0, 0.0], [3.0, 4.0, 0.0]), true);
+        m.add(e([0.0, 6.0, 0.0], [0.0, 8.0, 0.0]), false);
+        let r = m.result().unwrap();
+        assert!((r.still_rms_px - ((25.0 + 64.0) / 2.0_f64).sqrt()).abs() < 1e-12);
+        assert!((r.rms_px - 2.0_f64.sqrt()).abs() < 1e-12);
+        assert_eq!(r.not_servoing, 1);
+    }
 
     #[test]
     fn percentiles_are_nearest_rank() {
