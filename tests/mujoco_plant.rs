@@ -4,8 +4,12 @@
 //!   project's model of the same files (vcc-arm + vcc-core) at several joint angles: the URDF
 //!   was loaded as intended (frames, inertials, armature);
 //! * the plant takes commands like the built-in one: the lease holder's torque commands are
-//!   applied and echoed (`last_command_seq`, `mode`, `lease_session`), another session's are
-//!   refused, and it falls back to hold when the commands stop;
+//!   applied and echoed (`last_command_seq`, `mode`, `lease_session`), a restarted seq counter is
+//!   accepted at its second lower value, another session's commands are refused, and it falls back
+//!   to hold when the commands stop; its seq check decides as the Rust `Validator` on the same
+//!   streams;
+//! * DH tables reach MuJoCo as URDF (vcc_arm::export) with the same dynamics;
+//! * the adaptive SMC tracks the moving target marker on it (image path);
 //! * the adaptive sliding-mode controller converges on it in the three-process demo.
 //!
 //! Needs the venv of ipc_bridge/python/setup_venv.sh (created on first use, as the other Python
@@ -307,6 +311,28 @@ fn the_mujoco_plant_takes_commands_like_the_built_in_one() {
         q0[5],
         s.q[5]
     );
+
+    // A's controller restarts its counter on the same publisher: the first lower seq is
+    // rejected, the second (higher than the first) accepted as a restart (validate.rs's rule)
+    let restart = |seq: u64| {
+        let mut values = [0.0; 6];
+        values[5] = 5.0;
+        cmd_pub
+            .publish(&JointCommand {
+                t_ns: monotonic_ns(),
+                seq,
+                session: session_a,
+                mode: CommandMode::Torque as u32,
+                values,
+                ..JointCommand::default()
+            })
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(15));
+        latest_state(&state_sub).expect("state").last_command_seq
+    };
+    assert_eq!(restart(1), seq, "the first lower seq was applied");
+    assert_eq!(restart(2), 2, "the restarted counter was not accepted");
+    let seq = 2;
 
     // another session while A is active: refused (A keeps the lease)
     cmd_pub
