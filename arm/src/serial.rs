@@ -9,7 +9,7 @@
 //! chain regroups as `T_b0 = O_1 A_1`, `F_i = A_i^T O_{i+1} A_{i+1}` (i < 6) and
 //! `F_6 = A_6^T T_{L_6 tip}`: core frame {i} is `L_i O_{i+1} A_{i+1}` (the next joint's frame) and
 //! {6} is the tip. Each link's mass properties are re-expressed from `L_i` into {i}
-//! ([`Serial::link_to_core`]). Axis-aligned axes use exact permutation matrices for `A_i`.
+//! ([`ConvertedN::link_to_core`]). Axis-aligned axes use exact permutation matrices for `A_i`.
 
 use crate::error::{Error, Result};
 use vcc_core::pose::Pose;

@@ -4,7 +4,7 @@
 //! another process holds a slot, [`crate::qos`]); the **lease** decides whose commands a robot
 //! driver applies:
 //! * every controller draws a random non-zero 64-bit **session id** at start
-//!   ([`new_session_id`]) and puts it in every [`JointCommand`] (`session`);
+//!   ([`new_session_id`]) and puts it in every [`JointCommand`](crate::msgs::JointCommand) (`session`);
 //! * the driver ([`CommandLease`]) grants the lease to the first valid command when none is
 //!   held and binds it to that command's session **and** iceoryx2 publisher id; from then on it
 //!   applies only commands with both, and echoes the holder's session in every

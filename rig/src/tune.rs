@@ -6,7 +6,7 @@
 //! rig is checked over is [`workspace_of`]: the rig file's `[workspace]` table; else, for the
 //! built-in rigs (and files named `o`, `a`, `tripod`), their Monte Carlo box of docs/method.md §9;
 //! else [`DEFAULT_HALF_SIZE`] = ±0.1 m around
-//! [`workspace_centre`](vcc_core::robot::placement::workspace_centre).
+//! [`vcc_core::robot::placement::workspace_centre`].
 //!
 //! **Conditioning over the box** ([`conditioning`]): at every sample the checks of
 //! docs/method.md §2.4 with the default [`Limits`] (depths `>= 0.05` m in both cameras, virtual
@@ -92,7 +92,7 @@ impl WorkspaceSource {
 
 /// The default box of a rig without a declared workspace: the Monte Carlo box for the names `o`,
 /// `a`, `tripod`, else ±[`DEFAULT_HALF_SIZE`] around
-/// [`workspace_centre`](vcc_core::robot::placement::workspace_centre) (m, frame 0).
+/// [`vcc_core::robot::placement::workspace_centre`] (m, frame 0).
 pub fn default_workspace(name: &str, setup: &RigSetup) -> (WorkspaceBox, WorkspaceSource) {
     match builtin_workspace(name) {
         Some(b) => (b, WorkspaceSource::Builtin),

@@ -8,7 +8,7 @@
 //! ([`Ur5Plant`], RK4, torque held) advances by `dt`. Controllers: the adaptive SMC with torque
 //! output ([`ControllerKind::Smc`]), the SMC with velocity output and the kinematic law
 //! `J_s^-1 (dW_sd - K_p e)`, both through the inner velocity loop of [`VelocityServo`]. A
-//! controller error applies [`SmcController::fallback`] (hold) or zero velocity for that tick and
+//! controller error applies [`SmcController::fallback`](vcc_core::control::smc::SmcController::fallback) (hold) or zero velocity for that tick and
 //! is counted.
 //!
 //! **Scene.** The marker's start pose faces both cameras at the rig's workspace centre

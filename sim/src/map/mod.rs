@@ -11,7 +11,7 @@
 //!
 //! Units: m for positions and depths; `cond` is dimensionless (2-norm, `J_X` in px/m).
 //!
-//! This module computes the map; [`render`] draws it ([`plot_map`]).
+//! This module computes the map; `render` draws it ([`plot_map`]).
 
 mod render;
 
