@@ -17,6 +17,7 @@
 //! * [`app`]: the process (real-time set-up, loop and status threads, shutdown, exit codes);
 //! * [`os`]: memory locking, CPU affinity, `SCHED_FIFO`, absolute-deadline sleeps on
 //!   `CLOCK_MONOTONIC`, stack pre-faulting and a description of the machine;
+//! * [`ipc_floor`]: the iceoryx2 calls of one cycle timed call by call (`vcc bench ipc-floor`);
 //! * [`bench`](mod@bench): the worst-case timing harness (pre-sized hdrhistogram, cache eviction between
 //!   steps, timer overhead), the 1 kHz wake-up jitter loop and a `cyclictest` runner.
 //!
@@ -28,6 +29,7 @@ pub mod cli;
 pub mod config;
 pub mod controller;
 pub mod cycle;
+pub mod ipc_floor;
 pub mod os;
 pub mod ports;
 pub mod safety;

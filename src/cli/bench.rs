@@ -20,6 +20,9 @@ use vcc_rt::os::{self, RtRequest, RtStatus};
 
 use super::Failure;
 
+mod ipc_floor;
+pub use ipc_floor::IpcFloorArgs;
+
 use vcc_sim::bench_inputs as inputs;
 
 /// Long help of `vcc bench`.
@@ -46,6 +49,11 @@ printed side by side.
 
 count: N untimed steps of one law, for `valgrind --tool=callgrind` (docs/callgrind.md).
 
+ipc-floor: the iceoryx2 calls one vcc-rt cycle makes (receive until empty on the joint-state and \
+feature subscribers, one target receive, the command publish), each timed, with a producer thread \
+publishing joint states at 1 kHz and features at 30 Hz: after a sleep to a 1 ms deadline (the \
+cycle's conditions) and back to back (warm).
+
 Wall-clock numbers depend on the machine and its load: every report names the machine, the \
 kernel and the real-time settings that were in force. Nothing here is asserted by tests.";
 
@@ -62,6 +70,8 @@ pub enum BenchCommand {
     Jitter(JitterArgs),
     /// N untimed steps of one law (instruction counting under callgrind).
     Count(CountArgs),
+    /// The iceoryx2 calls of one vcc-rt cycle, timed call by call, after 1 ms sleeps and warm.
+    IpcFloor(IpcFloorArgs),
     /// The names of the controllers the harness knows, one per line.
     List,
 }
@@ -288,6 +298,7 @@ pub fn run_command(cmd: &BenchCommand, out: &mut dyn Write) -> Result<(), Failur
         BenchCommand::WorstCase(a) => worst_case(a, out),
         BenchCommand::Jitter(a) => jitter(a, out),
         BenchCommand::Count(a) => count(a, out),
+        BenchCommand::IpcFloor(a) => ipc_floor::ipc_floor(a, out),
         BenchCommand::List => {
             for c in Controller::all() {
                 writeln!(out, "{}", c.name())?;
