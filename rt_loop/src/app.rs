@@ -572,9 +572,12 @@ fn rt_thread(
     let j_t = Topic::<JointState>::open(&node, domain).map_err(AppError::Ipc)?;
     let c_t = Topic::<JointCommand>::open(&node, domain).map_err(AppError::Ipc)?;
     let t_t = Topic::<Target>::open(&node, domain).map_err(AppError::Ipc)?;
+    // Buffers of one sample for the features and joint states: only the newest counts, and one
+    // receive takes it (no draining call, `ports::CyclePorts::poll_some`); samples the loop
+    // never saw show as gaps in `seq` (the validators' `missed`).
     let ports = CyclePorts {
-        features: f_t.subscriber(None).map_err(AppError::Ipc)?,
-        joints: j_t.subscriber(None).map_err(AppError::Ipc)?,
+        features: f_t.subscriber(Some(1)).map_err(AppError::Ipc)?,
+        joints: j_t.subscriber(Some(1)).map_err(AppError::Ipc)?,
         commands: c_t.publisher().map_err(AppError::Ipc)?,
         targets: t_t.subscriber(None).map_err(AppError::Ipc)?,
     };

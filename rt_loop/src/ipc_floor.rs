@@ -13,6 +13,9 @@
 //!   it is empty (the first call returns the waiting sample, the second finds the buffer empty),
 //!   the same on the features subscriber, one `receive` on the target subscriber (`target_every`
 //!   = 1: the worst cycle) and the publish of a `JointCommand` (`loan_uninit`, write, `send`);
+//! * **spin**: as *cycle*, busy-waiting to each deadline instead of sleeping (`loop.spin_us` of
+//!   a whole period: the core stays in the process, the producer's writes still arrive from
+//!   another core);
 //! * **warm**: the same calls back to back, no sleep (caches and branch predictors warm);
 //! * **buffer 1, once**: as *cycle*, with joint-state and feature subscribers of buffer size 1
 //!   received from once per cycle (no draining call): the cheaper legal sequence when only the
@@ -108,6 +111,9 @@ impl CallStats {
 pub struct FloorReport {
     /// The sleeping mode (the cycle's conditions).
     pub cycle: CallStats,
+    /// The spinning mode: as the sleeping one, busy-waiting to each deadline instead of sleeping
+    /// (`loop.spin_us` = the whole period: the core never leaves the process).
+    pub spin: CallStats,
     /// The warm mode (back to back).
     pub warm: CallStats,
     /// The sleeping mode with buffer-1 joint-state and feature subscribers received from once
@@ -272,9 +278,15 @@ fn clock_pair(samples: usize) -> Summary {
     summarize(&h)
 }
 
-/// Measures the floor (see the module documentation). The calling thread is the measuring one:
-/// pin it and set its policy before (as `vcc bench` does with `--cpu` / `--fifo`).
-pub fn measure_floor(opts: &FloorOptions) -> Result<FloorReport, FloorError> {
+/// Measures the floor (see the module documentation). The calling thread is the measuring one;
+/// `setup` runs on it after the producer thread started (pin it and set its policy there, as
+/// `vcc bench` does with `--cpu` / `--fifo`, so that the producer keeps the caller's earlier
+/// affinity and policy, as `vcc sim-robot` beside `vcc rt`); its result is returned beside the
+/// report.
+pub fn measure_floor<R>(
+    opts: &FloorOptions,
+    setup: impl FnOnce() -> R,
+) -> Result<(FloorReport, R), FloorError> {
     let domain = Domain::new(&format!("floor-{}", std::process::id()))?;
     let ready = Arc::new(AtomicBool::new(false));
     let stop = Arc::new(AtomicBool::new(false));
@@ -283,19 +295,22 @@ pub fn measure_floor(opts: &FloorOptions) -> Result<FloorReport, FloorError> {
         let (jp, fe) = (opts.joint_period_ns, opts.features_every);
         std::thread::spawn(move || producer(&domain, jp, fe, &ready, &stop))
     };
+    let set = setup();
     let result = measure_with_producer(opts, &domain, &ready);
     stop.store(true, Ordering::Release);
     let counts = thread.join().map_err(|_| FloorError::Producer("finish"))?;
-    let (cycle, warm, cycle_single, clock) = result?;
+    let (cycle, spin, warm, cycle_single, clock) = result?;
     let (sent, received) = counts?;
-    Ok(FloorReport {
+    let report = FloorReport {
         cycle,
+        spin,
         warm,
         cycle_single,
         clock,
         joint_states_sent: sent,
         commands_received: received,
-    })
+    };
+    Ok((report, set))
 }
 
 /// Waits for `ready`, at most [`TIMEOUT`].
@@ -346,6 +361,7 @@ fn sleeping(
     ports: &Ports,
     opts: &FloorOptions,
     until_empty: bool,
+    spin: bool,
     cmd: &mut JointCommand,
 ) -> Result<CallStats, FloorError> {
     let period = i64::try_from(opts.period_ns).unwrap_or(1_000_000);
@@ -353,7 +369,13 @@ fn sleeping(
     let mut stats = CallStats::new();
     let mut next = os::add_ns(&os::monotonic_now(), period);
     for k in 0..opts.warmup + opts.cycles {
-        os::sleep_until(&next)?;
+        if spin {
+            while os::diff_ns(&os::monotonic_now(), &next) < 0 {
+                std::hint::spin_loop();
+            }
+        } else {
+            os::sleep_until(&next)?;
+        }
         next = os::add_ns(&next, period);
         let s = if k < opts.warmup {
             &mut scratch
@@ -373,13 +395,14 @@ fn measure_with_producer(
     opts: &FloorOptions,
     domain: &Domain,
     ready: &AtomicBool,
-) -> Result<(CallStats, CallStats, CallStats, Summary), FloorError> {
+) -> Result<(CallStats, CallStats, CallStats, CallStats, Summary), FloorError> {
     wait_for("start", || ready.load(Ordering::Acquire))?;
     let (node, _) = vcc_ipc::create_node(domain, "floor-rt")?;
     let mut cmd = JointCommand::default();
     let clock = clock_pair(100_000);
     let ports = connected_ports(&node, domain, None)?;
-    let cycle = sleeping(&ports, opts, true, &mut cmd)?;
+    let cycle = sleeping(&ports, opts, true, false, &mut cmd)?;
+    let spin = sleeping(&ports, opts, true, true, &mut cmd)?;
     let mut scratch = CallStats::new();
     let mut warm = CallStats::new();
     for k in 0..opts.warmup + opts.warm_iterations {
@@ -392,10 +415,10 @@ fn measure_with_producer(
     }
     drop(ports);
     let ports = connected_ports(&node, domain, Some(1))?;
-    let cycle_single = sleeping(&ports, opts, false, &mut cmd)?;
+    let cycle_single = sleeping(&ports, opts, false, false, &mut cmd)?;
     drop(ports);
     drop(node);
-    Ok((cycle, warm, cycle_single, clock))
+    Ok((cycle, spin, warm, cycle_single, clock))
 }
 
 #[cfg(test)]
@@ -410,10 +433,11 @@ mod tests {
             warmup: 5,
             ..FloorOptions::default()
         };
-        let r = measure_floor(&opts).unwrap();
+        let (r, ()) = measure_floor(&opts, || ()).unwrap();
         let sum = CallStats::NAMES.len() - 1;
         for (mode, s, n) in [
             ("cycle", &r.cycle, opts.cycles),
+            ("spin", &r.spin, opts.cycles),
             ("warm", &r.warm, opts.warm_iterations),
             ("buffer 1", &r.cycle_single, opts.cycles),
         ] {

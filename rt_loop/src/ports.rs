@@ -39,6 +39,34 @@ pub struct Phases {
     pub end_ns: u64,
 }
 
+/// The newest sample of `sub`, counting older ones in `skipped` and errors in `errors`. A
+/// subscriber with a buffer of one sample holds only the newest (the services overflow safely:
+/// a new sample replaces the held one), so one `receive` takes it and the draining call that
+/// would find the buffer empty is not made (`vcc bench ipc-floor` times that call: about a
+/// microsecond on a core woken from a 1 ms sleep); a larger buffer is drained.
+fn newest<M: vcc_ipc::Message>(
+    sub: &Subscriber<M>,
+    skipped: &mut u64,
+    errors: &mut u64,
+) -> Option<Received<M>> {
+    let r = if sub.buffer_size() == 1 {
+        sub.receive().map(|r| r.map(|r| (r, 0)))
+    } else {
+        sub.receive_latest()
+    };
+    match r {
+        Ok(Some((r, n))) => {
+            *skipped += n as u64;
+            Some(r)
+        }
+        Ok(None) => None,
+        Err(_) => {
+            *errors += 1;
+            None
+        }
+    }
+}
+
 /// The iceoryx2 ports of the real-time thread (created before arming, on that thread).
 #[derive(Debug)]
 pub struct CyclePorts {
@@ -73,37 +101,20 @@ impl CyclePorts {
     /// [`CyclePorts::poll`], with the Target service only if `with_target` (it is polled at a
     /// lower rate, `loop.target_every`).
     pub fn poll_some(&self, counters: &mut Counters, with_target: bool) -> Polled {
-        let features = match self.features.receive_latest() {
-            Ok(Some((r, skipped))) => {
-                counters.features_skipped += skipped as u64;
-                Some(r)
-            }
-            Ok(None) => None,
-            Err(_) => {
-                counters.receive_errors += 1;
-                None
-            }
-        };
-        let joint = match self.joints.receive_latest() {
-            Ok(Some((r, skipped))) => {
-                counters.joints_skipped += skipped as u64;
-                Some(r)
-            }
-            Ok(None) => None,
-            Err(_) => {
-                counters.receive_errors += 1;
-                None
-            }
-        };
+        let features = newest(
+            &self.features,
+            &mut counters.features_skipped,
+            &mut counters.receive_errors,
+        );
+        let joint = newest(
+            &self.joints,
+            &mut counters.joints_skipped,
+            &mut counters.receive_errors,
+        );
         // Only the newest target counts: older ones were replaced before they took effect.
         let target = if with_target {
-            match self.targets.receive_latest() {
-                Ok(r) => r.map(|(r, _)| r),
-                Err(_) => {
-                    counters.receive_errors += 1;
-                    None
-                }
-            }
+            let mut skipped = 0;
+            newest(&self.targets, &mut skipped, &mut counters.receive_errors)
         } else {
             None
         };

@@ -36,7 +36,7 @@ fn us(ns: u64) -> String {
     format!("{:.2}", ns as f64 / 1e3)
 }
 
-fn row(md: &mut String, name: &str, cols: [&Summary; 3]) {
+fn row(md: &mut String, name: &str, cols: [&Summary; 4]) {
     let _ = write!(md, "| {name} |");
     for c in cols {
         let _ = write!(md, " {} | {} | {} |", c.count, us(c.p50), us(c.p99));
@@ -56,15 +56,18 @@ fn summaries_json(s: &CallStats) -> serde_json::Value {
 /// Runs `vcc bench ipc-floor`.
 pub fn ipc_floor(args: &IpcFloorArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let machine = os::machine_info();
-    let rt = args.rt.apply(&mut std::io::stderr());
     let opts = FloorOptions {
         cycles: args.cycles,
         warm_iterations: args.warm,
         ..FloorOptions::default()
     };
-    let r = measure_floor(&opts).map_err(|e| Failure::other(anyhow::anyhow!("ipc floor: {e}")))?;
-    let (cyc, warm, single) = (
+    // The real-time set-up applies to the measuring thread only (the producer thread is started
+    // before it, as `vcc sim-robot` runs beside `vcc rt`).
+    let (r, rt) = measure_floor(&opts, || args.rt.apply(&mut std::io::stderr()))
+        .map_err(|e| Failure::other(anyhow::anyhow!("ipc floor: {e}")))?;
+    let (cyc, spin, warm, single) = (
         r.cycle.summaries(),
+        r.spin.summaries(),
         r.warm.summaries(),
         r.cycle_single.summaries(),
     );
@@ -89,17 +92,17 @@ pub fn ipc_floor(args: &IpcFloorArgs, out: &mut dyn Write) -> Result<(), Failure
     );
     let _ = writeln!(
         md,
-        "cycle: after a sleep to a 1 ms deadline, subscribers drained as vcc-rt does; warm: the \
-         same back to back; buffer 1, once: after the sleep, buffer-1 subscribers received from \
-         once (no draining call).\n"
+        "cycle: after a sleep to a 1 ms deadline, subscribers drained as vcc-rt does; spin: the \
+         same, busy-waiting to the deadline; warm: the same calls back to back; buffer 1, once: \
+         after the sleep, buffer-1 subscribers received from once (no draining call).\n"
     );
     let _ = writeln!(
         md,
-        "| call (us) | cycle: calls | p50 | p99 | warm: calls | p50 | p99 | buffer 1, once: calls | p50 | p99 |"
+        "| call (us) | cycle: calls | p50 | p99 | spin: calls | p50 | p99 | warm: calls | p50 | p99 | buffer 1, once: calls | p50 | p99 |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (k, name) in CallStats::NAMES.iter().enumerate() {
-        row(&mut md, name, [&cyc[k], &warm[k], &single[k]]);
+        row(&mut md, name, [&cyc[k], &spin[k], &warm[k], &single[k]]);
     }
     out.write_all(md.as_bytes())?;
     let doc = json!({
@@ -115,6 +118,7 @@ pub fn ipc_floor(args: &IpcFloorArgs, out: &mut dyn Write) -> Result<(), Failure
         },
         "clock_pair_ns": r.clock,
         "cycle": summaries_json(&r.cycle),
+        "spin": summaries_json(&r.spin),
         "warm": summaries_json(&r.warm),
         "cycle_buffer1_once": summaries_json(&r.cycle_single),
         "joint_states_sent": r.joint_states_sent,
