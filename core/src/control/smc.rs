@@ -30,9 +30,14 @@
 
 use super::visual_chain::{JsFactor, VisualChain, VisualMeasurement, VisualReference};
 use crate::error::{Error, Result, finite};
-use crate::robot::{N_RIGID, ThetaFriction};
+use crate::robot::{JOINTS, LinkFrames, N_RIGID, ThetaFriction};
 use crate::vcc::MarkerFeatures;
-use crate::{Vec3, Vec6};
+use crate::{Mat3, Vec3, Vec6};
+
+#[cfg(test)]
+mod reference;
+#[cfg(test)]
+mod tests;
 
 /// How `sgn_eps` is evaluated (docs/method.md §7 step 4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -338,6 +343,11 @@ struct Surface {
     fac: JsFactor,
     dd_w: Vec6,
     s_s: Vec6,
+    /// The local transforms of `q` ([`crate::robot::Chain::locals`]), shared by `J(q)` and the
+    /// regressor.
+    locals: [(Mat3, Vec3); JOINTS],
+    /// The link frames of `q`.
+    frames: LinkFrames<JOINTS>,
 }
 
 /// The uniform factor that brings every `|x_i|` within `lim_i`.
@@ -446,10 +456,21 @@ impl SmcController {
             Some((f, r, m)) if f == inp.features && r == inp.reference => *m,
             _ => self.chain.measure(inp.features, inp.reference)?,
         };
-        let fac = self.chain.factor_with(&inp.q, &m.j_x)?;
+        // one forward kinematics of q for J(q) (the factor) and the regressor
+        let robot = self.chain.chain();
+        let locals = robot.locals(&inp.q);
+        let frames = robot.link_frames_from_locals(&locals);
+        let fac = self.chain.factor_with_frames(&frames, &m.j_x)?;
         let dd_w = fac.apply(&inp.qdot) - inp.reference.dw;
         let s_s = dd_w + self.cfg.k_p.component_mul(&m.e);
-        Ok(Surface { m, fac, dd_w, s_s })
+        Ok(Surface {
+            m,
+            fac,
+            dd_w,
+            s_s,
+            locals,
+            frames,
+        })
     }
 
     /// Restarts the controller at `t0 = inputs.t`: `sigma1 = sigma2 = 0`, `S_s(t0)` from the
@@ -517,24 +538,37 @@ impl SmcController {
                 - cfg.k_1.component_mul(&s_delta)
                 - cfg.k_2.component_mul(&sg);
             // d/dt (scale qdot_r_raw) with the scale held: scale J_s^-1 (ddW_sr - Jdot_s qdot_r_raw)
-            let jdot =
-                self.chain
-                    .jdot_factored(&sf.fac, &inp.q, &inp.qdot, &sf.m.p_o, &qdot_r_raw)?;
+            let jdot = self.chain.jdot_factored_lean(
+                &sf.fac,
+                &inp.q,
+                &inp.qdot,
+                &sf.m.p_o,
+                &qdot_r_raw,
+            )?;
             qddot_r = sf.fac.solve(&(ddw_sr - jdot)) * scale;
-            let y = self
-                .chain
-                .chain()
-                .regressor_friction(&inp.q, &inp.qdot, &qdot_r, &qddot_r)?;
+            finite(&qdot_r)?;
+            finite(&qddot_r)?;
+            // the regressor by its non-zero entries, on the frames of q computed once
+            let y = self.chain.chain().regressor_friction_sparse_with(
+                &sf.locals, &sf.frames, &inp.qdot, &qdot_r, &qddot_r,
+            );
             if cfg.adaptation {
                 let g = y.tr_mul(&s_q);
-                let leak = (theta - self.theta0) * cfg.leakage;
-                theta -= (cfg.gamma.component_mul(&g) + leak) * inp.dt;
+                // theta -= (Gamma g + sigma (theta - theta0)) dt, element by element
+                for (((t, t0), gk), gam) in theta
+                    .iter_mut()
+                    .zip(self.theta0.iter())
+                    .zip(g.iter())
+                    .zip(cfg.gamma.iter())
+                {
+                    *t -= (gam * gk + (*t - t0) * cfg.leakage) * inp.dt;
+                }
                 if cfg.project {
                     project_signs(&mut theta);
                 }
             }
             tau_raw =
-                -cfg.k_d.component_mul(&s_q) + y * theta + cfg.armature.component_mul(&qddot_r);
+                -cfg.k_d.component_mul(&s_q) + y.mul(&theta) + cfg.armature.component_mul(&qddot_r);
             for ((t, raw), lim) in tau
                 .iter_mut()
                 .zip(tau_raw.iter())

@@ -23,7 +23,7 @@ use crate::error::{Error, Result, finite};
 use crate::linalg::{Lu, cond6};
 use crate::orientation::{ErrorKind, FrameKind, checked_frame, orientation_error, visual_frame};
 use crate::pose::Pose;
-use crate::robot::Chain;
+use crate::robot::{Chain, JOINTS, LinkFrames};
 use crate::vcc::{JwOption, MarkerFeatures, VccModel};
 use crate::{Mat3, Mat6, Vec3, Vec6};
 
@@ -424,6 +424,38 @@ impl VisualChain {
         Ok((plus - minus) / (2.0 * h))
     }
 
+    /// [`VisualChain::apply_at`] without forming `J(q)`: the same result bit for bit
+    /// ([`Chain::jacobian_mul`] sums the same products in the same order).
+    fn apply_at_lean(&self, q: &Vec6, p_o: &Vec3, x: &Vec6) -> Result<Vec6> {
+        let j_x = self.model.jacobian(p_o)?;
+        let frames = self.chain.link_frames(q)?;
+        let lever = frames.flange().r * self.mount.t;
+        let jx = self.chain.jacobian_mul(&frames, x);
+        Ok(img_apply(
+            &j_x,
+            &self.j_w,
+            &ad_apply(&self.base.r, &lever, &jx),
+        ))
+    }
+
+    /// `Jdot_s qdot_r` of [`VisualChain::jdot_factored`] (the same central difference, bit for
+    /// bit) with the lean evaluation of `J_s x` ([`VisualChain::apply_at_lean`]).
+    pub(crate) fn jdot_factored_lean(
+        &self,
+        fac: &JsFactor,
+        q: &Vec6,
+        qdot: &Vec6,
+        p_o: &Vec3,
+        qdot_r: &Vec6,
+    ) -> Result<Vec6> {
+        let tw = fac.twist(qdot);
+        let pdot = tw.fixed_rows::<3>(0).into_owned();
+        let h = JDOT_STEP;
+        let plus = self.apply_at_lean(&(q + qdot * h), &(p_o + pdot * h), qdot_r)?;
+        let minus = self.apply_at_lean(&(q - qdot * h), &(p_o - pdot * h), qdot_r)?;
+        Ok((plus - minus) / (2.0 * h))
+    }
+
     /// The visual frame `R_s` of a set of features (docs/method.md §4.2, the chain's frame kind).
     pub fn visual_frame(&self, f: &MarkerFeatures) -> Result<Mat3> {
         visual_frame(&self.model, f, self.opts.frame, self.opts.ysign)
@@ -449,6 +481,22 @@ impl VisualChain {
     /// [`VisualChain::factor`] with `J_X` already checked.
     pub(crate) fn factor_with(&self, q: &Vec6, j_x: &Mat3) -> Result<JsFactor> {
         let (lever, j) = self.kinematics(q)?;
+        self.factor_parts(lever, j, j_x)
+    }
+
+    /// [`VisualChain::factor_with`] from the link frames of `q` already computed
+    /// ([`Chain::link_frames`]): the same factor bit for bit.
+    pub(crate) fn factor_with_frames(
+        &self,
+        frames: &LinkFrames<JOINTS>,
+        j_x: &Mat3,
+    ) -> Result<JsFactor> {
+        let lever = frames.flange().r * self.mount.t;
+        let j = self.chain.jacobian_of_link_frames(frames);
+        self.factor_parts(lever, j, j_x)
+    }
+
+    fn factor_parts(&self, lever: Vec3, j: Mat6, j_x: &Mat3) -> Result<JsFactor> {
         // The 6x6 SVD behind cond6 is the most expensive part of a control tick. The Frobenius
         // bound cond_F = ||J||_F ||J^-1||_F >= cond_2 (and <= 6 cond_2) comes from the LU that
         // the exact solve needs anyway: when it is inside the exact-solve region, cond_2 is too,
@@ -486,7 +534,9 @@ impl VisualChain {
         })
     }
 
-    /// `Jdot_s qdot_r` reusing a factor's twist map (see [`VisualChain::jdot_qdot_r`]).
+    /// `Jdot_s qdot_r` reusing a factor's twist map (see [`VisualChain::jdot_qdot_r`]); the
+    /// reference of [`VisualChain::jdot_factored_lean`].
+    #[cfg(test)]
     pub(crate) fn jdot_factored(
         &self,
         fac: &JsFactor,

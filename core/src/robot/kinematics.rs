@@ -105,6 +105,26 @@ impl<const N: usize> Chain<N> {
         self.point_jacobian(frames, N)
     }
 
+    /// `J(q) x` (flange twist `[v_N; w_N]` in b, m/s and rad/s, for joint velocities `x`) from
+    /// frames already computed by [`Chain::link_frames`], without forming `J`: the columns of
+    /// [`Chain::jacobian_of_link_frames`] weighted by `x` and summed in column order, i.e. the
+    /// matrix-vector product's result bit for bit.
+    pub fn jacobian_mul(&self, frames: &LinkFrames<N>, x: &JointVec<N>) -> Vec6 {
+        let pn = frames.flange().t;
+        let mut out = Vec6::zeros();
+        for ((f, jc), xk) in frames.iter().zip(self.joints.iter()).zip(x.iter()) {
+            let z = f.r.column(2).into_owned();
+            let col = if jc.kind == JointKind::Prismatic {
+                Vec6::new(z.x, z.y, z.z, 0.0, 0.0, 0.0)
+            } else {
+                let v = z.cross(&(pn - f.t));
+                Vec6::new(v.x, v.y, v.z, z.x, z.y, z.z)
+            };
+            out += col * *xk;
+        }
+        out
+    }
+
     /// Geometric Jacobian of the origin of frame {i} (i = 0..N) in b: column j <= i is
     /// `[z_{j-1} x (p_i - p_{j-1}); z_{j-1}]` (revolute) or `[z_{j-1}; 0]` (prismatic), later
     /// columns are zero.

@@ -39,7 +39,8 @@ pub use dh::{DhJoint, Joint, JointKind};
 pub use dynamics::Gravity;
 pub use inertia::{CylinderAxis, InertialParams, LinkInertia, PARAMS_PER_LINK};
 pub use regressor::{
-    N_FRICTION, N_RIGID, N_WITH_FRICTION, Regressor, RegressorFriction, Theta, ThetaFriction,
+    N_FRICTION, N_RIGID, N_WITH_FRICTION, Regressor, RegressorFriction, SparseRegressor, Theta,
+    ThetaFriction,
 };
 
 use crate::Vec3;
