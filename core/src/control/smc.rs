@@ -30,7 +30,7 @@
 
 use super::visual_chain::{JsFactor, VisualChain, VisualMeasurement, VisualReference};
 use crate::error::{Error, Result, finite};
-use crate::robot::{JOINTS, LinkFrames, N_RIGID, ThetaFriction};
+use crate::robot::{JOINTS, N_RIGID, ThetaFriction};
 use crate::vcc::MarkerFeatures;
 use crate::{Mat3, Vec3, Vec6};
 
@@ -346,8 +346,6 @@ struct Surface {
     /// The local transforms of `q` ([`crate::robot::Chain::locals`]), shared by `J(q)` and the
     /// regressor.
     locals: [(Mat3, Vec3); JOINTS],
-    /// The link frames of `q`.
-    frames: LinkFrames<JOINTS>,
 }
 
 /// The uniform factor that brings every `|x_i|` within `lim_i`.
@@ -469,7 +467,6 @@ impl SmcController {
             dd_w,
             s_s,
             locals,
-            frames,
         })
     }
 
@@ -548,10 +545,11 @@ impl SmcController {
             qddot_r = sf.fac.solve(&(ddw_sr - jdot)) * scale;
             finite(&qdot_r)?;
             finite(&qddot_r)?;
-            // the regressor by its non-zero entries, on the frames of q computed once
-            let y = self.chain.chain().regressor_friction_sparse_with(
-                &sf.locals, &sf.frames, &inp.qdot, &qdot_r, &qddot_r,
-            );
+            // the regressor's two products without forming it, on the locals of q computed once
+            let y = self
+                .chain
+                .chain()
+                .regressor_terms(&sf.locals, &inp.qdot, &qdot_r, &qddot_r);
             if cfg.adaptation {
                 let g = y.tr_mul(&s_q);
                 // theta -= (Gamma g + sigma (theta - theta0)) dt, element by element

@@ -39,7 +39,7 @@ pub use dh::{DhJoint, Joint, JointKind};
 pub use dynamics::Gravity;
 pub use inertia::{CylinderAxis, InertialParams, LinkInertia, PARAMS_PER_LINK};
 pub use regressor::{
-    N_FRICTION, N_RIGID, N_WITH_FRICTION, Regressor, RegressorFriction, SparseRegressor, Theta,
+    N_FRICTION, N_RIGID, N_WITH_FRICTION, Regressor, RegressorFriction, RegressorTerms, Theta,
     ThetaFriction,
 };
 

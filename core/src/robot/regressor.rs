@@ -40,90 +40,172 @@ pub type Theta = SVector<f64, N_RIGID>;
 /// The 72 parameters: rigid body, then `Fv_1..6` (N m s/rad), then `Fc_1..6` (N m).
 pub type ThetaFriction = SVector<f64, N_WITH_FRICTION>;
 
-/// Number of (link i, joint j <= i) pairs: the non-zero 1 x 10 blocks of the regressor (21).
-const N_TRI: usize = JOINTS * (JOINTS + 1) / 2;
-
-/// Index of the block of link i (0-based) on the row of joint j <= i.
-#[inline]
-const fn tri(i: usize, j: usize) -> usize {
-    i * (i + 1) / 2 + j
+/// What the regressor's products need of one link (in {i} axes): the combined
+/// `acc = acc_a + (acc_+ - acc_-)/4` and `dw = dw_a + (dw_+ - dw_-)/4` of the three sweeps of the
+/// module docs, and the angular velocities `w_+`, `w_-` of the two velocity sweeps (the sweep
+/// `a` is at rest).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LinkTerm {
+    acc: Vec3,
+    dw: Vec3,
+    wp: Vec3,
+    wm: Vec3,
 }
 
-/// The 6 x 72 regressor with friction ([`Chain::regressor_friction`]) stored by its non-zero
-/// entries: link i's 10 columns on the rows of joints `j <= i` (the rigid-body block is upper
-/// block-triangular), the `Fv` columns `diag(qdot_r)` and the `Fc` columns
-/// `diag(tanh(qdot/0.01))`. Its products give the dense matrix's results bit for bit (the same
-/// products summed in the same order; the skipped terms are zeros).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SparseRegressor {
-    /// `rows[tri(i, j)]`: link i's 10 columns on joint j's row (N m per unit parameter).
-    rows: [[f64; PARAMS_PER_LINK]; N_TRI],
+/// The regressor with friction ([`Chain::regressor_friction`]) as the link terms it is made of,
+/// for its two products without forming it: `Y_r Theta` ([`RegressorTerms::mul`], a backward
+/// Newton-Euler pass with the link wrenches `F = m acc + K h`, `N = h x acc + L I6`) and
+/// `Y_r^T s` ([`RegressorTerms::tr_mul`], a velocity sweep of `s`: for link i,
+/// `sum_{j<=i} s_j row_ij = [Zr . acc, K^T Zr + acc x Z, L^T Z]` with `Z`, `Zr` the angular
+/// velocity and origin velocity of link i for joint velocities `s`). Equal to the dense products
+/// up to rounding (the same terms summed in another order).
+#[derive(Debug, Clone, Copy)]
+pub struct RegressorTerms<'a> {
+    chain: &'a Chain<JOINTS>,
+    locals: &'a [(Mat3, Vec3); JOINTS],
+    links: [LinkTerm; JOINTS],
     /// The diagonal of the `Fv` block, `qdot_r` (rad/s).
     fv: Vec6,
     /// The diagonal of the `Fc` block, `tanh(qdot/0.01)`.
     fc: Vec6,
 }
 
-impl SparseRegressor {
-    /// `Y_r Theta` (N m) for the 72 parameters `theta`.
+/// `L(v)^T u` (see [`lmat`]).
+#[inline]
+fn lmat_tr(v: &Vec3, u: &Vec3) -> [f64; 6] {
+    [
+        u.x * v.x,
+        u.x * v.y + u.y * v.x,
+        u.y * v.y,
+        u.x * v.z + u.z * v.x,
+        u.y * v.z + u.z * v.y,
+        u.z * v.z,
+    ]
+}
+
+/// `I v` for `I6 = [Ixx, Ixy, Iyy, Ixz, Iyz, Izz]`.
+#[inline]
+fn inertia_mul(i6: &[f64; 6], v: &Vec3) -> Vec3 {
+    let [xx, xy, yy, xz, yz, zz] = *i6;
+    Vec3::new(
+        xx * v.x + xy * v.y + xz * v.z,
+        xy * v.x + yy * v.y + yz * v.z,
+        xz * v.x + yz * v.y + zz * v.z,
+    )
+}
+
+impl RegressorTerms<'_> {
+    /// `Y_r Theta` (N m) for the 72 parameters `theta` (docs/method.md §7 order).
     pub fn mul(&self, theta: &ThetaFriction) -> Vec6 {
-        let mut out = Vec6::zeros();
-        for (j, o) in out.iter_mut().enumerate() {
-            let mut acc = 0.0;
-            for i in j..JOINTS {
-                if let Some(row) = self.rows.get(tri(i, j)) {
-                    let th = theta.fixed_rows::<PARAMS_PER_LINK>(PARAMS_PER_LINK * i);
-                    for (y, t) in row.iter().zip(th.iter()) {
-                        acc += y * t;
-                    }
-                }
+        let mut tau = [0.0; JOINTS];
+        let (mut cf, mut cn) = (Vec3::zeros(), Vec3::zeros());
+        for (i, ((t, lt), jc)) in tau
+            .iter_mut()
+            .zip(self.links.iter())
+            .zip(self.chain.joints.iter())
+            .enumerate()
+            .rev()
+        {
+            let mut p = [0.0; PARAMS_PER_LINK];
+            for (x, t) in p.iter_mut().zip(theta.iter().skip(PARAMS_PER_LINK * i)) {
+                *x = *t;
             }
-            acc += self.fv[j] * theta[N_RIGID + j];
-            acc += self.fc[j] * theta[N_RIGID + JOINTS + j];
-            *o = acc;
+            let [m, hx, hy, hz, xx, xy, yy, xz, yz, zz] = p;
+            let h = Vec3::new(hx, hy, hz);
+            let i6 = &[xx, xy, yy, xz, yz, zz];
+            // F = m acc + K h, K h = dw x h + (w+ x (w+ x h) - w- x (w- x h))/4
+            let kh = lt.dw.cross(&h)
+                + (lt.wp.cross(&lt.wp.cross(&h)) - lt.wm.cross(&lt.wm.cross(&h))) * 0.25;
+            let f = lt.acc * m + kh + cf;
+            // N = h x acc + L I6, L I6 = I dw + (w+ x I w+ - w- x I w-)/4
+            let li = inertia_mul(i6, &lt.dw)
+                + (lt.wp.cross(&inertia_mul(i6, &lt.wp)) - lt.wm.cross(&inertia_mul(i6, &lt.wm)))
+                    * 0.25;
+            let n = h.cross(&lt.acc) + li + cn;
+            let (r, pl) = self
+                .locals
+                .get(i)
+                .copied()
+                .unwrap_or((Mat3::identity(), Vec3::zeros()));
+            if jc.kind == JointKind::Prismatic {
+                let np = n + (r.transpose() * pl).cross(&f);
+                *t = jc.axis.dot(&f);
+                cf = r * f;
+                cn = r * np;
+                continue;
+            }
+            let np = n + jc.p_star.cross(&f);
+            *t = jc.axis.dot(&np);
+            cf = r * f;
+            cn = r * np;
+        }
+        let mut out = Vec6::from(tau);
+        let fv_theta = theta.iter().skip(N_RIGID);
+        let fc_theta = theta.iter().skip(N_RIGID + JOINTS);
+        for ((((o, fv), fc), tv), tc) in out
+            .iter_mut()
+            .zip(self.fv.iter())
+            .zip(self.fc.iter())
+            .zip(fv_theta)
+            .zip(fc_theta)
+        {
+            *o += fv * tv + fc * tc;
         }
         out
     }
 
-    /// `Y_r^T s` (per unit parameter) for a joint-space vector `s` (rad/s for the adaptation law).
+    /// `Y_r^T s` (per unit parameter) for a joint-space vector `s` (rad/s for the adaptation
+    /// law).
     pub fn tr_mul(&self, s: &Vec6) -> ThetaFriction {
         let mut out = ThetaFriction::zeros();
-        for i in 0..JOINTS {
-            let mut acc = [0.0; PARAMS_PER_LINK];
-            for (j, sj) in s.iter().enumerate().take(i + 1) {
-                if let Some(row) = self.rows.get(tri(i, j)) {
-                    for (a, y) in acc.iter_mut().zip(row.iter()) {
-                        *a += y * sj;
-                    }
-                }
+        let (mut z, mut zr) = (Vec3::zeros(), Vec3::zeros());
+        for (i, (((lt, (r, pl)), jc), sj)) in self
+            .links
+            .iter()
+            .zip(self.locals.iter())
+            .zip(self.chain.joints.iter())
+            .zip(s.iter())
+            .enumerate()
+        {
+            let rt = r.transpose();
+            // Z = sum_{j<=i} s_j z_{j-1}, Zr = sum_{j<=i} s_j z_{j-1} x (p_i - p_{j-1}) (revolute
+            // j; a prismatic j adds s_j z_{j-1} to Zr), in {i} axes
+            if jc.kind == JointKind::Prismatic {
+                z = rt * z;
+                zr = rt * zr + z.cross(&(rt * pl)) + jc.axis * *sj;
+            } else {
+                z = rt * Vec3::new(z.x, z.y, z.z + sj);
+                zr = rt * zr + z.cross(&jc.p_star);
+            }
+            let kt = |v: &Vec3| {
+                -lt.dw.cross(v)
+                    + (lt.wp.cross(&lt.wp.cross(v)) - lt.wm.cross(&lt.wm.cross(v))) * 0.25
+            };
+            let kh = kt(&zr) + lt.acc.cross(&z);
+            let l0 = lmat_tr(&lt.dw, &z);
+            let lp = lmat_tr(&lt.wp, &lt.wp.cross(&z));
+            let lm = lmat_tr(&lt.wm, &lt.wm.cross(&z));
+            let mut blk = [0.0; PARAMS_PER_LINK];
+            blk[0] = zr.dot(&lt.acc);
+            blk[1] = kh.x;
+            blk[2] = kh.y;
+            blk[3] = kh.z;
+            for (((b, a), p), m) in blk.iter_mut().skip(4).zip(l0).zip(lp).zip(lm) {
+                *b = a + (m - p) * 0.25;
             }
             out.fixed_rows_mut::<PARAMS_PER_LINK>(PARAMS_PER_LINK * i)
-                .copy_from_slice(&acc);
+                .copy_from_slice(&blk);
         }
-        for j in 0..JOINTS {
-            out[N_RIGID + j] = self.fv[j] * s[j];
-            out[N_RIGID + JOINTS + j] = self.fc[j] * s[j];
+        for (k, o) in out.iter_mut().enumerate().skip(N_RIGID) {
+            let j = (k - N_RIGID) % JOINTS;
+            let y = if k < N_RIGID + JOINTS {
+                self.fv.get(j)
+            } else {
+                self.fc.get(j)
+            };
+            *o = y.copied().unwrap_or(0.0) * s.get(j).copied().unwrap_or(0.0);
         }
         out
-    }
-
-    /// The dense 6 x 72 matrix.
-    pub fn to_dense(&self) -> RegressorFriction {
-        let mut y = RegressorFriction::zeros();
-        for i in 0..JOINTS {
-            for j in 0..=i {
-                if let Some(row) = self.rows.get(tri(i, j)) {
-                    for (c, v) in row.iter().enumerate() {
-                        y[(j, PARAMS_PER_LINK * i + c)] = *v;
-                    }
-                }
-            }
-        }
-        y.fixed_view_mut::<JOINTS, JOINTS>(0, N_RIGID)
-            .set_diagonal(&self.fv);
-        y.fixed_view_mut::<JOINTS, JOINTS>(0, N_RIGID + JOINTS)
-            .set_diagonal(&self.fc);
-        y
     }
 }
 
@@ -288,42 +370,43 @@ impl Chain<JOINTS> {
         Ok(y)
     }
 
-    /// [`regressor_friction`](Chain::regressor_friction) in compact form ([`SparseRegressor`]:
-    /// only the non-zero entries), with the same values bit for bit. Same inputs and errors.
-    pub fn regressor_friction_sparse(
-        &self,
-        q: &Vec6,
+    /// The [`RegressorTerms`] of `Y_r(q, qdot, qdot_r, qddot_r)` with friction from the local
+    /// transforms of `q` ([`Chain::locals`]), no checks (the inputs must be finite).
+    pub(crate) fn regressor_terms<'a>(
+        &'a self,
+        locals: &'a [(Mat3, Vec3); JOINTS],
         qdot: &Vec6,
         qdot_r: &Vec6,
         qddot_r: &Vec6,
-    ) -> Result<SparseRegressor> {
-        for v in [q, qdot, qdot_r, qddot_r] {
-            finite(v)?;
+    ) -> RegressorTerms<'a> {
+        let zero = Vec6::zeros();
+        let ka = self.kinematic_sweep(locals, &zero, qddot_r, &self.base_acc(Gravity::On));
+        let a0 = Vec3::zeros();
+        let kp = self.kinematic_sweep(locals, &(qdot + qdot_r), &zero, &a0);
+        let km = self.kinematic_sweep(locals, &(qdot - qdot_r), &zero, &a0);
+        let mut links = [LinkTerm {
+            acc: Vec3::zeros(),
+            dw: Vec3::zeros(),
+            wp: Vec3::zeros(),
+            wm: Vec3::zeros(),
+        }; JOINTS];
+        for (((l, a), p), m) in links
+            .iter_mut()
+            .zip(ka.iter())
+            .zip(kp.iter())
+            .zip(km.iter())
+        {
+            *l = LinkTerm {
+                acc: a.acc + (p.acc - m.acc) * 0.25,
+                dw: a.dw + (p.dw - m.dw) * 0.25,
+                wp: p.w,
+                wm: m.w,
+            };
         }
-        let locals = self.locals(q);
-        let frames = self.link_frames_from_locals(&locals);
-        Ok(self.regressor_friction_sparse_with(&locals, &frames, qdot, qdot_r, qddot_r))
-    }
-
-    /// [`regressor_friction_sparse`](Chain::regressor_friction_sparse) from the local transforms
-    /// ([`Chain::locals`]) and link frames of `q` already computed, no checks (the inputs must be
-    /// finite).
-    pub(crate) fn regressor_friction_sparse_with(
-        &self,
-        locals: &[(Mat3, Vec3); JOINTS],
-        frames: &LinkFrames<JOINTS>,
-        qdot: &Vec6,
-        qdot_r: &Vec6,
-        qddot_r: &Vec6,
-    ) -> SparseRegressor {
-        let mut rows = [[0.0; PARAMS_PER_LINK]; N_TRI];
-        self.regressor_visit(locals, frames, qdot, qdot_r, qddot_r, |j, i, row| {
-            if let Some(r) = rows.get_mut(tri(i, j)) {
-                *r = *row;
-            }
-        });
-        SparseRegressor {
-            rows,
+        RegressorTerms {
+            chain: self,
+            locals,
+            links,
             fv: *qdot_r,
             fc: qdot.map(|v| libm::tanh(v / COULOMB_EPS)),
         }
@@ -355,6 +438,63 @@ impl Chain<JOINTS> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The UR5 with joint 3 made prismatic and a rotated, shifted base (exercises the general
+    /// and prismatic paths of the recursions).
+    fn chain_with_a_prismatic_joint() -> Chain {
+        let c = Chain::ur5();
+        let mut joints = [crate::robot::Joint::from_dh(&c.dh[0]); JOINTS];
+        for (j, d) in joints.iter_mut().zip(c.dh.iter()) {
+            *j = crate::robot::Joint::from_dh(d);
+        }
+        joints[2].kind = JointKind::Prismatic;
+        joints[2].offset = 0.1;
+        let base = crate::pose::Pose::new(
+            crate::so3::exp(&Vec3::new(0.3, -0.2, 0.5)),
+            Vec3::new(0.1, -0.2, 0.3),
+        )
+        .unwrap();
+        Chain::from_joints(
+            &base,
+            &joints,
+            &c.body,
+            &c.friction,
+            &c.gravity,
+            &c.limits,
+            &c.position,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn regressor_terms_give_the_dense_products() {
+        let mut seed = 0x1234_5678_9abc_def1_u64;
+        let mut r = |a: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            a * ((seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0)
+        };
+        for c in [Chain::ur5(), chain_with_a_prismatic_joint()] {
+            for _ in 0..200 {
+                let q = Vec6::from_fn(|_, _| r(3.0));
+                let (qd, qr, qrr) = (
+                    Vec6::from_fn(|_, _| r(2.0)),
+                    Vec6::from_fn(|_, _| r(2.0)),
+                    Vec6::from_fn(|_, _| r(5.0)),
+                );
+                let s = Vec6::from_fn(|_, _| r(1.0));
+                let theta = ThetaFriction::from_fn(|_, _| r(1.0));
+                let dense = c.regressor_friction(&q, &qd, &qr, &qrr).unwrap();
+                let locals = c.locals(&q);
+                let terms = c.regressor_terms(&locals, &qd, &qr, &qrr);
+                let (a, b) = (terms.mul(&theta), dense * theta);
+                assert!((a - b).amax() <= 1e-13 * b.amax(), "{a} vs {b}");
+                let (a, b) = (terms.tr_mul(&s), dense.tr_mul(&s));
+                assert!((a - b).amax() <= 1e-13 * b.amax(), "{a} vs {b}");
+            }
+        }
+    }
 
     #[test]
     fn regressor_reproduces_rnea() {

@@ -29,7 +29,6 @@ impl SmcController {
             dd_w,
             s_s,
             locals: self.chain.chain().locals(&inp.q),
-            frames: self.chain.chain().link_frames(&inp.q)?,
         })
     }
 

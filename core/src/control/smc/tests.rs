@@ -200,7 +200,9 @@ fn lean_step_matches_the_reference_step() {
                 Err(_) => errs += 1,
             }
             // the fallback reads the estimate
-            assert_eq!(a.fallback(&q, &qdot), b.fallback(&q, &qdot));
+            let (fa, fb) = (a.fallback(&q, &qdot), b.fallback(&q, &qdot));
+            assert_eq!(fa.torque_saturated, fb.torque_saturated);
+            worst = worst.max(close(&fa.tau, &fb.tau));
         }
     }
     // the test covered every path
