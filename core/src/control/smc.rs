@@ -553,11 +553,13 @@ impl SmcController {
             if cfg.adaptation {
                 let g = y.tr_mul(&s_q);
                 // theta -= (Gamma g + sigma (theta - theta0)) dt, element by element
+                // (slice iterators: nalgebra's own element iterators are several times slower)
                 for (((t, t0), gk), gam) in theta
+                    .as_mut_slice()
                     .iter_mut()
-                    .zip(self.theta0.iter())
-                    .zip(g.iter())
-                    .zip(cfg.gamma.iter())
+                    .zip(self.theta0.as_slice())
+                    .zip(g.as_slice())
+                    .zip(cfg.gamma.as_slice())
                 {
                     *t -= (gam * gk + (*t - t0) * cfg.leakage) * inp.dt;
                 }

@@ -456,6 +456,55 @@ impl VisualChain {
         Ok((plus - minus) / (2.0 * h))
     }
 
+    /// `Jdot_s qdot_r` with the robot part `d/dt [Ad(q) J(q)] qdot_r` **analytic**
+    /// ([`Chain::jacobian_dot_mul`] and `d/dt (R_bf r_fo) = w_f x R_bf r_fo`, one forward
+    /// kinematics) and only `d/dt J_X(p_o)` by the central difference of
+    /// [`VisualChain::jdot_qdot_r`] (`J_X` at `p_o +- h pdot_o`, no kinematics). Not bit-equal to
+    /// [`VisualChain::jdot_qdot_r`]: that one also carries the `O(h^2)` truncation error of the
+    /// difference through `J(q +- h qdot)` (about 1e-9 relative here). Not used by the
+    /// controller's step (which keeps the central difference, to match the earlier step to 1e-12);
+    /// units as [`VisualChain::jdot_qdot_r`].
+    pub fn jdot_qdot_r_analytic(
+        &self,
+        q: &Vec6,
+        qdot: &Vec6,
+        p_o: &Vec3,
+        qdot_r: &Vec6,
+    ) -> Result<Vec6> {
+        finite(qdot)?;
+        finite(qdot_r)?;
+        let frames = self.chain.link_frames(q)?;
+        let lever = frames.flange().r * self.mount.t;
+        let tw = self.chain.jacobian_mul(&frames, qdot);
+        let w_f = tw.fixed_rows::<3>(3).into_owned();
+        let pdot = ad_apply(&self.base.r, &lever, &tw)
+            .fixed_rows::<3>(0)
+            .into_owned();
+        let u = self.chain.jacobian_mul(&frames, qdot_r);
+        let du = self.chain.jacobian_dot_mul(&frames, qdot, qdot_r);
+        let (u_v, u_w) = (
+            u.fixed_rows::<3>(0).into_owned(),
+            u.fixed_rows::<3>(3).into_owned(),
+        );
+        let (du_v, du_w) = (
+            du.fixed_rows::<3>(0).into_owned(),
+            du.fixed_rows::<3>(3).into_owned(),
+        );
+        let r = &self.base.r;
+        // Ad u = [R (u_v + u_w x lever); R u_w] and its time derivative
+        let a_v = r * (u_v + u_w.cross(&lever));
+        let da_v = r * (du_v + du_w.cross(&lever) + u_w.cross(&w_f.cross(&lever)));
+        let da_w = r * du_w;
+        let h = JDOT_STEP;
+        let djx = (self.model.jacobian(&(p_o + pdot * h))?
+            - self.model.jacobian(&(p_o - pdot * h))?)
+            / (2.0 * h);
+        let j_x = self.model.jacobian(p_o)?;
+        let lin = djx * a_v + j_x * da_v;
+        let ang = self.j_w * da_w;
+        Ok(Vec6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z))
+    }
+
     /// The visual frame `R_s` of a set of features (docs/method.md §4.2, the chain's frame kind).
     pub fn visual_frame(&self, f: &MarkerFeatures) -> Result<Mat3> {
         visual_frame(&self.model, f, self.opts.frame, self.opts.ysign)

@@ -125,6 +125,60 @@ impl<const N: usize> Chain<N> {
         out
     }
 
+    /// `Jdot(q, qdot) x` (base frame b, linear rows first) from frames already computed by
+    /// [`Chain::link_frames`], without forming [`Chain::jacobian_dot`]: its columns weighted by
+    /// `x` (same recursion; equal to `jacobian_dot(q, qdot) * x` up to rounding).
+    pub fn jacobian_dot_mul(
+        &self,
+        frames: &LinkFrames<N>,
+        qdot: &JointVec<N>,
+        x: &JointVec<N>,
+    ) -> Vec6 {
+        let mut w = [Vec3::zeros(); N];
+        let mut v = [Vec3::zeros(); N];
+        let (mut wc, mut vc) = (Vec3::zeros(), Vec3::zeros());
+        for (((((wi, vi), prev), cur), qd), jc) in w
+            .iter_mut()
+            .zip(v.iter_mut())
+            .zip(frames.iter())
+            .zip(frames.links.iter())
+            .zip(qdot.iter())
+            .zip(self.joints.iter())
+        {
+            if jc.kind == JointKind::Prismatic {
+                vc += wc.cross(&(cur.t - prev.t)) + prev.r.column(2) * *qd;
+            } else {
+                wc += prev.r.column(2) * *qd;
+                vc += wc.cross(&(cur.t - prev.t));
+            }
+            *wi = wc;
+            *vi = vc;
+        }
+        let pn = frames.flange().t;
+        let vn = v.last().copied().unwrap_or(Vec3::zeros());
+        let zero = Vec3::zeros();
+        let mut out = Vec6::zeros();
+        for (((((fj, wj), vj), jc), xj), _) in frames
+            .iter()
+            .zip(core::iter::once(&zero).chain(w.iter()))
+            .zip(core::iter::once(&zero).chain(v.iter()))
+            .zip(self.joints.iter())
+            .zip(x.iter())
+            .zip(0..N)
+        {
+            let z = fj.r.column(2).into_owned();
+            let zd = wj.cross(&z);
+            let col = if jc.kind == JointKind::Prismatic {
+                Vec6::new(zd.x, zd.y, zd.z, 0.0, 0.0, 0.0)
+            } else {
+                let lin = zd.cross(&(pn - fj.t)) + z.cross(&(vn - vj));
+                Vec6::new(lin.x, lin.y, lin.z, zd.x, zd.y, zd.z)
+            };
+            out += col * *xj;
+        }
+        out
+    }
+
     /// Geometric Jacobian of the origin of frame {i} (i = 0..N) in b: column j <= i is
     /// `[z_{j-1} x (p_i - p_{j-1}); z_{j-1}]` (revolute) or `[z_{j-1}; 0]` (prismatic), later
     /// columns are zero.
@@ -310,6 +364,21 @@ mod tests {
         let j = c.jacobian(&Vec6::zeros()).unwrap();
         // joint 1 turns about z0: its angular column is (0, 0, 1)
         assert!((j.fixed_view::<3, 1>(3, 0) - Vec3::z()).norm() < 1e-15);
+    }
+
+    #[test]
+    fn jacobian_mul_is_the_matrix_product_bit_for_bit() {
+        let c = Chain::ur5();
+        for k in 0..50 {
+            let t = f64::from(k);
+            let q = Vec6::from_fn(|i, _| libm::sin(1.3 * t + i as f64) * 3.0);
+            let x = Vec6::from_fn(|i, _| libm::cos(0.7 * t - 2.0 * i as f64) * 2.0);
+            let f = c.link_frames(&q).unwrap();
+            let a = c.jacobian_mul(&f, &x);
+            let b = c.jacobian_of_link_frames(&f) * x;
+            assert_eq!(a, b);
+            assert!(b.norm() > 0.0);
+        }
     }
 
     #[test]

@@ -107,7 +107,10 @@ impl RegressorTerms<'_> {
             .rev()
         {
             let mut p = [0.0; PARAMS_PER_LINK];
-            for (x, t) in p.iter_mut().zip(theta.iter().skip(PARAMS_PER_LINK * i)) {
+            for (x, t) in p
+                .iter_mut()
+                .zip(theta.as_slice().iter().skip(PARAMS_PER_LINK * i))
+            {
                 *x = *t;
             }
             let [m, hx, hy, hz, xx, xy, yy, xz, yz, zz] = p;
@@ -140,12 +143,13 @@ impl RegressorTerms<'_> {
             cn = r * np;
         }
         let mut out = Vec6::from(tau);
-        let fv_theta = theta.iter().skip(N_RIGID);
-        let fc_theta = theta.iter().skip(N_RIGID + JOINTS);
+        let fv_theta = theta.as_slice().iter().skip(N_RIGID);
+        let fc_theta = theta.as_slice().iter().skip(N_RIGID + JOINTS);
         for ((((o, fv), fc), tv), tc) in out
+            .as_mut_slice()
             .iter_mut()
-            .zip(self.fv.iter())
-            .zip(self.fc.iter())
+            .zip(self.fv.as_slice())
+            .zip(self.fc.as_slice())
             .zip(fv_theta)
             .zip(fc_theta)
         {
@@ -196,7 +200,7 @@ impl RegressorTerms<'_> {
             out.fixed_rows_mut::<PARAMS_PER_LINK>(PARAMS_PER_LINK * i)
                 .copy_from_slice(&blk);
         }
-        for (k, o) in out.iter_mut().enumerate().skip(N_RIGID) {
+        for (k, o) in out.as_mut_slice().iter_mut().enumerate().skip(N_RIGID) {
             let j = (k - N_RIGID) % JOINTS;
             let y = if k < N_RIGID + JOINTS {
                 self.fv.get(j)

@@ -216,3 +216,26 @@ fn lean_step_matches_the_reference_step() {
          {saturated} saturated, {scaled} speed-scaled, {damped} damped"
     );
 }
+
+#[test]
+fn analytic_jdot_agrees_with_the_central_difference() {
+    let c = chain();
+    let mut rng = Rng(7);
+    let mut worst: f64 = 0.0;
+    for _ in 0..200 {
+        let q = q_start() + rng.vec6(0.3);
+        let qdot = rng.vec6(1.0);
+        let qdot_r = rng.vec6(1.0);
+        let p_o = c.marker_pose(&q).unwrap().t;
+        let a = c.jdot_qdot_r_analytic(&q, &qdot, &p_o, &qdot_r).unwrap();
+        let b = c.jdot_qdot_r(&q, &qdot, &p_o, &qdot_r).unwrap();
+        let d = (a - b).amax() / b.amax();
+        assert!(d < 1e-6, "{d:e}: {a} vs {b}");
+        worst = worst.max(d);
+    }
+    // the two differ by the central difference's truncation error, not by rounding
+    assert!(worst > 1e-13, "{worst:e}");
+    std::println!(
+        "analytic vs central-difference Jdot_s qdot_r: largest relative difference {worst:e}"
+    );
+}
