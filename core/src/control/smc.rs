@@ -439,6 +439,7 @@ impl SmcController {
         out
     }
 
+    #[inline(always)]
     fn surface(&self, inp: &SmcInputs<'_>) -> Result<Surface> {
         finite(&inp.q)?;
         finite(&inp.qdot)?;
@@ -583,7 +584,10 @@ impl SmcController {
         finite(&qdot_r)?;
         finite(&qddot_r)?;
         finite(&tau)?;
-        finite(&theta)?;
+        // (a slice: nalgebra's element iterator over the 72 parameters is slower)
+        if !theta.as_slice().iter().all(|x| x.is_finite()) {
+            return Err(Error::NonFinite);
+        }
         finite(&state.sigma1)?;
         finite(&state.sigma2)?;
         // commit

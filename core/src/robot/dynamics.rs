@@ -97,6 +97,42 @@ impl<const N: usize> Chain<N> {
         out
     }
 
+    /// [`Chain::kinematic_sweep`] at rest (`qd = 0`): the same `dw` and `acc` without the
+    /// velocity terms (which are zero), `w = 0`. No checks.
+    #[inline]
+    pub(crate) fn kinematic_sweep_at_rest(
+        &self,
+        locals: &[(Mat3, Vec3); N],
+        qdd: &JointVec<N>,
+        a0: &Vec3,
+    ) -> [LinkKin; N] {
+        let mut out = [LinkKin::ZERO; N];
+        let (mut dw, mut acc) = (Vec3::zeros(), *a0);
+        for (((o, (r, pl)), jc), qdd) in out
+            .iter_mut()
+            .zip(locals.iter())
+            .zip(self.joints.iter())
+            .zip(qdd.iter())
+        {
+            let rt = r.transpose();
+            if jc.kind == JointKind::Prismatic {
+                let dwn = rt * dw;
+                let p = rt * pl;
+                acc = rt * acc + dwn.cross(&p) + jc.axis * *qdd;
+                dw = dwn;
+            } else {
+                dw = rt * Vec3::new(dw.x, dw.y, dw.z + qdd);
+                acc = rt * acc + dw.cross(&jc.p_star);
+            }
+            *o = LinkKin {
+                w: Vec3::zeros(),
+                dw,
+                acc,
+            };
+        }
+        out
+    }
+
     /// The full RNEA with this chain's parameters, no checks.
     pub(crate) fn rnea_locals(
         &self,

@@ -384,7 +384,7 @@ impl Chain<JOINTS> {
         qddot_r: &Vec6,
     ) -> RegressorTerms<'a> {
         let zero = Vec6::zeros();
-        let ka = self.kinematic_sweep(locals, &zero, qddot_r, &self.base_acc(Gravity::On));
+        let ka = self.kinematic_sweep_at_rest(locals, qddot_r, &self.base_acc(Gravity::On));
         let a0 = Vec3::zeros();
         let kp = self.kinematic_sweep(locals, &(qdot + qdot_r), &zero, &a0);
         let km = self.kinematic_sweep(locals, &(qdot - qdot_r), &zero, &a0);
