@@ -200,11 +200,11 @@ impl Controller {
     /// <!-- step-counts:begin -->
     /// | controller | instructions per step |
     /// |---|---|
-    /// | `smc` | 29,566 |
-    /// | `smc_pixels` | 29,974 |
+    /// | `smc` | 27,883 |
+    /// | `smc_pixels` | 28,255 |
     ///
     /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
-    /// under callgrind, commit af5b90e, rustc 1.95.0, valgrind-3.19.0.
+    /// under callgrind, commit ddfa45f, rustc 1.95.0, valgrind-3.19.0.
     /// <!-- step-counts:end -->
     pub fn step(&mut self, inp: &ControlInputs<'_>) -> Result<(Command, Conditioning)> {
         match self {
