@@ -309,6 +309,7 @@ fn start_rogue(
                 session,
                 cycle: seq,
                 mode: CommandMode::Velocity as u32,
+                joints: 6,
                 ..JointCommand::default()
             };
             c.values[0] = 0.5;

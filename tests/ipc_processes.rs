@@ -84,6 +84,7 @@ fn roundtrip_commands_to_sim_robot_and_joint_states_back() {
             session: 0x5e55_1011,
             cycle: seq,
             mode: mode as u32,
+            joints: 6,
             ..JointCommand::default()
         };
         c.values[0] = v0;
@@ -459,6 +460,7 @@ fn write_recording(path: &std::path::Path) -> (Vec<StereoFeatures>, Vec<JointSta
             seq: 100 + k,
             last_command_seq: k / 2,
             mode: CommandMode::Velocity as u32,
+            joints: 6,
             ..JointState::default()
         };
         for i in 0..6 {
@@ -522,7 +524,7 @@ fn write_recording(path: &std::path::Path) -> (Vec<StereoFeatures>, Vec<JointSta
         ];
         row.extend(std::iter::repeat_n(String::new(), 3 + 32));
         for v in [&j.q, &j.qdot, &j.tau] {
-            row.extend(v.iter().map(|x| x.to_string()));
+            row.extend(v.iter().take(6).map(|x| x.to_string()));
         }
         row.push(j.last_command_seq.to_string());
         row.push(j.mode.to_string());

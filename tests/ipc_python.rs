@@ -170,8 +170,8 @@ fn command(seq: u64) -> JointCommand {
         cycle: 10 * seq,
         state_seq: seq + 7,
         mode: (seq % 3) as u32,
-        reserved: 0,
-        values,
+        joints: vcc_ipc::msgs::JOINTS as u32,
+        values: vcc_ipc::msgs::joint_array(&values),
     }
 }
 
@@ -231,7 +231,7 @@ fn python_listener_prints_every_command_exactly() {
             (sent.t_ns, sent.seq, sent.cycle, sent.state_seq),
             "{got}"
         );
-        assert_eq!((u("mode"), u("reserved")), (sent.mode as u64, 0), "{got}");
+        assert_eq!((u("mode"), u("joints")), (sent.mode as u64, 6), "{got}");
         assert_eq!(u("session"), sent.session, "{got}");
         let values: Vec<f64> = got["values"]
             .as_array()

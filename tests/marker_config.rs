@@ -126,7 +126,11 @@ fn check_simulators(backend: &str) {
         let Some(mp) = poses.iter().find(|p| p.seq == js.seq) else {
             continue;
         };
-        let f = setup.chain.chain().flange(&Vec6::from(js.q)).unwrap();
+        let f = setup
+            .chain
+            .chain()
+            .flange(&Vec6::from(vcc_ipc::msgs::first6(&js.q)))
+            .unwrap();
         let t = setup.base.compose(&f);
         let p = t.t + t.r * p_fo;
         let r = t.r * r_fo;
@@ -165,9 +169,13 @@ fn check_simulators(backend: &str) {
     // ... and far from the default 0.15 m marker 5 cm straight off the flange
     let default = vcc_core::control::MarkerMount::default();
     let js = states.last().unwrap();
-    let t = setup
-        .base
-        .compose(&setup.chain.chain().flange(&Vec6::from(js.q)).unwrap());
+    let t = setup.base.compose(
+        &setup
+            .chain
+            .chain()
+            .flange(&Vec6::from(vcc_ipc::msgs::first6(&js.q)))
+            .unwrap(),
+    );
     let p_def = t.t + t.r * default.r_fo;
     let c_def = SquareMarker::default().corners(&p_def, &(t.r * default.rot_fo));
     let shift = (0..4)

@@ -146,8 +146,8 @@ fn a_demo_recording_opens_in_the_python_mcap_reader_with_its_channels_and_sample
     };
     let expected = [
         ("camera/stereo_features", "vcc.StereoFeatures.v1"),
-        ("robot/joint_state", "vcc.JointState.v2"),
-        ("robot/joint_command", "vcc.JointCommand.v2"),
+        ("robot/joint_state", "vcc.JointState.v3"),
+        ("robot/joint_command", "vcc.JointCommand.v3"),
         ("controller/status", "vcc.ControllerStatus.v2"),
         ("controller/target", "vcc.Target.v1"),
         ("sim/marker_pose", "vcc.MarkerPose.v1"),
@@ -298,7 +298,7 @@ fn commands_and_frames(path: &Path) -> (Vec<Cmd>, Vec<(u64, u64)>) {
         let schema = m.channel.schema.as_ref().map(|s| s.name.clone());
         let v: Value = serde_json::from_slice(&m.data).expect("json");
         match schema.as_deref() {
-            Some("vcc.JointCommand.v2") => {
+            Some("vcc.JointCommand.v3") => {
                 let vals: Vec<f64> = v["values"]
                     .as_array()
                     .unwrap()

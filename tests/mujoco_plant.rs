@@ -166,7 +166,8 @@ fn the_mujoco_plant_takes_commands_like_the_built_in_one() {
                 seq,
                 session: session_a,
                 mode: CommandMode::Torque as u32,
-                values,
+                joints: 6,
+                values: vcc_ipc::msgs::joint_array(&values),
                 ..JointCommand::default()
             })
             .unwrap();
@@ -198,7 +199,7 @@ fn the_mujoco_plant_takes_commands_like_the_built_in_one() {
             seq: seq + 1,
             session: 0x0fed_cba9_8765_4321,
             mode: CommandMode::Torque as u32,
-            values: [0.0; 6],
+            joints: 6,
             ..JointCommand::default()
         })
         .unwrap();

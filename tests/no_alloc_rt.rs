@@ -148,7 +148,8 @@ fn run(kind: &str, hold: &str) {
             .publish(&JointState {
                 t_ns: t_joint,
                 seq: jseq,
-                q: Q_START,
+                joints: 6,
+                q: vcc_ipc::msgs::joint_array(&Q_START),
                 ..JointState::default()
             })
             .unwrap();

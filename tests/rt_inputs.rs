@@ -92,7 +92,8 @@ impl Producers {
         let js = JointState {
             t_ns,
             seq: self.jseq,
-            q,
+            joints: 6,
+            q: vcc_ipc::msgs::joint_array(&q),
             ..JointState::default()
         };
         self.j_pub.update_connections().unwrap();

@@ -668,7 +668,8 @@ fn sigusr1_clears_a_latched_fault_and_the_loop_servos_again() {
             let mut js = JointState {
                 t_ns: vcc_ipc::clock::monotonic_ns(),
                 seq: jseq,
-                q,
+                joints: 6,
+                q: vcc_ipc::msgs::joint_array(&q),
                 ..JointState::default()
             };
             if phase == 1 {

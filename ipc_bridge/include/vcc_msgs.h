@@ -36,7 +36,8 @@
 
 /* ---- capacities and enumeration values ---- */
 #define VCC_MAX_POINTS 8
-#define VCC_JOINTS 6
+#define VCC_JOINTS 6     /* the 6-joint arms; ControllerStatus joint arrays */
+#define VCC_MAX_JOINTS 7 /* capacity of JointState / JointCommand (field `joints` = active count) */
 
 /* JointCommand.mode / JointState.mode */
 #define VCC_MODE_HOLD 0u
@@ -116,8 +117,8 @@
 
 /* ---- iceoryx2 type names ---- */
 #define VCC_STEREO_FEATURES_TYPE_NAME "vcc.StereoFeatures.v1"
-#define VCC_JOINT_STATE_TYPE_NAME "vcc.JointState.v2"
-#define VCC_JOINT_COMMAND_TYPE_NAME "vcc.JointCommand.v2"
+#define VCC_JOINT_STATE_TYPE_NAME "vcc.JointState.v3"
+#define VCC_JOINT_COMMAND_TYPE_NAME "vcc.JointCommand.v3"
 #define VCC_CONTROLLER_STATUS_TYPE_NAME "vcc.ControllerStatus.v2"
 #define VCC_TARGET_TYPE_NAME "vcc.Target.v1"
 #define VCC_MARKER_POSE_TYPE_NAME "vcc.MarkerPose.v1"
@@ -213,21 +214,23 @@ typedef struct vcc_StereoFeatures {
     double right[VCC_MAX_POINTS][2]; /* right (u, v), px */
 } vcc_StereoFeatures;
 
-/* Measured joint state (184 bytes; v2 added lease_session). */
+/* Measured joint state (208 bytes; v2 added lease_session; v3: up to VCC_MAX_JOINTS joints,
+ * `joints` of them active, entries beyond it 0). */
 typedef struct vcc_JointState {
     VCC_TYPE_NAME_MEMBER(VCC_JOINT_STATE_TYPE_NAME)
     uint64_t t_ns;
     uint64_t seq;
-    double q[VCC_JOINTS];    /* rad */
-    double qdot[VCC_JOINTS]; /* rad/s */
-    double tau[VCC_JOINTS];  /* N m */
+    uint32_t joints;             /* active joint count, 1..VCC_MAX_JOINTS */
+    uint32_t mode;               /* VCC_MODE_* the driver is in */
+    double q[VCC_MAX_JOINTS];    /* rad */
+    double qdot[VCC_MAX_JOINTS]; /* rad/s */
+    double tau[VCC_MAX_JOINTS];  /* N m */
     uint64_t last_command_seq; /* seq of the last JointCommand applied, 0 = none */
     uint64_t lease_session;    /* session of the controller holding the command lease, 0 = none */
-    uint32_t mode;             /* VCC_MODE_* the driver is in */
-    uint32_t reserved;         /* write 0 */
 } vcc_JointState;
 
-/* Joint command (96 bytes; v2 added session). A robot driver applies only the commands of the
+/* Joint command (104 bytes; v2 added session; v3: up to VCC_MAX_JOINTS joints, `joints` of
+ * them active (was v2's reserved word), entries beyond it 0). A robot driver applies only the commands of the
  * controller holding its lease: the first session (and publisher) it sees while free, until
  * that one is silent for 200 ms or its publisher is gone; it echoes the holder in
  * JointState.lease_session. See ipc_bridge/src/lease.rs. */
@@ -239,8 +242,8 @@ typedef struct vcc_JointCommand {
     uint64_t cycle;     /* controller cycle this command answers */
     uint64_t state_seq; /* seq of the JointState that cycle used, 0 = none */
     uint32_t mode;      /* VCC_MODE_* */
-    uint32_t reserved;  /* write 0 */
-    double values[VCC_JOINTS]; /* N m (torque) or rad/s (velocity); ignored for hold */
+    uint32_t joints;    /* active joint count, 1..VCC_MAX_JOINTS */
+    double values[VCC_MAX_JOINTS]; /* N m (torque) or rad/s (velocity); ignored for hold */
 } vcc_JointCommand;
 
 /* Controller status (808 bytes; v2 added everything from `controller` on: what the loop is
@@ -372,8 +375,8 @@ typedef struct vcc_TrueCorners {
 VCC_STATIC_ASSERT(sizeof(vcc_StereoImages) == 5529656, "vcc_StereoImages size");
 VCC_STATIC_ASSERT(sizeof(vcc_TrueCorners) == 296, "vcc_TrueCorners size");
 VCC_STATIC_ASSERT(sizeof(vcc_StereoFeatures) == 296, "vcc_StereoFeatures size");
-VCC_STATIC_ASSERT(sizeof(vcc_JointState) == 184, "vcc_JointState size");
-VCC_STATIC_ASSERT(sizeof(vcc_JointCommand) == 96, "vcc_JointCommand size");
+VCC_STATIC_ASSERT(sizeof(vcc_JointState) == 208, "vcc_JointState size");
+VCC_STATIC_ASSERT(sizeof(vcc_JointCommand) == 104, "vcc_JointCommand size");
 VCC_STATIC_ASSERT(sizeof(vcc_ControllerStatus) == 808, "vcc_ControllerStatus size");
 VCC_STATIC_ASSERT(sizeof(vcc_Target) == 384, "vcc_Target size");
 VCC_STATIC_ASSERT(sizeof(vcc_MarkerPose) == 112, "vcc_MarkerPose size");

@@ -273,7 +273,12 @@ class Lease:
 
 def check_command(msg, last_seq: dict, origin: int, torque_max, speed_max, now_ns: int) -> str:
     """JointCommandRules + the Validator's sequence policy; '' if valid, else why not."""
-    vals = list(msg.values)
+    n = len(torque_max)
+    if msg.joints != n:
+        return f"joints = {msg.joints}, this arm has {n}"
+    if any(v != 0.0 for v in list(msg.values)[n:]):
+        return "values beyond the joint count must be 0"
+    vals = list(msg.values)[:n]
     if msg.mode == vcc_msgs.MODE_TORQUE:
         lim = torque_max
     elif msg.mode == vcc_msgs.MODE_VELOCITY:
@@ -471,7 +476,7 @@ def main() -> int:
                 print(f"sim-robot: lease granted to session {msg.session:#018x} "
                       f"(publisher {origin:#x})", file=sys.stderr)
             active = msg.mode
-            values = np.asarray(list(msg.values))
+            values = np.asarray(list(msg.values)[:n])
             last_cmd_ns = now
             last_cmd_seq = msg.seq
         if active != vcc_msgs.MODE_HOLD and now - last_cmd_ns > timeout_ns:
@@ -506,7 +511,7 @@ def main() -> int:
         t_ns = vcc_msgs.monotonic_ns()
         js = vcc_msgs.JointState()
         js.t_ns, js.seq, js.last_command_seq = t_ns, seq, last_cmd_seq
-        js.lease_session, js.mode = lease.session(), active
+        js.lease_session, js.mode, js.joints = lease.session(), active, n
         for j in range(n):
             js.q[j] = float(data.qpos[j])
             js.qdot[j] = float(data.qvel[j])

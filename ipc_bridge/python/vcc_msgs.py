@@ -27,6 +27,7 @@ ICEORYX2_VERSION = "0.9.3"
 
 MAX_POINTS = 8
 JOINTS = 6
+MAX_JOINTS = 7
 
 MODE_HOLD = 0
 MODE_TORQUE = 1
@@ -104,6 +105,7 @@ for _i, _n in enumerate(REJECT_NAMES):
 _CONSTANTS = [
     "MAX_POINTS",
     "JOINTS",
+    "MAX_JOINTS",
     "MODE_HOLD",
     "MODE_TORQUE",
     "MODE_VELOCITY",
@@ -142,6 +144,7 @@ _u64 = ctypes.c_uint64
 _f64 = ctypes.c_double
 _Points = (_f64 * 2) * MAX_POINTS
 _Joints = _f64 * JOINTS
+_JointsMax = _f64 * MAX_JOINTS
 _Vec3 = _f64 * 3
 _Mat3 = (_f64 * 3) * 3
 _Rejects = _u64 * REJECT_CAUSES
@@ -168,30 +171,32 @@ class StereoFeatures(ctypes.Structure):
 
 
 class JointState(ctypes.Structure):
-    """Measured joint state (184 bytes; v2 added ``lease_session``: the session of the
-    controller holding the robot's command lease, 0 = none)."""
+    """Measured joint state (208 bytes; v2 added ``lease_session``: the session of the
+    controller holding the robot's command lease, 0 = none; v3 carries up to MAX_JOINTS joints,
+    ``joints`` of them active, the entries beyond 0)."""
 
     _fields_ = [
         ("t_ns", _u64),
         ("seq", _u64),
-        ("q", _Joints),
-        ("qdot", _Joints),
-        ("tau", _Joints),
+        ("joints", _u32),
+        ("mode", _u32),
+        ("q", _JointsMax),
+        ("qdot", _JointsMax),
+        ("tau", _JointsMax),
         ("last_command_seq", _u64),
         ("lease_session", _u64),
-        ("mode", _u32),
-        ("reserved", _u32),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "vcc.JointState.v2"
+        return "vcc.JointState.v3"
 
 
 class JointCommand(ctypes.Structure):
-    """Joint command (96 bytes; v2 added ``session``: the controller instance's random non-zero
+    """Joint command (104 bytes; v2 added ``session``: the controller instance's random non-zero
     session id. A robot driver applies only the commands of the session and publisher holding
-    its lease, see ipc_bridge/src/lease.rs)."""
+    its lease, see ipc_bridge/src/lease.rs; v3 carries up to MAX_JOINTS joints, ``joints`` of
+    them active (in place of v2's reserved word), the entries beyond 0)."""
 
     _fields_ = [
         ("t_ns", _u64),
@@ -200,13 +205,13 @@ class JointCommand(ctypes.Structure):
         ("cycle", _u64),
         ("state_seq", _u64),
         ("mode", _u32),
-        ("reserved", _u32),
-        ("values", _Joints),
+        ("joints", _u32),
+        ("values", _JointsMax),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "vcc.JointCommand.v2"
+        return "vcc.JointCommand.v3"
 
 
 class ControllerStatus(ctypes.Structure):

@@ -170,6 +170,36 @@ pub enum IpcError {
         /// Index within the field.
         index: u8,
     },
+    /// A joint message's joint count is 0 or above the capacity.
+    #[error("{field} = {count} is outside 1..={capacity}")]
+    JointCountOutOfRange {
+        /// The field (`joints`).
+        field: &'static str,
+        /// The count that was sent.
+        count: u32,
+        /// The capacity ([`crate::msgs::MAX_JOINTS`]).
+        capacity: u32,
+    },
+    /// A joint message's joint count is not the receiver's arm's.
+    #[error("{field} = {count}, this receiver's arm has {expected} joints")]
+    JointCountMismatch {
+        /// The field (`joints`).
+        field: &'static str,
+        /// The count that was sent.
+        count: u32,
+        /// The receiver's joint count.
+        expected: u32,
+    },
+    /// A joint array entry at or beyond the joint count is not 0 (or not finite).
+    #[error("{field}[{index}] = {value} is beyond the joint count and must be 0")]
+    UnusedJointNotZero {
+        /// The message field.
+        field: &'static str,
+        /// Index within the field.
+        index: u8,
+        /// The value.
+        value: f64,
+    },
     /// `n_points` exceeds the point capacity of the message.
     #[error("point count {count} exceeds the capacity {capacity}")]
     PointCountExceedsCapacity {
@@ -345,6 +375,9 @@ impl IpcError {
             Self::Connection(_) => "Connection",
             Self::TerminationRequested(_) => "TerminationRequested",
             Self::NonFinite { .. } => "NonFinite",
+            Self::JointCountOutOfRange { .. } => "JointCountOutOfRange",
+            Self::JointCountMismatch { .. } => "JointCountMismatch",
+            Self::UnusedJointNotZero { .. } => "UnusedJointNotZero",
             Self::PointCountExceedsCapacity { .. } => "PointCountExceedsCapacity",
             Self::ValidityMaskOutOfRange { .. } => "ValidityMaskOutOfRange",
             Self::PixelOutsideImage { .. } => "PixelOutsideImage",
@@ -375,6 +408,9 @@ impl IpcError {
         matches!(
             self,
             Self::NonFinite { .. }
+                | Self::JointCountOutOfRange { .. }
+                | Self::JointCountMismatch { .. }
+                | Self::UnusedJointNotZero { .. }
                 | Self::PointCountExceedsCapacity { .. }
                 | Self::ValidityMaskOutOfRange { .. }
                 | Self::PixelOutsideImage { .. }

@@ -37,7 +37,9 @@ pub enum RejectCause {
     StereoMismatch,
     /// A malformed message: counts, masks, enumeration values or fault bits that mean nothing
     /// ([`IpcError::PointCountExceedsCapacity`], [`IpcError::ValidityMaskOutOfRange`],
-    /// [`IpcError::UnknownValue`], [`IpcError::UnknownFaultBits`]).
+    /// [`IpcError::JointCountOutOfRange`], [`IpcError::JointCountMismatch`],
+    /// [`IpcError::UnusedJointNotZero`], [`IpcError::UnknownValue`],
+    /// [`IpcError::UnknownFaultBits`]).
     Malformed,
     /// A valid message the consumer cannot use: a needed point is missing
     /// ([`IpcError::PointMissing`]), a pixel cannot be undistorted
@@ -80,6 +82,9 @@ impl RejectCause {
             | IpcError::DepthImplausible { .. }
             | IpcError::IdenticalImages => Self::StereoMismatch,
             IpcError::PointCountExceedsCapacity { .. }
+            | IpcError::JointCountOutOfRange { .. }
+            | IpcError::JointCountMismatch { .. }
+            | IpcError::UnusedJointNotZero { .. }
             | IpcError::ValidityMaskOutOfRange { .. }
             | IpcError::UnknownValue { .. }
             | IpcError::UnknownFaultBits { .. } => Self::Malformed,
@@ -175,6 +180,7 @@ mod tests {
         let now = 1_000_000_000_000;
         let mut js = crate::msgs::JointState {
             t_ns: now,
+            joints: 6,
             ..Default::default()
         };
         assert!(js.check(&rules, now).is_ok());
@@ -183,6 +189,13 @@ mod tests {
         };
         js.q[3] = f64::NAN;
         assert_eq!(cause(&js), RejectCause::NonFinite);
+        js.q[3] = 0.0;
+        js.joints = 7;
+        assert_eq!(cause(&js), RejectCause::Malformed);
+        js.joints = 6;
+        js.tau[6] = 1.0;
+        assert_eq!(cause(&js), RejectCause::Malformed);
+        js.tau[6] = 0.0;
         js.q[3] = 10.0;
         assert_eq!(cause(&js), RejectCause::OutOfRange);
         js.q[3] = 0.0;

@@ -43,7 +43,8 @@
 use crate::error::{Image, IpcError, Result};
 use crate::msgs::{
     CommandMode, ControllerState, ControllerStatus, FaultReasons, JOINTS, JointCommand, JointState,
-    MAX_POINTS, MarkerPose, Message, StereoFeatures, Target, TargetFrame, TargetKind,
+    MAX_JOINTS, MAX_POINTS, MarkerPose, Message, StereoFeatures, Target, TargetFrame, TargetKind,
+    head,
 };
 use crate::ports::{PublisherId, Received};
 use core::f64::consts::PI;
@@ -325,18 +326,21 @@ impl FeatureRules {
     }
 }
 
-/// Rules for [`JointState`]: the arm's joint ranges, plausibility limits of speed and torque
-/// (they catch garbage, they do not enforce the robot's safety limits) and freshness.
+/// Rules for [`JointState`]: the arm's joint count and ranges, plausibility limits of speed and
+/// torque (they catch garbage, they do not enforce the robot's safety limits) and freshness.
+/// Entries at and beyond `joints` are not used (the message must carry 0 there).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointStateRules {
+    /// The joint count the message must carry (`joints`, 1..=[`MAX_JOINTS`]).
+    pub joints: u32,
     /// `q_i >=`, rad.
-    pub q_min: [f64; JOINTS],
+    pub q_min: [f64; MAX_JOINTS],
     /// `q_i <=`, rad.
-    pub q_max: [f64; JOINTS],
+    pub q_max: [f64; MAX_JOINTS],
     /// `|qdot_i| <=`, rad/s.
-    pub qdot_max: [f64; JOINTS],
+    pub qdot_max: [f64; MAX_JOINTS],
     /// `|tau_i| <=`, N m.
-    pub tau_max: [f64; JOINTS],
+    pub tau_max: [f64; MAX_JOINTS],
     /// Timestamp limits.
     pub freshness: Freshness,
 }
@@ -344,31 +348,57 @@ pub struct JointStateRules {
 /// UR5 torque limits (docs/method.md §8), N m.
 const UR5_TORQUE: [f64; JOINTS] = vcc_core::robot::ur5::TORQUE_LIMIT;
 
+/// A 6-joint array in a [`MAX_JOINTS`] array, the rest 0.
+const fn pad6(a: [f64; JOINTS]) -> [f64; MAX_JOINTS] {
+    [a[0], a[1], a[2], a[3], a[4], a[5], 0.0]
+}
+
+/// `a` (`N <= MAX_JOINTS` values) in a [`MAX_JOINTS`] array, the rest 0.
+fn pad<const N: usize>(a: [f64; N]) -> [f64; MAX_JOINTS] {
+    crate::msgs::joint_array(&a)
+}
+
 impl JointStateRules {
-    /// UR5 (docs/method.md §8): `q` within the joint ranges `[-2 pi, 2 pi]`
+    /// UR5 (docs/method.md §8): 6 joints, `q` within the joint ranges `[-2 pi, 2 pi]`
     /// ([`vcc_core::robot::ur5::POSITION_MIN`], [`vcc_core::robot::ur5::POSITION_MAX`]),
     /// `|qdot| <= 1.5 pi`, `|tau| <=` twice the rated torques; age up to 20 ms (twenty 1 kHz
     /// samples).
     pub const UR5: JointStateRules = JointStateRules {
-        q_min: vcc_core::robot::ur5::POSITION_MIN,
-        q_max: vcc_core::robot::ur5::POSITION_MAX,
-        qdot_max: [1.5 * PI; JOINTS],
-        tau_max: [
+        joints: JOINTS as u32,
+        q_min: pad6(vcc_core::robot::ur5::POSITION_MIN),
+        q_max: pad6(vcc_core::robot::ur5::POSITION_MAX),
+        qdot_max: pad6([1.5 * PI; JOINTS]),
+        tau_max: pad6([
             2.0 * UR5_TORQUE[0],
             2.0 * UR5_TORQUE[1],
             2.0 * UR5_TORQUE[2],
             2.0 * UR5_TORQUE[3],
             2.0 * UR5_TORQUE[4],
             2.0 * UR5_TORQUE[5],
-        ],
+        ]),
         freshness: Freshness::max_age(20_000_000),
     };
 
-    /// The same rules with other joint position limits, rad.
-    pub fn with_positions(self, q_min: [f64; JOINTS], q_max: [f64; JOINTS]) -> Self {
+    /// The same rules with other joint position limits, rad, for an arm of `N` joints (`N` the
+    /// joint count from now on; `N <= MAX_JOINTS`, further entries are ignored). The speed and
+    /// torque limits stay as they were: set them with [`JointStateRules::with_rates`] when `N`
+    /// differs from 6.
+    pub fn with_positions<const N: usize>(self, q_min: [f64; N], q_max: [f64; N]) -> Self {
         Self {
-            q_min,
-            q_max,
+            joints: N.min(MAX_JOINTS) as u32,
+            q_min: pad(q_min),
+            q_max: pad(q_max),
+            ..self
+        }
+    }
+
+    /// The same rules with other plausibility limits of speed (rad/s) and torque (N m) for an arm
+    /// of `N` joints (`N` the joint count from now on).
+    pub fn with_rates<const N: usize>(self, qdot_max: [f64; N], tau_max: [f64; N]) -> Self {
+        Self {
+            joints: N.min(MAX_JOINTS) as u32,
+            qdot_max: pad(qdot_max),
+            tau_max: pad(tau_max),
             ..self
         }
     }
@@ -377,22 +407,35 @@ impl JointStateRules {
 /// Rules for [`JointCommand`] (checked by the robot driver).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointCommandRules {
+    /// The joint count the message must carry (`joints`, 1..=[`MAX_JOINTS`]).
+    pub joints: u32,
     /// Torque-mode limits `|tau_i| <=`, N m.
-    pub torque_max: [f64; JOINTS],
+    pub torque_max: [f64; MAX_JOINTS],
     /// Velocity-mode limits `|qdot_i| <=`, rad/s.
-    pub speed_max: [f64; JOINTS],
+    pub speed_max: [f64; MAX_JOINTS],
     /// Timestamp limits.
     pub freshness: Freshness,
 }
 
 impl JointCommandRules {
-    /// UR5 rated limits (docs/method.md §8: torques `(150,150,150,28,28,28)` N m, speeds pi rad/s);
-    /// age up to 50 ms.
+    /// UR5 rated limits (docs/method.md §8: 6 joints, torques `(150,150,150,28,28,28)` N m,
+    /// speeds pi rad/s); age up to 50 ms.
     pub const UR5: JointCommandRules = JointCommandRules {
-        torque_max: UR5_TORQUE,
-        speed_max: [PI; JOINTS],
+        joints: JOINTS as u32,
+        torque_max: pad6(UR5_TORQUE),
+        speed_max: pad6([PI; JOINTS]),
         freshness: Freshness::max_age(50_000_000),
     };
+
+    /// The same rules for an arm of `N` joints with these torque (N m) and speed (rad/s) limits.
+    pub fn with_limits<const N: usize>(self, torque_max: [f64; N], speed_max: [f64; N]) -> Self {
+        Self {
+            joints: N.min(MAX_JOINTS) as u32,
+            torque_max: pad(torque_max),
+            speed_max: pad(speed_max),
+            ..self
+        }
+    }
 }
 
 /// Rules for [`ControllerStatus`].
@@ -470,7 +513,7 @@ fn finite_all(field: &'static str, v: &[f64]) -> Result<()> {
     }
 }
 
-fn bounded(field: &'static str, v: &[f64; JOINTS], limit: &[f64; JOINTS]) -> Result<()> {
+fn bounded(field: &'static str, v: &[f64], limit: &[f64]) -> Result<()> {
     finite_all(field, v)?;
     for (i, (x, l)) in v.iter().zip(limit.iter()).enumerate() {
         if !(x.abs() <= *l) {
@@ -486,12 +529,7 @@ fn bounded(field: &'static str, v: &[f64; JOINTS], limit: &[f64; JOINTS]) -> Res
 }
 
 /// Checks `min_i <= v_i <= max_i` (finite values; NaN bounds reject everything).
-fn within(
-    field: &'static str,
-    v: &[f64; JOINTS],
-    min: &[f64; JOINTS],
-    max: &[f64; JOINTS],
-) -> Result<()> {
+fn within(field: &'static str, v: &[f64], min: &[f64], max: &[f64]) -> Result<()> {
     finite_all(field, v)?;
     for (i, ((x, lo), hi)) in v.iter().zip(min.iter()).zip(max.iter()).enumerate() {
         let limit = if !(x >= lo) {
@@ -509,6 +547,38 @@ fn within(
         });
     }
     Ok(())
+}
+
+/// Checks a joint message's count against the receiver's (`expected`) and the capacity, and
+/// returns it as an index bound.
+fn joint_count(count: u32, expected: u32) -> Result<usize> {
+    if count == 0 || count as usize > MAX_JOINTS {
+        return Err(IpcError::JointCountOutOfRange {
+            field: "joints",
+            count,
+            capacity: MAX_JOINTS as u32,
+        });
+    }
+    if count != expected {
+        return Err(IpcError::JointCountMismatch {
+            field: "joints",
+            count,
+            expected,
+        });
+    }
+    Ok(count as usize)
+}
+
+/// Checks that the entries of `v` at and beyond the joint count `n` are 0 (a NaN is not).
+fn unused_zero(field: &'static str, v: &[f64; MAX_JOINTS], n: usize) -> Result<()> {
+    match v.iter().enumerate().skip(n).find(|(_, x)| **x != 0.0) {
+        Some((i, x)) => Err(IpcError::UnusedJointNotZero {
+            field,
+            index: u8::try_from(i).unwrap_or(u8::MAX),
+            value: *x,
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Checks `n_points`, `valid_mask` and the valid pixels of a point set.
@@ -615,9 +685,18 @@ impl Validate for JointState {
     type Rules = JointStateRules;
 
     fn check(&self, rules: &JointStateRules, now_ns: u64) -> Result<()> {
-        within("q", &self.q, &rules.q_min, &rules.q_max)?;
-        bounded("qdot", &self.qdot, &rules.qdot_max)?;
-        bounded("tau", &self.tau, &rules.tau_max)?;
+        let n = joint_count(self.joints, rules.joints)?;
+        unused_zero("q", &self.q, n)?;
+        unused_zero("qdot", &self.qdot, n)?;
+        unused_zero("tau", &self.tau, n)?;
+        within(
+            "q",
+            head(&self.q, n),
+            head(&rules.q_min, n),
+            head(&rules.q_max, n),
+        )?;
+        bounded("qdot", head(&self.qdot, n), head(&rules.qdot_max, n))?;
+        bounded("tau", head(&self.tau, n), head(&rules.tau_max, n))?;
         if CommandMode::from_u32(self.mode).is_none() {
             return Err(IpcError::UnknownValue {
                 field: "mode",
@@ -632,6 +711,10 @@ impl Validate for JointCommand {
     type Rules = JointCommandRules;
 
     fn check(&self, rules: &JointCommandRules, now_ns: u64) -> Result<()> {
+        let n = joint_count(self.joints, rules.joints)?;
+        unused_zero("values", &self.values, n)?;
+        let (torque_max, speed_max) = (head(&rules.torque_max, n), head(&rules.speed_max, n));
+        let values = head(&self.values, n);
         match self.command_mode() {
             None => {
                 return Err(IpcError::UnknownValue {
@@ -640,8 +723,8 @@ impl Validate for JointCommand {
                 });
             }
             Some(CommandMode::Hold) => {}
-            Some(CommandMode::Torque) => bounded("values", &self.values, &rules.torque_max)?,
-            Some(CommandMode::Velocity) => bounded("values", &self.values, &rules.speed_max)?,
+            Some(CommandMode::Torque) => bounded("values", values, torque_max)?,
+            Some(CommandMode::Velocity) => bounded("values", values, speed_max)?,
         }
         rules.freshness.check(self.t_ns, now_ns)
     }

@@ -54,6 +54,7 @@ fn publish_receive_validate_do_not_allocate() {
             .publish(&JointState {
                 t_ns: now,
                 seq,
+                joints: 6,
                 ..JointState::default()
             })
             .expect("publish state");
@@ -76,6 +77,7 @@ fn publish_receive_validate_do_not_allocate() {
                 cycle: seq,
                 state_seq: js.msg.seq,
                 mode: 2,
+                joints: 6,
                 ..JointCommand::default()
             })
             .expect("publish command");

@@ -29,7 +29,7 @@ fn round_trip_copies_every_field() {
         seq: 7,
         last_command_seq: 3,
         mode: 2,
-        reserved: 0,
+        joints: 6,
         ..JointState::default()
     };
     for i in 0..6 {

@@ -4,7 +4,7 @@
 use vcc_ipc::IpcError;
 use vcc_ipc::msgs::{
     CommandMode, ControllerStatus, FaultReasons, JointCommand, JointState, MarkerPose,
-    StereoFeatures, Target, TargetKind,
+    StereoFeatures, Target, TargetKind, joint_array,
 };
 use vcc_ipc::validate::{
     FeatureRules, JointCommandRules, JointStateRules, MarkerPoseRules, StatusRules, TargetRules,
@@ -223,9 +223,10 @@ fn joint_state() -> JointState {
     JointState {
         t_ns: NOW - 1_000_000,
         seq: 1,
-        q: [0.0, -1.5, 1.55, -0.05, 1.57, 0.0],
-        qdot: [0.1; 6],
-        tau: [10.0, -50.0, 20.0, 1.0, 0.5, 0.1],
+        joints: 6,
+        q: joint_array(&[0.0, -1.5, 1.55, -0.05, 1.57, 0.0]),
+        qdot: joint_array(&[0.1; 6]),
+        tau: joint_array(&[10.0, -50.0, 20.0, 1.0, 0.5, 0.1]),
         mode: CommandMode::Velocity as u32,
         ..JointState::default()
     }
@@ -246,6 +247,14 @@ fn joint_state_every_error_variant() {
         (Box::new(|j| j.qdot[1] = -5.0), "OutOfRange"),
         (Box::new(|j| j.tau[4] = 100.0), "OutOfRange"),
         (Box::new(|j| j.mode = 3), "UnknownValue"),
+        // v3: the joint count and the unused entries beyond it.
+        (Box::new(|j| j.joints = 0), "JointCountOutOfRange"),
+        (Box::new(|j| j.joints = 8), "JointCountOutOfRange"),
+        (Box::new(|j| j.joints = 7), "JointCountMismatch"),
+        (Box::new(|j| j.joints = 5), "JointCountMismatch"),
+        (Box::new(|j| j.q[6] = 0.1), "UnusedJointNotZero"),
+        (Box::new(|j| j.qdot[6] = f64::NAN), "UnusedJointNotZero"),
+        (Box::new(|j| j.tau[6] = f64::INFINITY), "UnusedJointNotZero"),
         (Box::new(|j| j.t_ns = NOW + 10_000_000), "TimestampInFuture"),
         (Box::new(|j| j.t_ns = NOW - 21_000_000), "Stale"),
     ];
@@ -290,6 +299,58 @@ fn joint_state_every_error_variant() {
             limit: 56.0
         })
     );
+    // The count and unused-entry errors name the field.
+    let mut j = joint_state();
+    j.joints = 9;
+    assert_eq!(
+        j.check(&r, NOW),
+        Err(IpcError::JointCountOutOfRange {
+            field: "joints",
+            count: 9,
+            capacity: 7
+        })
+    );
+    let mut j = joint_state();
+    j.qdot[6] = -0.5;
+    assert_eq!(
+        j.check(&r, NOW),
+        Err(IpcError::UnusedJointNotZero {
+            field: "qdot",
+            index: 6,
+            value: -0.5
+        })
+    );
+}
+
+/// A 7-joint arm's rules: the seventh entry is checked against its limits, and a 6-joint
+/// message is refused.
+#[test]
+fn joint_state_seven_joints() {
+    let lim = [2.5; 7];
+    let r = JointStateRules::UR5
+        .with_positions(lim.map(|x| -x), lim)
+        .with_rates([2.0; 7], [80.0; 7]);
+    assert_eq!(r.joints, 7);
+    let mut j = joint_state();
+    assert_eq!(kind(&j, &r), "JointCountMismatch");
+    j.joints = 7;
+    j.q[6] = 2.4;
+    assert_eq!(kind(&j, &r), "ok");
+    j.q[6] = 2.6;
+    assert_eq!(
+        j.check(&r, NOW),
+        Err(IpcError::OutOfRange {
+            field: "q",
+            index: 6,
+            value: 2.6,
+            limit: 2.5
+        })
+    );
+    j.q[6] = 0.0;
+    j.qdot[6] = 2.1;
+    assert_eq!(kind(&j, &r), "OutOfRange");
+    j.qdot[6] = f64::NAN;
+    assert_eq!(kind(&j, &r), "NonFinite");
 }
 
 #[test]
@@ -300,9 +361,10 @@ fn joint_command_every_error_variant() {
             t_ns: NOW - 1_000,
             seq: 1,
             mode,
+            joints: 6,
             ..JointCommand::default()
         };
-        c.values = [v; 6];
+        c.values = joint_array(&[v; 6]);
         c
     };
     assert_eq!(kind(&cmd(CommandMode::Hold as u32, f64::NAN), &r), "ok");
@@ -326,6 +388,30 @@ fn joint_command_every_error_variant() {
     assert_eq!(kind(&c, &r), "Stale");
     c.t_ns = NOW + 2_000_000;
     assert_eq!(kind(&c, &r), "TimestampInFuture");
+    // v3: the count, and the entries beyond it (even for hold).
+    let mut c = cmd(CommandMode::Hold as u32, 0.0);
+    c.joints = 0;
+    assert_eq!(kind(&c, &r), "JointCountOutOfRange");
+    c.joints = 7;
+    assert_eq!(kind(&c, &r), "JointCountMismatch");
+    c.joints = 6;
+    c.values[6] = f64::NAN;
+    assert_eq!(kind(&c, &r), "UnusedJointNotZero");
+    let r7 = r.with_limits([80.0; 7], [2.5; 7]);
+    let mut c = cmd(CommandMode::Velocity as u32, 2.0);
+    c.joints = 7;
+    c.values[6] = 2.4;
+    assert_eq!(kind(&c, &r7), "ok");
+    c.values[6] = -2.6;
+    assert_eq!(
+        c.check(&r7, NOW),
+        Err(IpcError::OutOfRange {
+            field: "values",
+            index: 6,
+            value: -2.6,
+            limit: 2.5
+        })
+    );
 }
 
 #[test]

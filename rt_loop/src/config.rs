@@ -955,15 +955,16 @@ mod tests {
         )
         .unwrap();
         let j = c.joint_state_rules();
-        assert_eq!(j.q_min, [-1.0, -2.0, -3.0, -1.0, -1.0, -1.0]);
-        assert_eq!(j.q_max, [1.0, 2.0, 3.0, 1.0, 1.0, 1.0]);
+        assert_eq!(j.joints, 6);
+        assert_eq!(j.q_min, [-1.0, -2.0, -3.0, -1.0, -1.0, -1.0, 0.0]);
+        assert_eq!(j.q_max, [1.0, 2.0, 3.0, 1.0, 1.0, 1.0, 0.0]);
         let rig = vcc_core::rigs::rig_o().unwrap().rig;
         let s = c.feature_rules(&rig).stereo.expect("a stereo check");
         assert_eq!((s.epipolar_px, s.max_depth_m), (1.5, 4.0));
         // The defaults: the UR5's joint range, 3 px, 10 m.
         let d = Config::default();
         assert_eq!(
-            d.joint_state_rules().q_max,
+            vcc_ipc::msgs::first6(&d.joint_state_rules().q_max),
             vcc_core::robot::ur5::POSITION_MAX
         );
         let s = d.feature_rules(&rig).stereo.unwrap();

@@ -17,7 +17,8 @@ use vcc_core::control::{ControlInputs, Controller, JointVelocityPi, OutputMode, 
 use vcc_core::marker::StereoObservation;
 use vcc_core::vcc::MarkerFeatures;
 use vcc_ipc::msgs::{
-    CommandMode, ControllerStatus, FaultReasons, JointCommand, JointState, StereoFeatures, Target,
+    CommandMode, ControllerStatus, FaultReasons, JointCommand, JointState, MAX_JOINTS,
+    StereoFeatures, Target, first6, joint_array,
 };
 use vcc_ipc::reject::{RejectCause, RejectCounts};
 use vcc_ipc::validate::{FeatureRules, JointStateRules, Validator};
@@ -173,7 +174,7 @@ impl JointStateChecks {
                 found(Reason::JointJump);
             }
         }
-        self.prev = Some((j.t_ns, j.q));
+        self.prev = Some((j.t_ns, first6(&j.q)));
         if j.qdot
             .iter()
             .zip(&self.overspeed)
@@ -195,10 +196,10 @@ impl JointStateChecks {
                     if over {
                         found(Reason::OverAcceleration);
                     }
-                    self.accel_ref = Some((j.t_ns, j.qdot));
+                    self.accel_ref = Some((j.t_ns, first6(&j.qdot)));
                 }
             }
-            _ => self.accel_ref = Some((j.t_ns, j.qdot)),
+            _ => self.accel_ref = Some((j.t_ns, first6(&j.qdot))),
         }
         if j.tau
             .iter()
@@ -285,8 +286,8 @@ fn held_inputs<'a>(
     })
 }
 
-fn vec6(a: &[f64; JOINTS]) -> Vec6 {
-    Vec6::from(*a)
+fn vec6(a: &[f64; MAX_JOINTS]) -> Vec6 {
+    Vec6::from(first6(a))
 }
 
 impl Cycle {
@@ -756,7 +757,7 @@ impl Cycle {
     /// hold from a clear integral.
     fn leave_torque_control(&mut self) {
         if let Some(j) = self.last_joint.as_ref() {
-            self.shaper.set_velocity(&j.qdot);
+            self.shaper.set_velocity(&first6(&j.qdot));
         }
         if let Some(pi) = self.hold_pi.as_mut() {
             pi.reset();
@@ -805,8 +806,8 @@ impl Cycle {
             cycle,
             state_seq: self.last_joint.as_ref().map_or(0, |j| j.seq),
             mode: mode as u32,
-            reserved: 0,
-            values,
+            joints: JOINTS as u32,
+            values: joint_array(&values),
         };
         self.last_command
     }
@@ -844,8 +845,9 @@ mod tests {
     fn state(t_ns: u64, q: [f64; JOINTS], qdot: [f64; JOINTS]) -> JointState {
         JointState {
             t_ns,
-            q,
-            qdot,
+            joints: JOINTS as u32,
+            q: joint_array(&q),
+            qdot: joint_array(&qdot),
             ..JointState::default()
         }
     }
@@ -914,14 +916,14 @@ mod tests {
         for k in 1..=10u64 {
             let mut v = [0.0; JOINTS];
             v[4] = 0.039 * k as f64;
-            let s = state(T0 + k * 1_000_000, prev.q, v);
+            let s = state(T0 + k * 1_000_000, first6(&prev.q), v);
             assert_eq!(c.check(&s), None, "{k}");
             prev = s;
         }
         for k in 11..=20u64 {
             let mut v = [0.0; JOINTS];
             v[4] = 0.39 + 0.041 * (k - 10) as f64;
-            let s = state(T0 + k * 1_000_000, prev.q, v);
+            let s = state(T0 + k * 1_000_000, first6(&prev.q), v);
             let want = (k == 20).then_some(Reason::OverAcceleration);
             assert_eq!(c.check(&s), want, "{k}");
             prev = s;

@@ -102,7 +102,7 @@ impl StatusBuilder {
         let cmd = cycle.last_command();
         s.command_seq = cmd.seq;
         s.command_mode = cmd.mode;
-        s.command = cmd.values;
+        s.command = vcc_ipc::msgs::first6(&cmd.values);
         s.conditioning = cycle.conditioning();
         s.cycles_since_features = cycle.cycles_since_features();
         s.cycles_since_joint_state = cycle.cycles_since_joint();
@@ -116,7 +116,9 @@ impl StatusBuilder {
         s.e_ang_rad = f64::NAN;
         s.cond_jx = f64::NAN;
         s.cond_j = f64::NAN;
-        let q = cycle.last_joint().map(|j| vcc_core::Vec6::from(j.q));
+        let q = cycle
+            .last_joint()
+            .map(|j| vcc_core::Vec6::from(vcc_ipc::msgs::first6(&j.q)));
         match (ctrl, cycle.held_features(), cycle.reference()) {
             (Controller::Classical(c), _, _) => {
                 let d = c.diagnostics();

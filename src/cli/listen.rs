@@ -197,7 +197,7 @@ fn describe_features(f: &StereoFeatures, now: u64) -> (String, Value) {
     )
 }
 
-fn fmt6(v: &[f64; 6]) -> String {
+fn fmt6(v: &[f64]) -> String {
     v.iter()
         .map(|x| format!("{x:.3}"))
         .collect::<Vec<_>>()
@@ -231,14 +231,15 @@ impl Describe for JointState {
         (
             format!(
                 "q=[{}] qdot=[{}] tau=[{}] mode={} last_command={} lease={:#018x}",
-                fmt6(&self.q),
-                fmt6(&self.qdot),
-                fmt6(&self.tau),
+                fmt6(vcc_ipc::msgs::head(&self.q, self.active())),
+                fmt6(vcc_ipc::msgs::head(&self.qdot, self.active())),
+                fmt6(vcc_ipc::msgs::head(&self.tau, self.active())),
                 mode_name(self.mode),
                 self.last_command_seq,
                 self.lease_session
             ),
-            json!({"t_ns": self.t_ns, "q": self.q, "qdot": self.qdot, "tau": self.tau,
+            json!({"t_ns": self.t_ns, "joints": self.joints, "q": vcc_ipc::msgs::head(&self.q, self.active()),
+                   "qdot": vcc_ipc::msgs::head(&self.qdot, self.active()), "tau": vcc_ipc::msgs::head(&self.tau, self.active()),
                    "mode": self.mode, "last_command_seq": self.last_command_seq,
                    "lease_session": self.lease_session}),
         )
@@ -251,12 +252,13 @@ impl Describe for JointCommand {
             format!(
                 "mode={} values=[{}] cycle={} state_seq={} session={:#018x}",
                 mode_name(self.mode),
-                fmt6(&self.values),
+                fmt6(vcc_ipc::msgs::head(&self.values, self.active())),
                 self.cycle,
                 self.state_seq,
                 self.session
             ),
-            json!({"t_ns": self.t_ns, "mode": self.mode, "values": self.values,
+            json!({"t_ns": self.t_ns, "mode": self.mode, "joints": self.joints,
+                   "values": vcc_ipc::msgs::head(&self.values, self.active()),
                    "cycle": self.cycle, "state_seq": self.state_seq, "session": self.session}),
         )
     }

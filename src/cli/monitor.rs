@@ -190,7 +190,8 @@ impl Monitor {
             self.inputs[2].note(r.msg.t_ns);
             let t = self.t();
             if self.commands.back().is_none_or(|(t0, _)| t - t0 >= 0.02) {
-                self.commands.push_back((t, r.msg.values));
+                self.commands
+                    .push_back((t, vcc_ipc::msgs::first6(&r.msg.values)));
                 self.command_mode = r.msg.mode;
             }
         }

@@ -18,8 +18,8 @@ use vcc_ipc::clock::monotonic_ns;
 use vcc_ipc::msgs::status::{CONTROLLER_NAMES, REJECT_NAMES, cause_name};
 use vcc_ipc::msgs::{
     CommandMode, ControllerState, ControllerStatus, ImageHeader, ImageSubscriber, JOINTS,
-    JointCommand, JointState, MAX_POINTS, MarkerPose, Message, StereoFeatures, StereoImages,
-    Target, TrueCorners,
+    JointCommand, JointState, MAX_JOINTS, MAX_POINTS, MarkerPose, Message, StereoFeatures,
+    StereoImages, Target, TrueCorners,
 };
 use vcc_ipc::{Domain, IpcNode, ServiceKind, Subscriber};
 
@@ -181,6 +181,7 @@ impl Recorded for JointState {
     const FIELDS: &'static [(&'static str, &'static str)] = &[
         ("t_ns", "sample time, ns, CLOCK_MONOTONIC"),
         ("seq", SEQ),
+        ("joints", "number of joints (the length of q, qdot and tau)"),
         ("q", "joint angles, rad"),
         ("qdot", "joint speeds, rad/s"),
         ("tau", "measured (simulation: applied) joint torques, N m"),
@@ -196,9 +197,11 @@ impl Recorded for JointState {
         ("mode_name", "command mode of the driver"),
     ];
     fn to_json(&self) -> Value {
+        let n = self.active();
         json!({
-            "t_ns": self.t_ns, "seq": self.seq, "q": fs(&self.q), "qdot": fs(&self.qdot),
-            "tau": fs(&self.tau), "last_command_seq": self.last_command_seq,
+            "t_ns": self.t_ns, "seq": self.seq, "joints": self.joints, "q": fs(vcc_ipc::msgs::head(&self.q, n)),
+            "qdot": fs(vcc_ipc::msgs::head(&self.qdot, n)), "tau": fs(vcc_ipc::msgs::head(&self.tau, n)),
+            "last_command_seq": self.last_command_seq,
             "lease_session": self.lease_session, "mode": self.mode,
             "mode_name": mode_name(self.mode),
         })
@@ -218,6 +221,7 @@ impl Recorded for JointCommand {
         ),
         ("mode", "command mode (wire value)"),
         ("mode_name", "command mode: velocity, torque or hold"),
+        ("joints", "number of joints (the length of values)"),
         (
             "values",
             "per joint: rad/s (velocity) or N m (torque); ignored for hold",
@@ -227,7 +231,7 @@ impl Recorded for JointCommand {
         json!({
             "t_ns": self.t_ns, "seq": self.seq, "session": self.session, "cycle": self.cycle,
             "state_seq": self.state_seq, "mode": self.mode, "mode_name": mode_name(self.mode),
-            "values": fs(&self.values),
+            "joints": self.joints, "values": fs(vcc_ipc::msgs::head(&self.values, self.active())),
         })
     }
 }
@@ -951,18 +955,41 @@ pub fn features_of_json(o: &Value) -> Result<StereoFeatures, String> {
     })
 }
 
-/// Decodes a recorded `vcc.JointState.v2` JSON message.
+/// `joints` values of `k` (a JSON array of exactly that length) in a wire array, the rest 0.
+fn joints_of(o: &Value, k: &str, joints: usize) -> Result<[f64; MAX_JOINTS], String> {
+    let a = get(o, k)?
+        .as_array()
+        .ok_or_else(|| format!("`{k}`: not an array"))?;
+    if a.len() != joints {
+        return Err(format!("`{k}`: {} values, expected {joints}", a.len()));
+    }
+    let mut out = [0.0; MAX_JOINTS];
+    for (d, x) in out.iter_mut().zip(a) {
+        *d = f64_of(x, k)?;
+    }
+    Ok(out)
+}
+
+/// Decodes a recorded `vcc.JointState.v3` JSON message (or a `v2` one: no `joints`, 6 values).
 pub fn joint_state_of_json(o: &Value) -> Result<JointState, String> {
+    let joints = match o.get("joints") {
+        Some(_) => u32_of(o, "joints")?,
+        None => JOINTS as u32,
+    };
+    if joints == 0 || joints as usize > MAX_JOINTS {
+        return Err(format!("`joints`: {joints}, expected 1..={MAX_JOINTS}"));
+    }
+    let n = joints as usize;
     Ok(JointState {
         t_ns: u64_of(o, "t_ns")?,
         seq: u64_of(o, "seq")?,
-        q: arr_of::<JOINTS>(get(o, "q")?, "q")?,
-        qdot: arr_of::<JOINTS>(get(o, "qdot")?, "qdot")?,
-        tau: arr_of::<JOINTS>(get(o, "tau")?, "tau")?,
+        joints,
+        q: joints_of(o, "q", n)?,
+        qdot: joints_of(o, "qdot", n)?,
+        tau: joints_of(o, "tau", n)?,
         last_command_seq: u64_of(o, "last_command_seq")?,
         lease_session: u64_of(o, "lease_session")?,
         mode: u32_of(o, "mode")?,
-        reserved: 0,
     })
 }
 
@@ -976,7 +1003,7 @@ pub struct McapContent {
 }
 
 /// Reads the stereo features (schema `vcc.StereoFeatures.v1`) and joint states
-/// (`vcc.JointState.v2`) of an MCAP file, whatever their topics; errors name the message.
+/// (`vcc.JointState.v3`, or the 6-joint `v2` of older recordings) of an MCAP file, whatever their topics; errors name the message.
 pub fn read_mcap(path: &Path) -> Result<McapContent, String> {
     let buf = std::fs::read(path).map_err(|e| format!("cannot read `{}`: {e}", path.display()))?;
     let stream =
@@ -986,7 +1013,7 @@ pub fn read_mcap(path: &Path) -> Result<McapContent, String> {
         let m = m.map_err(|e| format!("`{}`: message {k}: {e}", path.display()))?;
         let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
         let is_f = schema == StereoFeatures::TYPE_NAME;
-        let is_j = schema == JointState::TYPE_NAME;
+        let is_j = schema == JointState::TYPE_NAME || schema == "vcc.JointState.v2";
         if !(is_f || is_j) {
             *c.skipped.entry(schema.to_owned()).or_insert(0) += 1;
             continue;
@@ -1018,6 +1045,7 @@ pub fn read_mcap(path: &Path) -> Result<McapContent, String> {
 mod tests {
     use super::*;
     use crate::cli::replay::Row;
+    use vcc_ipc::msgs::joint_array;
 
     #[test]
     fn base64_matches_rfc4648() {
@@ -1067,16 +1095,17 @@ mod tests {
                 f.right[i] = [90.0 + 1.0 / (x + 1.0), 201.0 + x.sqrt()];
             }
             f.left[5] = [f64::NAN, 0.0];
+            let n = if k % 2 == 0 { 6 } else { 7 };
             let j = JointState {
                 t_ns: 1_000_000_000 + k * 1_000_000,
                 seq: k + 100,
-                q: [x.sin(), x.cos(), -x / 7.0, 1e-17 * x, 3.0, -2.5],
-                qdot: [0.1 / (x + 3.0); JOINTS],
-                tau: [f64::MIN_POSITIVE, -0.0, 1.0, 2.0, 3.0, x],
+                joints: n as u32,
+                q: joint_array(&[x.sin(), x.cos(), -x / 7.0, 1e-17 * x, 3.0, -2.5, 0.25 * x][..n]),
+                qdot: joint_array(&[0.1 / (x + 3.0); JOINTS]),
+                tau: joint_array(&[f64::MIN_POSITIVE, -0.0, 1.0, 2.0, 3.0, x]),
                 last_command_seq: k,
                 lease_session: 0xdead_beef_0000 + k,
                 mode: 1,
-                reserved: 0,
             };
             mc.write_msg(cf, 5 + k, &f).unwrap();
             mc.write_msg(cj, 6 + k, &j).unwrap();

@@ -32,7 +32,7 @@ timestamp is shifted to the replay clock (the capture-to-publish latency is kept
 created only for the streams in the file. Stops at the end of the file or on SIGINT/SIGTERM.
 
 FILE.mcap (by extension; anything else is read as CSV) is a `vcc record` recording: its \
-messages with schema `vcc.StereoFeatures.v1` and `vcc.JointState.v2` (whatever their topic or \
+messages with schema `vcc.StereoFeatures.v1` and `vcc.JointState.v3` or `v2` (whatever their topic or \
 domain) are replayed exactly as the CSV rows, the other channels (commands, status, ...) are \
 counted and skipped. A joint state's lease_session is published as 0, as from a CSV file (it \
 names a controller session of the recording, which a fresh controller would otherwise take \
@@ -138,8 +138,9 @@ pub fn write_row<W: Write>(w: &mut csv::Writer<W>, row: &Row) -> csv::Result<()>
             rec[1] = j.t_ns.to_string();
             rec[3] = j.seq.to_string();
             let mut k = 7 + 4 * MAX_POINTS;
+            // The CSV format has six joints (a 7-joint arm's recording: `vcc record`, MCAP).
             for v in [&j.q, &j.qdot, &j.tau] {
-                for x in v.iter() {
+                for x in v.iter().take(JOINTS) {
                     rec[k] = x.to_string();
                     k += 1;
                 }
@@ -208,11 +209,12 @@ pub fn read_rows(path: &Path) -> Result<Vec<Row>, String> {
                 let mut j = JointState {
                     t_ns: field(&rec, 1, line)?,
                     seq: field(&rec, 3, line)?,
+                    joints: JOINTS as u32,
                     ..JointState::default()
                 };
                 let mut c = 7 + 4 * MAX_POINTS;
                 for v in [&mut j.q, &mut j.qdot, &mut j.tau] {
-                    for x in v.iter_mut() {
+                    for x in v.iter_mut().take(JOINTS) {
                         *x = field(&rec, c, line)?;
                         c += 1;
                     }

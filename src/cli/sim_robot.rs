@@ -11,7 +11,7 @@ use vcc_core::{Vec3, Vec6};
 use vcc_ipc::Message;
 use vcc_ipc::clock::monotonic_ns;
 use vcc_ipc::lease::{CommandLease, LeaseConfig, LeaseEnd};
-use vcc_ipc::msgs::{CommandMode, JOINTS, JointCommand, JointState, MarkerPose};
+use vcc_ipc::msgs::{CommandMode, JOINTS, JointCommand, JointState, MarkerPose, first6};
 use vcc_ipc::validate::{JointCommandRules, Validator};
 use vcc_sim::ur5::{PlantParams, Q_START, Ur5Plant, VelocityLoop, VelocityServo};
 use vcc_sim::ur5_scenario::Ur5Scene;
@@ -375,7 +375,7 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
                         );
                     }
                     active = r.msg.command_mode().unwrap_or(CommandMode::Hold);
-                    values = Vec6::from(r.msg.values);
+                    values = Vec6::from(first6(&r.msg.values));
                     last_cmd_ns = now;
                     last_cmd_seq = r.msg.seq;
                 }
@@ -418,6 +418,7 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             last_command_seq: last_cmd_seq,
             lease_session: lease.session(),
             mode: active as u32,
+            joints: JOINTS as u32,
             ..JointState::default()
         };
         for j in 0..JOINTS {

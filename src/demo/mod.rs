@@ -592,9 +592,9 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         let j = joint.unwrap_or_default();
         records.push(Ur5Record {
             t,
-            q: Vec6::from(j.q),
-            qdot: Vec6::from(j.qdot),
-            tau: Vec6::from(j.tau),
+            q: Vec6::from(vcc_ipc::msgs::first6(&j.q)),
+            qdot: Vec6::from(vcc_ipc::msgs::first6(&j.qdot)),
+            tau: Vec6::from(vcc_ipc::msgs::first6(&j.tau)),
             qdot_cmd: Vec6::zeros(),
             xs,
             xs_meas: xs,

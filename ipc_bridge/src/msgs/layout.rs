@@ -14,7 +14,7 @@
 use super::status::{CAUSE_NAMES, CONTROLLER_NAMES, REJECT_CAUSES, REJECT_NAMES};
 use super::{
     CommandMode, ControllerState, ControllerStatus, FaultReasons, IMAGE_CAPACITY, IMAGE_MAX_HEIGHT,
-    IMAGE_MAX_WIDTH, JOINTS, JointCommand, JointState, MAX_POINTS, MarkerPose, Message,
+    IMAGE_MAX_WIDTH, JOINTS, JointCommand, JointState, MAX_JOINTS, MAX_POINTS, MarkerPose, Message,
     PixelFormat, StereoFeatures, StereoImages, Target, TargetFrame, TargetKind, TrueCorners,
 };
 use crate::services::ServiceKind;
@@ -86,18 +86,18 @@ pub fn structs() -> Vec<StructLayout> {
             [
                 t_ns,
                 seq,
+                joints,
+                mode,
                 q,
                 qdot,
                 tau,
                 last_command_seq,
-                lease_session,
-                mode,
-                reserved
+                lease_session
             ]
         ),
         layout!(
             JointCommand,
-            [t_ns, seq, session, cycle, state_seq, mode, reserved, values]
+            [t_ns, seq, session, cycle, state_seq, mode, joints, values]
         ),
         layout!(
             ControllerStatus,
@@ -209,6 +209,7 @@ pub fn constants() -> Vec<(String, u64)> {
     let mut c: Vec<(String, u64)> = vec![
         ("MAX_POINTS".into(), MAX_POINTS as u64),
         ("JOINTS".into(), JOINTS as u64),
+        ("MAX_JOINTS".into(), MAX_JOINTS as u64),
     ];
     for m in CommandMode::ALL {
         c.push((
@@ -332,8 +333,8 @@ mod tests {
             sizes,
             [
                 ("StereoFeatures", 296),
-                ("JointState", 184),
-                ("JointCommand", 96),
+                ("JointState", 208),
+                ("JointCommand", 104),
                 ("ControllerStatus", 808),
                 ("Target", 384),
                 ("MarkerPose", 112),
@@ -364,9 +365,11 @@ mod tests {
         let consts: Vec<&str> = structs().iter().map(|s| s.type_name).collect();
         assert_eq!(names.to_vec(), consts);
         for n in names {
-            // v2: the joint messages carry the command lease's session ids (issue 12), the
-            // status says what the loop is doing (issue 14).
-            let v = if n.starts_with("vcc.Joint") || n.starts_with("vcc.ControllerStatus") {
+            // v3: the joint messages carry a joint count (issue 15; v2: the command lease's
+            // session ids, issue 12); v2: the status says what the loop is doing (issue 14).
+            let v = if n.starts_with("vcc.Joint") {
+                ".v3"
+            } else if n.starts_with("vcc.ControllerStatus") {
                 ".v2"
             } else {
                 ".v1"

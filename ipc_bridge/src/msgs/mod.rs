@@ -35,7 +35,7 @@ pub use images::{
     IMAGE_CAPACITY, IMAGE_MAX_HEIGHT, IMAGE_MAX_WIDTH, ImageHeader, ImagePublisher,
     ImageSubscriber, PixelFormat, StereoImages, TrueCorners,
 };
-pub use joint::{CommandMode, JointCommand, JointState};
+pub use joint::{CommandMode, JointCommand, JointState, first6, head, joint_array};
 pub use marker_pose::MarkerPose;
 pub use status::{ControllerState, ControllerStatus, FaultReasons};
 pub use target::{Target, TargetFrame, TargetKind};
@@ -46,8 +46,13 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Point capacity of [`StereoFeatures`] and [`Target`]: up to 8 left/right point pairs.
 pub const MAX_POINTS: usize = 8;
 
-/// Number of robot joints carried by [`JointState`] and [`JointCommand`].
+/// The joint count of the 6-joint arms (the UR5 and the other 6-joint models) and of the
+/// [`ControllerStatus`] joint arrays.
 pub const JOINTS: usize = 6;
+
+/// Joint capacity of [`JointState`] and [`JointCommand`] (the active count is their `joints`
+/// field): arms of 1 to 7 joints (the 7-joint Franka Panda).
+pub const MAX_JOINTS: usize = 7;
 
 /// A message type of this crate: an iceoryx2 payload with a fixed service, a versioned type name
 /// and a sequence number and timestamp.

@@ -42,13 +42,13 @@ int main(void) {
     STRUCT(JointState, VCC_JOINT_STATE_TYPE_NAME);
     FIELD(JointState, t_ns);
     FIELD(JointState, seq);
+    FIELD(JointState, joints);
+    FIELD(JointState, mode);
     FIELD(JointState, q);
     FIELD(JointState, qdot);
     FIELD(JointState, tau);
     FIELD(JointState, last_command_seq);
     FIELD(JointState, lease_session);
-    FIELD(JointState, mode);
-    FIELD(JointState, reserved);
 
     STRUCT(JointCommand, VCC_JOINT_COMMAND_TYPE_NAME);
     FIELD(JointCommand, t_ns);
@@ -57,7 +57,7 @@ int main(void) {
     FIELD(JointCommand, cycle);
     FIELD(JointCommand, state_seq);
     FIELD(JointCommand, mode);
-    FIELD(JointCommand, reserved);
+    FIELD(JointCommand, joints);
     FIELD(JointCommand, values);
 
     STRUCT(ControllerStatus, VCC_CONTROLLER_STATUS_TYPE_NAME);
@@ -166,6 +166,7 @@ int main(void) {
 
     CONST("MAX_POINTS", VCC_MAX_POINTS);
     CONST("JOINTS", VCC_JOINTS);
+    CONST("MAX_JOINTS", VCC_MAX_JOINTS);
     CONST("MODE_HOLD", VCC_MODE_HOLD);
     CONST("MODE_TORQUE", VCC_MODE_TORQUE);
     CONST("MODE_VELOCITY", VCC_MODE_VELOCITY);
