@@ -234,12 +234,101 @@ pub enum CondKind {
 /// `exact_from = 0` always computes the exact value (the result is then [`inverse_cond3`]'s,
 /// bit for bit). The inverse is the same in both cases. [`Error::Singular`] as [`inverse_cond3`].
 pub fn inverse_cond_bounded3(a: &Mat3, exact_from: f64) -> Result<(Mat3, f64, CondKind)> {
-    let inv = Lu::<3>::new(a)?.inverse();
+    let inv = inverse3(a)?;
     let bound = frobenius_cond_bound(a, &inv);
     if bound < exact_from {
         return Ok((inv, bound.max(1.0), CondKind::Bound));
     }
     Ok((inv, exact_cond3(a, &inv)?, CondKind::Exact))
+}
+
+/// `A^-1` of a 3x3 matrix: [`Lu::<3>::new`] then [`Lu::inverse`] written out as straight-line
+/// scalar code (the same operations in the same order, the same errors; bit for bit the same
+/// result, `tests::inverse3_matches_the_lu_bit_for_bit`), without the generic row arrays and
+/// index checks.
+pub fn inverse3(a: &Mat3) -> Result<Mat3> {
+    let mut r = [
+        [a.m11, a.m12, a.m13],
+        [a.m21, a.m22, a.m23],
+        [a.m31, a.m32, a.m33],
+    ];
+    if !r.iter().flatten().all(|v| v.is_finite()) {
+        return Err(Error::NonFinite);
+    }
+    // max over the rows in order (max is exact: the order does not change the value)
+    let scale = r.iter().flatten().fold(0.0f64, |s, v| s.max(v.abs()));
+    if scale == 0.0 {
+        return Err(Error::Singular);
+    }
+    let tiny = (scale * 1e-14).max(1e-300);
+    let mut perm = [0usize, 1, 2];
+    // k = 0: the first largest |a_i0|
+    let (v0, v1, v2) = (r[0][0].abs(), r[1][0].abs(), r[2][0].abs());
+    let (mut piv, mut best) = (0, 0.0);
+    if v0 > best {
+        best = v0;
+    }
+    if v1 > best {
+        best = v1;
+        piv = 1;
+    }
+    if v2 > best {
+        best = v2;
+        piv = 2;
+    }
+    if best < tiny {
+        return Err(Error::Singular);
+    }
+    if piv != 0 {
+        r.swap(0, piv);
+        perm.swap(0, piv);
+    }
+    let [p0, mut r1, mut r2] = r;
+    let d = p0[0];
+    let f = r1[0] / d;
+    r1 = [f, r1[1] - f * p0[1], r1[2] - f * p0[2]];
+    let f = r2[0] / d;
+    r2 = [f, r2[1] - f * p0[1], r2[2] - f * p0[2]];
+    // k = 1
+    let (v1, v2) = (r1[1].abs(), r2[1].abs());
+    let (mut swap, mut best) = (false, 0.0);
+    if v1 > best {
+        best = v1;
+    }
+    if v2 > best {
+        best = v2;
+        swap = true;
+    }
+    if best < tiny {
+        return Err(Error::Singular);
+    }
+    if swap {
+        core::mem::swap(&mut r1, &mut r2);
+        perm.swap(1, 2);
+    }
+    let f = r2[1] / r1[1];
+    r2 = [r2[0], f, r2[2] - f * r1[2]];
+    // k = 2
+    let v2 = r2[2].abs();
+    let best = if v2 > 0.0 { v2 } else { 0.0 };
+    if best < tiny {
+        return Err(Error::Singular);
+    }
+    let mut inv = [[0.0f64; 3]; 3];
+    for (j, col) in inv.iter_mut().enumerate() {
+        let e = |i: usize| if i == j { 1.0 } else { 0.0 };
+        let x0 = e(perm[0]);
+        let x1 = e(perm[1]) - r1[0] * x0;
+        let x2 = e(perm[2]) - r2[0] * x0 - r2[1] * x1;
+        let x2 = x2 / r2[2];
+        let x1 = (x1 - r1[2] * x2) / r1[1];
+        let x0 = (x0 - p0[1] * x1 - p0[2] * x2) / p0[0];
+        *col = [x0, x1, x2];
+    }
+    let [c0, c1, c2] = inv;
+    Ok(Mat3::new(
+        c0[0], c1[0], c2[0], c0[1], c1[1], c2[1], c0[2], c1[2], c2[2],
+    ))
 }
 
 /// The largest eigenvalue of a symmetric 3x3 matrix (trigonometric method).
@@ -613,6 +702,50 @@ mod tests {
             inverse_cond_bounded3(&Mat3::zeros(), 1e3),
             Err(Error::Singular)
         );
+    }
+
+    #[test]
+    fn inverse3_matches_the_lu_bit_for_bit() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut r = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let (mut ok, mut singular) = (0, 0);
+        for k in 0..20000 {
+            let s = libm::pow(10.0, 6.0 * r());
+            let mut a = Mat3::from_fn(|_, _| r() * s);
+            match k % 6 {
+                1 => {
+                    let row = a.row(1) * (1.0 + 1e-15 * r());
+                    a.set_row(2, &row);
+                }
+                2 => a[(0, 0)] = 0.0,
+                3 => {
+                    a[(0, 0)] = 0.0;
+                    a[(1, 1)] = 0.0;
+                    a[(2, 0)] = 0.0;
+                }
+                4 => a.set_row(k % 3, &nalgebra::RowVector3::zeros()),
+                5 => a[(k % 3, (k / 3) % 3)] = [f64::NAN, f64::INFINITY][k % 2],
+                _ => {}
+            }
+            match (inverse3(&a), Lu::<3>::new(&a).map(|lu| lu.inverse())) {
+                (Ok(n), Ok(o)) => {
+                    assert_eq!(n.map(f64::to_bits), o.map(f64::to_bits), "{a}");
+                    ok += 1;
+                }
+                (Err(en), Err(eo)) => {
+                    assert_eq!(en, eo, "{a}");
+                    singular += 1;
+                }
+                (n, o) => panic!("{a}: {n:?} vs {o:?}"),
+            }
+        }
+        assert_eq!(inverse3(&Mat3::zeros()), Err(Error::Singular));
+        assert!(ok > 10000 && singular > 3000, "{ok} {singular}");
     }
 
     #[test]

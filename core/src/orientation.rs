@@ -138,6 +138,85 @@ pub fn metric_frame(p: &[Vec3; 3], ysign: f64) -> Result<Mat3> {
     gram_schmidt(&(p1 - p2), &((p3 - p2) * ysign))
 }
 
+/// [`metric_frame`] of `p`, then [`orientation_error`] ([`ErrorKind::Log`]) against `r_sd` and
+/// [`zyz_sin_theta`] of the frame, fused into scalar code: `(e_w, sin theta_s)` (rad, -). The
+/// same values and the same first error as the three functions in turn
+/// (`tests::tri_log_error_matches_the_composition`): the Gram-Schmidt frame is not stored as a
+/// matrix and `R_s R_sd^T` is formed directly (`r_sd_t` is `R_sd^T`, given by the caller so it
+/// is transposed once per goal).
+pub fn tri_log_error(p: &[Vec3; 3], ysign: f64, r_sd_t: &Mat3) -> Result<(Vec3, f64)> {
+    let [p1, p2, p3] = p;
+    let a = [p1.x - p2.x, p1.y - p2.y, p1.z - p2.z];
+    let b = [
+        (p3.x - p2.x) * ysign,
+        (p3.y - p2.y) * ysign,
+        (p3.z - p2.z) * ysign,
+    ];
+    if !a.iter().chain(b.iter()).all(|x| x.is_finite()) {
+        return Err(Error::NonFinite);
+    }
+    let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let na = libm::sqrt(dot(&a, &a));
+    if !(na > 1e-12) {
+        return Err(Error::DegenerateFrame);
+    }
+    let c1 = [a[0] / na, a[1] / na, a[2] / na];
+    let nb = libm::sqrt(dot(&b, &b));
+    if !(nb > 1e-12) {
+        return Err(Error::DegenerateFrame);
+    }
+    let bn = [b[0] / nb, b[1] / nb, b[2] / nb];
+    let k = dot(&bn, &c1);
+    let r = [bn[0] - c1[0] * k, bn[1] - c1[1] * k, bn[2] - c1[2] * k];
+    let rn = libm::sqrt(dot(&r, &r));
+    if !(rn > 1e-9) {
+        return Err(Error::DegenerateFrame);
+    }
+    let c2 = [r[0] / rn, r[1] / rn, r[2] / rn];
+    let c3 = [
+        c1[1] * c2[2] - c1[2] * c2[1],
+        c1[2] * c2[0] - c1[0] * c2[2],
+        c1[0] * c2[1] - c1[1] * c2[0],
+    ];
+    // R_s = [c1 c2 c3] (columns); row i of R_s is (c1[i], c2[i], c3[i])
+    let rs_finite = c1
+        .iter()
+        .chain(c2.iter())
+        .chain(c3.iter())
+        .all(|x| x.is_finite());
+    if !(rs_finite && r_sd_t.iter().all(|x| x.is_finite())) {
+        return Err(Error::NonFinite);
+    }
+    let t = r_sd_t;
+    // m = R_s R_sd^T, each entry summed over k in nalgebra's order
+    let m = |i: usize, col: [f64; 3]| {
+        let row = [
+            c1.get(i).copied().unwrap_or(0.0),
+            c2.get(i).copied().unwrap_or(0.0),
+            c3.get(i).copied().unwrap_or(0.0),
+        ];
+        dot(&row, &col)
+    };
+    let (t1, t2, t3) = (
+        [t.m11, t.m21, t.m31],
+        [t.m12, t.m22, t.m32],
+        [t.m13, t.m23, t.m33],
+    );
+    let mm = Mat3::new(
+        m(0, t1),
+        m(0, t2),
+        m(0, t3),
+        m(1, t1),
+        m(1, t2),
+        m(1, t3),
+        m(2, t1),
+        m(2, t2),
+        m(2, t3),
+    );
+    let sin_theta = libm::sqrt(c3[0] * c3[0] + c3[1] * c3[1]).min(1.0);
+    Ok((log(&mm)?, sin_theta))
+}
+
 /// The visual frame of a checked marker: for [`FrameKind::Tri`] from its already triangulated
 /// corners, otherwise [`visual_frame`].
 pub fn checked_frame(
@@ -272,6 +351,60 @@ pub fn stability_eigenvalues(m: &Mat3) -> Result<[(f64, f64); 3]> {
 mod tests {
     use super::*;
     use crate::so3::{rotation_from_zyz, rz};
+
+    #[test]
+    fn tri_log_error_matches_the_composition() {
+        let mut seed = 0x1234_5678_9abc_def1u64;
+        let mut r = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let (mut ok, mut err, mut near_pi) = (0, 0, 0);
+        for k in 0..20000 {
+            let v = |r: &mut dyn FnMut() -> f64| Vec3::new(r(), r(), r());
+            let mut p = [v(&mut r), v(&mut r), v(&mut r)];
+            let r_sd = exp(&(v(&mut r) * 1.8));
+            match k % 8 {
+                // R_s R_sd^T near pi: the other branch of the log
+                1 => {
+                    let r_s = exp(&(v(&mut r).normalize() * (3.14 - 0.05 * r().abs()))) * r_sd;
+                    p = [p[1] + r_s.column(0) * 0.3, p[1], p[1] - r_s.column(1) * 0.2];
+                }
+                2 => p[2] = p[1] + (p[0] - p[1]) * r(),
+                3 => p[0] = p[1],
+                4 => p[2].y = [f64::NAN, f64::INFINITY, 1e300][k % 3],
+                5 => p[0] *= 1e-13,
+                _ => {}
+            }
+            let ysign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let want = metric_frame(&p, ysign).and_then(|rs| {
+                Ok((
+                    orientation_error(ErrorKind::Log, &rs, &r_sd)?,
+                    zyz_sin_theta(&rs),
+                ))
+            });
+            let got = tri_log_error(&p, ysign, &r_sd.transpose());
+            match (got, want) {
+                (Ok((e, s)), Ok((e0, s0))) => {
+                    assert_eq!(e.map(f64::to_bits), e0.map(f64::to_bits));
+                    assert_eq!(s.to_bits(), s0.to_bits());
+                    ok += 1;
+                    near_pi += usize::from(e.norm() > 3.0);
+                }
+                (Err(a), Err(b)) => {
+                    assert_eq!(a, b);
+                    err += 1;
+                }
+                (a, b) => panic!("{p:?}: {a:?} vs {b:?}"),
+            }
+        }
+        assert!(
+            ok > 10000 && err > 3000 && near_pi > 1000,
+            "{ok} {err} {near_pi}"
+        );
+    }
 
     #[test]
     fn gram_schmidt_is_a_rotation_keeping_column_one() {

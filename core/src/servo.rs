@@ -10,7 +10,8 @@ use crate::error::{Error, Result, finite};
 use crate::ibvs::{self, LhatVariant};
 use crate::marker::{CORNERS, StereoObservation};
 use crate::orientation::{
-    ErrorKind, FrameKind, checked_frame, orientation_error, visual_frame, zyz_sin_theta,
+    ErrorKind, FrameKind, checked_frame, orientation_error, tri_log_error, visual_frame,
+    zyz_sin_theta,
 };
 use crate::vcc::{JwOption, MarkerFeatures, VccModel};
 use crate::{Mat3, Vec2, Vec3, Vec6};
@@ -166,6 +167,8 @@ pub struct VccLaw {
     jw_fell_back: bool,
     xs_d: Vec3,
     r_sd: Mat3,
+    /// `R_sd^T` (for [`tri_log_error`]).
+    r_sd_t: Mat3,
     diag: VccDiagnostics,
 }
 
@@ -211,6 +214,7 @@ impl VccLaw {
             jw_fell_back,
             xs_d: desired.centre,
             r_sd,
+            r_sd_t: r_sd.transpose(),
             diag: VccDiagnostics::default(),
         })
     }
@@ -259,12 +263,23 @@ impl VccLaw {
     }
 
     /// One control step from composite features.
+    ///
+    /// With [`FrameKind::Tri`] and [`ErrorKind::Log`] the frame, the orientation error and
+    /// `sin theta_s` come from [`tri_log_error`] (the same values and errors as
+    /// [`checked_frame`], [`orientation_error`] and [`zyz_sin_theta`]).
     pub fn step_features(&mut self, f: &MarkerFeatures) -> Result<Twist> {
         let m = self.model.check_marker(f)?;
         let e_p = f.centre - self.xs_d;
         let v = -(m.j_x_inv * e_p * self.cfg.lambda);
-        let r_s = checked_frame(&self.model, f, &m, self.cfg.frame, self.cfg.ysign)?;
-        let e_w = orientation_error(self.cfg.error, &r_s, &self.r_sd)?;
+        let (e_w, sin_theta) =
+            if self.cfg.frame == FrameKind::Tri && self.cfg.error == ErrorKind::Log {
+                let [p1, p2, p3, _] = m.corners;
+                tri_log_error(&[p1, p2, p3], self.cfg.ysign, &self.r_sd_t)?
+            } else {
+                let r_s = checked_frame(&self.model, f, &m, self.cfg.frame, self.cfg.ysign)?;
+                let e_w = orientation_error(self.cfg.error, &r_s, &self.r_sd)?;
+                (e_w, zyz_sin_theta(&r_s))
+            };
         let w = -(self.j_w_inv * e_w * self.cfg.lambda_w);
         let t = Twist { v, w };
         if !t.is_finite() {
@@ -276,7 +291,7 @@ impl VccLaw {
             min_depth: m.min_depth,
             min_virtual_depth: m.min_virtual_depth,
             error: Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z),
-            sin_theta: zyz_sin_theta(&r_s),
+            sin_theta,
             p_o: m.p_o,
         };
         Ok(t)
@@ -544,5 +559,94 @@ impl Method {
                 )?))
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::linalg::Lu;
+    use crate::marker::SquareMarker;
+    use crate::vcc::fused_step_tests::{Rng, bits, models, observation};
+    use crate::vcc::reference;
+    use std::vec::Vec;
+
+    /// [`VccLaw::step`] as it was composed before the fused check and frame: the reference
+    /// features and check, `checked_frame`, `orientation_error`, `zyz_sin_theta`.
+    fn reference_step(law: &VccLaw, obs: &StereoObservation) -> Result<(Twist, VccDiagnostics)> {
+        let model = law.model();
+        let cfg = law.config();
+        let f = reference::marker_features(model, obs)?;
+        let m = reference::check_marker(model, &f)?;
+        let e_p = f.centre - law.desired_centre();
+        let v = -(m.j_x_inv * e_p * cfg.lambda);
+        let r_s = checked_frame(model, &f, &m, cfg.frame, cfg.ysign)?;
+        let e_w = orientation_error(cfg.error, &r_s, law.desired_frame())?;
+        let w = -(Lu::<3>::new(law.j_w())?.inverse() * e_w * cfg.lambda_w);
+        let t = Twist { v, w };
+        if !t.is_finite() {
+            return Err(Error::NonFinite);
+        }
+        Ok((
+            t,
+            VccDiagnostics {
+                cond: m.check.cond,
+                near_singular: m.check.near_singular,
+                min_depth: m.min_depth,
+                min_virtual_depth: m.min_virtual_depth,
+                error: Vec6::new(e_p.x, e_p.y, e_p.z, e_w.x, e_w.y, e_w.z),
+                sin_theta: zyz_sin_theta(&r_s),
+                p_o: m.p_o,
+            },
+        ))
+    }
+
+    fn nums(x: &(Twist, VccDiagnostics)) -> Vec<f64> {
+        let (t, d) = x;
+        let mut v: Vec<f64> = t.to_vec6().iter().copied().collect();
+        v.extend(d.error.iter());
+        v.extend(d.p_o.iter());
+        v.extend([d.cond, d.min_depth, d.min_virtual_depth, d.sin_theta]);
+        v.push(f64::from(u8::from(d.near_singular)));
+        v
+    }
+
+    /// Every VCC preset's step (the fused check for all, the fused frame and log error for
+    /// `vcc_tri_log`) gives the bits and the errors of the composed step, on every built-in rig
+    /// (one distorted) under several limits, over valid and invalid observations.
+    #[test]
+    fn vcc_step_matches_the_composed_step() {
+        let mut r = Rng(0x0dd_ba11_cafe_f00d);
+        let (mut ok, mut failed) = (0, 0);
+        for (setup, model) in models() {
+            let Ok(desired) = StereoObservation::project(
+                &setup.rig,
+                &SquareMarker::default(),
+                &setup.world.apply(&Vec3::new(0.02, -0.03, 0.05)),
+                &(crate::so3::exp(&Vec3::new(0.1, -0.2, 0.15)) * setup.world.r),
+            ) else {
+                continue;
+            };
+            for preset in VccPreset::ALL {
+                let Ok(mut law) = VccLaw::new(model, preset.config(0.8), &desired) else {
+                    continue;
+                };
+                for _ in 0..150 {
+                    let obs = observation(&setup, &mut r);
+                    let before = *law.diagnostics();
+                    let got = law.step(&obs).map(|t| (t, *law.diagnostics()));
+                    let want = reference_step(&law, &obs);
+                    assert_eq!(bits(&got, nums), bits(&want, nums), "{preset:?} {obs:?}");
+                    if got.is_ok() {
+                        ok += 1;
+                    } else {
+                        failed += 1;
+                        assert_eq!(*law.diagnostics(), before);
+                    }
+                }
+            }
+        }
+        assert!(ok > 3000 && failed > 3000, "{ok} {failed}");
     }
 }

@@ -8,7 +8,7 @@
 use crate::camera::{Intrinsics, StereoRig};
 use crate::error::{Error, Result, finite};
 use crate::linalg::{CondKind, inverse_cond_bounded3};
-use crate::marker::{CORNERS, StereoObservation, diagonal_intersection};
+use crate::marker::{CORNERS, StereoObservation};
 use crate::rigs::RigSetup;
 use crate::so3::check_rotation;
 use crate::{Mat3, Vec2, Vec3};
@@ -450,6 +450,12 @@ impl VccModel {
     /// Composite features of a whole marker observation (measured route): every corner's `X_s`
     /// and the centre's, from the intersection of the undistorted diagonals in each image
     /// (docs/method.md §3 item 10).
+    ///
+    /// The same value and the same first error as undistorting each pixel
+    /// ([`crate::camera::Camera::undistort_pixel`]), [`VccModel::features_from_ideal_pixels`] of
+    /// every corner, [`crate::marker::diagonal_intersection`] of each image and the centre's
+    /// [`VccModel::features_from_ideal_pixels`] (`tests::fused_step_matches_the_composition`);
+    /// written out as scalar code.
     pub fn marker_features(&self, obs: &StereoObservation) -> Result<MarkerFeatures> {
         let (li, ri) = if self.ideal_pixels {
             // Undistortion is the identity: only its finiteness check remains (the same error,
@@ -474,29 +480,245 @@ impl VccModel {
             }
             (li, ri)
         };
-        let mut corners = [Vec3::zeros(); CORNERS];
-        for ((c, l), r) in corners.iter_mut().zip(li.iter()).zip(ri.iter()) {
-            *c = if self.ideal_pixels {
-                self.features_from_finite_ideal_pixels(l, r)?
-            } else {
-                self.features_from_ideal_pixels(l, r)?
-            };
+        let h = &self.h;
+        let u = |r: &Vec2| -> Result<f64> {
+            // x~_v = H (x, y, 1): rows 1 and 3 (nalgebra's column order of the sums)
+            let x = h.m11 * r.x + h.m12 * r.y + h.m13;
+            let z = h.m31 * r.x + h.m32 * r.y + h.m33;
+            if !(z > 1e-12) {
+                return Err(Error::BeyondVirtualFocalPlane { depth: z });
+            }
+            Ok(x / z)
+        };
+        let [l1, l2, l3, l4] = &li;
+        let [r1, r2, r3, r4] = &ri;
+        let corners = if self.ideal_pixels {
+            [
+                Vec3::new(l1.x, l1.y, u(r1)?),
+                Vec3::new(l2.x, l2.y, u(r2)?),
+                Vec3::new(l3.x, l3.y, u(r3)?),
+                Vec3::new(l4.x, l4.y, u(r4)?),
+            ]
+        } else {
+            // undistortion may in principle return a non-finite pixel: check each as before
+            let mut corners = [Vec3::zeros(); CORNERS];
+            for ((c, l), r) in corners.iter_mut().zip(li.iter()).zip(ri.iter()) {
+                *c = self.features_from_ideal_pixels(l, r)?;
+            }
+            corners
+        };
+        let lc = diagonals(l1, l2, l3, l4)?;
+        let rc = diagonals(r1, r2, r3, r4)?;
+        if !(lc.x.is_finite() && lc.y.is_finite() && rc.x.is_finite() && rc.y.is_finite()) {
+            return Err(Error::NonFinite);
         }
-        let lc = diagonal_intersection(&li)?;
-        let rc = diagonal_intersection(&ri)?;
         Ok(MarkerFeatures {
             corners,
-            centre: self.features_from_ideal_pixels(&lc, &rc)?,
+            centre: Vec3::new(lc.x, lc.y, u(&rc)?),
         })
     }
+}
 
-    /// [`VccModel::features_from_ideal_pixels`] of pixels already checked to be finite.
-    fn features_from_finite_ideal_pixels(&self, left: &Vec2, right: &Vec2) -> Result<Vec3> {
-        let xv = self.h * Vec3::new(right.x, right.y, 1.0);
-        if !(xv.z > 1e-12) {
-            return Err(Error::BeyondVirtualFocalPlane { depth: xv.z });
+/// [`crate::marker::diagonal_intersection`] of `[c1, c2, c3, c4]` written out (`(x, y, 1)` cross products with
+/// the exact products by 1 left out: the same bits).
+#[inline(always)]
+fn diagonals(c1: &Vec2, c2: &Vec2, c3: &Vec2, c4: &Vec2) -> Result<Vec2> {
+    let d1 = [c1.y - c3.y, c3.x - c1.x, c1.x * c3.y - c1.y * c3.x];
+    let d2 = [c2.y - c4.y, c4.x - c2.x, c2.x * c4.y - c2.y * c4.x];
+    let x = cross(&d1, &d2);
+    let scale = norm(&d1) * norm(&d2);
+    if !(x[2].abs() > 1e-12 * scale) {
+        return Err(Error::DegenerateFrame);
+    }
+    Ok(Vec2::new(x[0] / x[2], x[1] / x[2]))
+}
+
+type V3 = [f64; 3];
+
+/// `a . b` in nalgebra's order (`(a0 b0 + a1 b1) + a2 b2`).
+#[inline(always)]
+fn dot(a: &V3, b: &V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// `a x b` (nalgebra's formula).
+#[inline(always)]
+fn cross(a: &V3, b: &V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// `|a|`.
+#[inline(always)]
+fn norm(a: &V3) -> f64 {
+    libm::sqrt(dot(a, a))
+}
+
+#[inline(always)]
+fn sub(a: &V3, b: &V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+#[inline(always)]
+fn arr(v: &Vec3) -> V3 {
+    [v.x, v.y, v.z]
+}
+
+#[inline(always)]
+fn rows(m: &Mat3) -> [V3; 3] {
+    [
+        [m.m11, m.m12, m.m13],
+        [m.m21, m.m22, m.m23],
+        [m.m31, m.m32, m.m33],
+    ]
+}
+
+/// The per-call constants of [`VccModel::check_marker`] as scalars.
+struct Tri {
+    cl: V3,
+    cr: V3,
+    /// Rows of `R_l0`.
+    l: [V3; 3],
+    /// Row 3 of `R_r0`.
+    rr3: V3,
+    /// Rows of `R_v0`.
+    v: [V3; 3],
+    base: V3,
+    tri: V3,
+    /// `(fx, fy, skew, cx, cy)` of the left camera.
+    kl: [f64; 5],
+    /// `c_xv`.
+    cxv: f64,
+    min_depth: f64,
+    min_virtual_depth: f64,
+}
+
+impl Tri {
+    #[inline(always)]
+    fn of(m: &VccModel) -> Self {
+        let k = &m.rig.left.intrinsics;
+        Self {
+            cl: arr(&m.rig.left.centre),
+            cr: arr(&m.rig.right.centre),
+            l: rows(&m.rig.left.r_c0),
+            rr3: [
+                m.rig.right.r_c0.m31,
+                m.rig.right.r_c0.m32,
+                m.rig.right.r_c0.m33,
+            ],
+            v: rows(&m.r_v0),
+            base: arr(&m.baseline),
+            tri: arr(&m.tri_normal_base),
+            kl: [k.fx, k.fy, k.skew, k.cx, k.cy],
+            cxv: m.k_v.cx,
+            min_depth: m.limits.min_depth,
+            min_virtual_depth: m.limits.min_virtual_depth,
         }
-        Ok(Vec3::new(left.x, left.y, xv.x / xv.z))
+    }
+
+    /// [`VccModel::triangulate`].
+    #[inline(always)]
+    fn triangulate(&self, xs: &Vec3) -> Result<V3> {
+        if !(xs.x.is_finite() && xs.y.is_finite() && xs.z.is_finite()) {
+            return Err(Error::NonFinite);
+        }
+        let [fx, fy, skew, cx, cy] = self.kl;
+        let ny = (xs.y - cy) / fy;
+        let nx = (xs.x - cx - skew * ny) / fx;
+        let [l1, l2, l3] = &self.l;
+        // R_l0^T (nx, ny, 1): the columns of R_l0^T are the rows of R_l0
+        let m = [
+            l1[0] * nx + l2[0] * ny + l3[0],
+            l1[1] * nx + l2[1] * ny + l3[1],
+            l1[2] * nx + l2[2] * ny + l3[2],
+        ];
+        let w = xs.z - self.cxv;
+        let r3 = &self.v[2];
+        let nrm = [
+            self.tri[0] - r3[0] * w,
+            self.tri[1] - r3[1] * w,
+            self.tri[2] - r3[2] * w,
+        ];
+        let den = dot(&nrm, &m);
+        if !(den.abs() >= 1e-9 * norm(&nrm) * norm(&m)) {
+            return Err(Error::ParallelRays);
+        }
+        let lambda = dot(&nrm, &self.base) / den;
+        Ok([
+            self.cl[0] + m[0] * lambda,
+            self.cl[1] + m[1] * lambda,
+            self.cl[2] + m[2] * lambda,
+        ])
+    }
+
+    /// [`VccModel::depths_checked`]: `(Z, D)`.
+    #[inline(always)]
+    fn depths(&self, p: &V3) -> Result<(f64, f64)> {
+        if !p.iter().all(|x| x.is_finite()) {
+            return Err(Error::NonFinite);
+        }
+        let z = dot(&self.l[2], &sub(p, &self.cl));
+        if !(z >= self.min_depth) {
+            return Err(Error::BehindCamera {
+                camera: 0,
+                depth: z,
+            });
+        }
+        let q = sub(p, &self.cr);
+        let zr = dot(&self.rr3, &q);
+        if !(zr >= self.min_depth) {
+            return Err(Error::BehindCamera {
+                camera: 1,
+                depth: zr,
+            });
+        }
+        let d = dot(&self.v[2], &q);
+        if !(d >= self.min_virtual_depth) {
+            return Err(Error::BeyondVirtualFocalPlane { depth: d });
+        }
+        Ok((z, d))
+    }
+}
+
+impl VccModel {
+    /// [`VccModel::jacobian`] at a point that passed [`Tri::depths`] (finite, `Z` and `D` its
+    /// depths).
+    #[inline(always)]
+    fn jacobian_at(&self, t: &Tri, p: &V3, z: f64, d: f64) -> Result<Mat3> {
+        if !(z > 1e-12) {
+            return Err(Error::BehindCamera {
+                camera: 0,
+                depth: z,
+            });
+        }
+        if !(d > 1e-12) {
+            return Err(Error::BeyondVirtualFocalPlane { depth: d });
+        }
+        let ql = sub(p, &t.cl);
+        let q = sub(p, &t.cr);
+        let [fx, fy, skew, _, _] = t.kl;
+        let (fxv, sv) = (self.k_v.fx, self.k_v.skew);
+        let [l1, l2, _] = &t.l;
+        let [r1, r2, _] = &t.v;
+        let (a, b) = (cross(l2, &ql), cross(l1, &ql));
+        let zz = z * z;
+        let g = -fy / zz;
+        let (c, e) = (cross(r2, &q), cross(r1, &q));
+        let dd = d * d;
+        Ok(Mat3::new(
+            (a[0] * fx - b[0] * skew) / zz,
+            (a[1] * fx - b[1] * skew) / zz,
+            (a[2] * fx - b[2] * skew) / zz,
+            b[0] * g,
+            b[1] * g,
+            b[2] * g,
+            (c[0] * fxv - e[0] * sv) / dd,
+            (c[1] * fxv - e[1] * sv) / dd,
+            (c[2] * fxv - e[2] * sv) / dd,
+        ))
     }
 }
 
@@ -525,26 +747,58 @@ impl VccModel {
     /// Triangulates the centre and every corner of a marker and checks them (docs/method.md §2.4: `Z`
     /// and `D` of o and of every corner, `cond(J_X(p_o))`), returning everything a control law
     /// needs from them.
+    ///
+    /// The same value and the same first error as [`VccModel::triangulate`] and
+    /// [`VccModel::jacobian_checked_inverse`] of the centre, then [`VccModel::triangulate`] and
+    /// [`VccModel::check_depths`] of each corner in order
+    /// (`tests::fused_step_matches_the_composition`); written out as scalar code.
+    #[inline]
     pub fn check_marker(&self, f: &MarkerFeatures) -> Result<CheckedMarker> {
-        let p_o = self.triangulate(&f.centre)?;
-        let (j_x, j_x_inv, check) = self.jacobian_checked_inverse(&p_o)?;
-        let mut min_depth = check.z;
-        let mut min_virtual_depth = check.d;
-        let mut corners = [Vec3::zeros(); CORNERS];
-        for (pi, c) in corners.iter_mut().zip(f.corners.iter()) {
-            *pi = self.triangulate(c)?;
-            let (z, d) = self.depths_checked(pi)?;
-            min_depth = min_depth.min(z);
-            min_virtual_depth = min_virtual_depth.min(d);
+        let t = Tri::of(self);
+        let p_o = t.triangulate(&f.centre)?;
+        let (z, d) = t.depths(&p_o)?;
+        let j_x = self.jacobian_at(&t, &p_o, z, d)?;
+        let exact_from = self
+            .limits
+            .cond_exact_above
+            .min(self.limits.warn_cond)
+            .min(self.limits.max_cond);
+        let (j_x_inv, cond, kind) = match inverse_cond_bounded3(&j_x, exact_from) {
+            Ok(x) => x,
+            Err(Error::Singular) => {
+                return Err(Error::IllConditioned {
+                    cond: f64::INFINITY,
+                });
+            }
+            Err(e) => return Err(e),
+        };
+        if !(cond <= self.limits.max_cond) {
+            return Err(Error::IllConditioned { cond });
         }
+        let [c1, c2, c3, c4] = &f.corners;
+        let p1 = t.triangulate(c1)?;
+        let (z1, d1) = t.depths(&p1)?;
+        let p2 = t.triangulate(c2)?;
+        let (z2, d2) = t.depths(&p2)?;
+        let p3 = t.triangulate(c3)?;
+        let (z3, d3) = t.depths(&p3)?;
+        let p4 = t.triangulate(c4)?;
+        let (z4, d4) = t.depths(&p4)?;
+        let v = |p: V3| Vec3::new(p[0], p[1], p[2]);
         Ok(CheckedMarker {
-            p_o,
-            corners,
+            p_o: v(p_o),
+            corners: [v(p1), v(p2), v(p3), v(p4)],
             j_x,
             j_x_inv,
-            check,
-            min_depth,
-            min_virtual_depth,
+            check: PointCheck {
+                z,
+                d,
+                cond,
+                near_singular: cond > self.limits.warn_cond,
+                cond_is_bound: kind == CondKind::Bound,
+            },
+            min_depth: z.min(z1).min(z2).min(z3).min(z4),
+            min_virtual_depth: d.min(d1).min(d2).min(d3).min(d4),
         })
     }
 }
@@ -649,5 +903,288 @@ mod fast_path_tests {
         .unwrap();
         bad.right[3].x = f64::NAN;
         assert_eq!(model.marker_features(&bad), Err(Error::NonFinite));
+    }
+}
+
+/// The compositions of public functions that [`VccModel::marker_features`] and
+/// [`VccModel::check_marker`] were before they were written out as scalar code (the reference of
+/// `fused_step_tests`, also used by the law's test in `servo`).
+#[cfg(test)]
+pub(crate) mod reference {
+    use super::*;
+    use crate::marker::diagonal_intersection;
+
+    /// `marker_features` as the composition of undistortion, `features_from_ideal_pixels` and
+    /// `diagonal_intersection`.
+    pub(crate) fn marker_features(
+        model: &VccModel,
+        obs: &StereoObservation,
+    ) -> Result<MarkerFeatures> {
+        let mut li = [Vec2::zeros(); CORNERS];
+        let mut ri = [Vec2::zeros(); CORNERS];
+        for i in 0..CORNERS {
+            li[i] = model.rig().left.undistort_pixel(&obs.left[i])?;
+            ri[i] = model.rig().right.undistort_pixel(&obs.right[i])?;
+        }
+        let mut corners = [Vec3::zeros(); CORNERS];
+        for i in 0..CORNERS {
+            corners[i] = model.features_from_ideal_pixels(&li[i], &ri[i])?;
+        }
+        let lc = diagonal_intersection(&li)?;
+        let rc = diagonal_intersection(&ri)?;
+        Ok(MarkerFeatures {
+            corners,
+            centre: model.features_from_ideal_pixels(&lc, &rc)?,
+        })
+    }
+
+    /// `check_marker` as the composition of `triangulate`, `jacobian_checked_inverse` and
+    /// `check_depths`.
+    pub(crate) fn check_marker(model: &VccModel, f: &MarkerFeatures) -> Result<CheckedMarker> {
+        let p_o = model.triangulate(&f.centre)?;
+        let (j_x, j_x_inv, check) = model.jacobian_checked_inverse(&p_o)?;
+        let mut min_depth = check.z;
+        let mut min_virtual_depth = check.d;
+        let mut corners = [Vec3::zeros(); CORNERS];
+        for (pi, c) in corners.iter_mut().zip(f.corners.iter()) {
+            *pi = model.triangulate(c)?;
+            model.check_depths(pi)?;
+            min_depth = min_depth.min(model.left_depth(pi));
+            min_virtual_depth = min_virtual_depth.min(model.virtual_depth(pi));
+        }
+        Ok(CheckedMarker {
+            p_o,
+            corners,
+            j_x,
+            j_x_inv,
+            check,
+            min_depth,
+            min_virtual_depth,
+        })
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod fused_step_tests {
+    extern crate std;
+    use super::*;
+    use crate::marker::SquareMarker;
+    use std::format;
+    use std::string::String;
+    use std::vec::Vec;
+
+    /// A xorshift generator of uniform numbers in `[-1, 1)`.
+    pub(crate) struct Rng(pub(crate) u64);
+
+    impl Rng {
+        pub(crate) fn next(&mut self) -> f64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        }
+    }
+
+    /// Bits of every number of a result (or its error, `Debug` distinguishes every value).
+    pub(crate) fn bits<T>(r: &Result<T>, nums: impl Fn(&T) -> Vec<f64>) -> String {
+        match r {
+            Ok(x) => format!(
+                "{:x?}",
+                nums(x).iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            ),
+            Err(e) => format!("{e:?}"),
+        }
+    }
+
+    fn checked_nums(m: &CheckedMarker) -> Vec<f64> {
+        let mut v: Vec<f64> = m.p_o.iter().copied().collect();
+        for c in &m.corners {
+            v.extend(c.iter());
+        }
+        v.extend(m.j_x.iter());
+        v.extend(m.j_x_inv.iter());
+        let c = &m.check;
+        v.extend([c.z, c.d, c.cond, m.min_depth, m.min_virtual_depth]);
+        v.extend([
+            f64::from(u8::from(c.near_singular)),
+            f64::from(u8::from(c.cond_is_bound)),
+        ]);
+        v
+    }
+
+    fn feature_nums(f: &MarkerFeatures) -> Vec<f64> {
+        let mut v: Vec<f64> = f.centre.iter().copied().collect();
+        for c in &f.corners {
+            v.extend(c.iter());
+        }
+        v
+    }
+
+    /// The built-in rigs, one with lens distortion, under several limits (including ones that
+    /// make the conditioning, near-singular and depth decisions fire).
+    pub(crate) fn models() -> Vec<(crate::rigs::RigSetup, VccModel)> {
+        let mut out = Vec::new();
+        let mut distorted = crate::rigs::rig_o().unwrap();
+        distorted.rig.left.distortion.k1 = -0.12;
+        distorted.rig.left.distortion.p2 = 0.001;
+        distorted.rig.right.distortion.k1 = 0.08;
+        let setups = [
+            crate::rigs::rig_o().unwrap(),
+            crate::rigs::rig_a().unwrap(),
+            crate::rigs::rig_tripod().unwrap(),
+            crate::rigs::rig_parallel().unwrap(),
+            distorted,
+        ];
+        let limits = [
+            Limits::default(),
+            Limits {
+                cond_exact_above: 300.0,
+                ..Limits::default()
+            },
+            Limits {
+                max_cond: 40.0,
+                warn_cond: 8.0,
+                cond_exact_above: 1e9,
+                ..Limits::default()
+            },
+            Limits {
+                min_depth: 1e-13,
+                min_virtual_depth: 1e-13,
+                ..Limits::default()
+            },
+            Limits {
+                min_depth: 0.9,
+                min_virtual_depth: 0.5,
+                ..Limits::default()
+            },
+        ];
+        for s in setups {
+            for l in limits {
+                out.push((s, VccModel::new(s.rig, s.r_vl, l).unwrap()));
+            }
+        }
+        out
+    }
+
+    /// An observation of a random marker pose around the rig's workspace (often partly invalid:
+    /// behind a camera, beyond the virtual focal plane, near-singular), or random pixels, then
+    /// sometimes corrupted (NaN, infinite, huge, degenerate).
+    pub(crate) fn observation(setup: &crate::rigs::RigSetup, r: &mut Rng) -> StereoObservation {
+        let p = setup
+            .world
+            .apply(&Vec3::new(0.6 * r.next(), 0.6 * r.next(), 0.8 * r.next()));
+        let rot = crate::so3::exp(&(Vec3::new(r.next(), r.next(), r.next()) * 1.5)) * setup.world.r;
+        let marker = SquareMarker {
+            half: 0.01 + 0.2 * (r.next() + 1.0),
+        };
+        let mut obs = StereoObservation::project(&setup.rig, &marker, &p, &rot).unwrap_or(
+            StereoObservation {
+                left: [Vec2::zeros(); CORNERS].map(|_| Vec2::new(r.next(), r.next()) * 900.0),
+                right: [Vec2::zeros(); CORNERS].map(|_| Vec2::new(r.next(), r.next()) * 900.0),
+            },
+        );
+        let k = ((r.next() + 1.0) * 20.0) as usize;
+        let i = k % CORNERS;
+        let bad = [f64::NAN, f64::INFINITY, -1e300, 1e200, 1e-300][k % 5];
+        match k {
+            0..=1 => obs.left[i].x = bad,
+            2..=3 => obs.right[i].y = bad,
+            4 => obs.left = [obs.left[0]; CORNERS],
+            5 => obs.right.swap(0, 1),
+            6..=8 => {
+                for px in obs.left.iter_mut().chain(obs.right.iter_mut()) {
+                    *px += Vec2::new(r.next(), r.next()) * 3.0;
+                }
+            }
+            _ => {}
+        }
+        obs
+    }
+
+    /// Features perturbed so that triangulation and the checks fail in every way.
+    fn corrupt(f: &MarkerFeatures, r: &mut Rng) -> MarkerFeatures {
+        let mut g = *f;
+        let k = ((r.next() + 1.0) * 10.0) as usize;
+        match k {
+            0 => g.centre.z = f64::NAN,
+            1 => g.corners[k % CORNERS].y = f64::INFINITY,
+            2 => g.centre.z += 1e4 * r.next(),
+            3 => g.corners[2].z -= 3e3 * r.next(),
+            4 => g.centre = g.corners[1],
+            5 => g.corners[0] = g.corners[2],
+            6 => g.centre.x = 1e200,
+            _ => {}
+        }
+        g
+    }
+
+    #[test]
+    fn fused_step_matches_the_composition() {
+        let mut r = Rng(0x5eed_1234_abcd_0001);
+        let mut n_ok = 0;
+        let mut errors = std::collections::BTreeMap::<String, usize>::new();
+        for (setup, model) in models() {
+            for _ in 0..1500 {
+                let obs = observation(&setup, &mut r);
+                let fa = model.marker_features(&obs);
+                let fb = reference::marker_features(&model, &obs);
+                assert_eq!(bits(&fa, feature_nums), bits(&fb, feature_nums), "{obs:?}");
+                let Ok(f) = fa else {
+                    let name = format!("{:?}", fa.err());
+                    let name = name.split([' ', '{', ')']).next().unwrap_or("");
+                    *errors.entry(format!("f {name}")).or_default() += 1;
+                    continue;
+                };
+                for g in [f, corrupt(&f, &mut r)] {
+                    let a = model.check_marker(&g);
+                    let b = reference::check_marker(&model, &g);
+                    assert_eq!(bits(&a, checked_nums), bits(&b, checked_nums), "{g:?}");
+                    match a {
+                        Ok(m) => {
+                            n_ok += 1;
+                            let kind = match (m.check.near_singular, m.check.cond_is_bound) {
+                                (true, _) => "ok near-singular",
+                                (false, true) => "ok bound",
+                                (false, false) => "ok exact",
+                            };
+                            *errors.entry(String::from(kind)).or_default() += 1;
+                        }
+                        Err(e) => {
+                            let name = format!("{e:?}");
+                            let name = name.split([' ', '{', '(']).next().unwrap_or("");
+                            *errors.entry(String::from(name)).or_default() += 1;
+                        }
+                    }
+                }
+            }
+        }
+        std::println!("{errors:?}");
+        assert!(n_ok > 5000, "{n_ok}");
+        // every decision is exercised
+        for kind in [
+            "ok near-singular",
+            "ok bound",
+            "ok exact",
+            "BehindCamera",
+            "BeyondVirtualFocalPlane",
+            "IllConditioned",
+            "NonFinite",
+            "ParallelRays",
+        ] {
+            assert!(
+                errors.get(kind).copied().unwrap_or(0) > 0,
+                "{kind}: {errors:?}"
+            );
+        }
+        assert!(
+            errors.keys().any(|k| k.starts_with("f Some(NonFinite")),
+            "{errors:?}"
+        );
+        assert!(
+            errors
+                .keys()
+                .any(|k| k.starts_with("f Some(DegenerateFrame")),
+            "{errors:?}"
+        );
     }
 }
