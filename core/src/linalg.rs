@@ -314,16 +314,26 @@ pub fn inverse3(a: &Mat3) -> Result<Mat3> {
     if best < tiny {
         return Err(Error::Singular);
     }
-    let mut inv = [[0.0f64; 3]; 3];
-    for (j, col) in inv.iter_mut().enumerate() {
-        let e = |i: usize| if i == j { 1.0 } else { 0.0 };
-        let x0 = e(perm[0]);
-        let x1 = e(perm[1]) - r1[0] * x0;
-        let x2 = e(perm[2]) - r2[0] * x0 - r2[1] * x1;
+    // Column j of A^-1 solves L U x = P e_j, whose right side is the unit vector e_i with
+    // perm[i] = j: solve for e_0, e_1, e_2 (the same operations on the same 0/1 values) and
+    // put solution i in column perm[i].
+    let solve = |b: [f64; 3]| {
+        let x0 = b[0];
+        let x1 = b[1] - r1[0] * x0;
+        let x2 = b[2] - r2[0] * x0 - r2[1] * x1;
         let x2 = x2 / r2[2];
         let x1 = (x1 - r1[2] * x2) / r1[1];
         let x0 = (x0 - p0[1] * x1 - p0[2] * x2) / p0[0];
-        *col = [x0, x1, x2];
+        [x0, x1, x2]
+    };
+    let mut inv = [[0.0f64; 3]; 3];
+    for (i, b) in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        .into_iter()
+        .enumerate()
+    {
+        if let Some(col) = perm.get(i).and_then(|&j| inv.get_mut(j)) {
+            *col = solve(b);
+        }
     }
     let [c0, c1, c2] = inv;
     Ok(Mat3::new(

@@ -178,15 +178,11 @@ pub fn tri_log_error(p: &[Vec3; 3], ysign: f64, r_sd_t: &Mat3) -> Result<(Vec3, 
         c1[2] * c2[0] - c1[0] * c2[2],
         c1[0] * c2[1] - c1[1] * c2[0],
     ];
-    // R_s = [c1 c2 c3] (columns); row i of R_s is (c1[i], c2[i], c3[i])
-    let rs_finite = c1
-        .iter()
-        .chain(c2.iter())
-        .chain(c3.iter())
-        .all(|x| x.is_finite());
-    if !(rs_finite && r_sd_t.iter().all(|x| x.is_finite())) {
-        return Err(Error::NonFinite);
-    }
+    // R_s = [c1 c2 c3] (columns); row i of R_s is (c1[i], c2[i], c3[i]). `orientation_error`'s
+    // finiteness check of R_s is left out: from finite `a`, `b` the unit vectors c1, c2 (divided
+    // by norms above 1e-12 and 1e-9) and c3 are finite. That of `R_sd` is left to `log`: a
+    // non-finite `R_sd` makes `R_s R_sd^T` non-finite, which `log` reports as the same
+    // `NonFinite` (tested).
     let t = r_sd_t;
     // m = R_s R_sd^T, each entry summed over k in nalgebra's order
     let m = |i: usize, col: [f64; 3]| {
@@ -379,6 +375,10 @@ mod tests {
                 _ => {}
             }
             let ysign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let mut r_sd = r_sd;
+            if k % 97 == 6 {
+                r_sd[(k % 3, 1)] = [f64::NAN, f64::INFINITY, -f64::INFINITY][k % 3];
+            }
             let want = metric_frame(&p, ysign).and_then(|rs| {
                 Ok((
                     orientation_error(ErrorKind::Log, &rs, &r_sd)?,

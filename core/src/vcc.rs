@@ -106,6 +106,8 @@ pub struct VccModel {
     baseline: Vec3,
     /// Both cameras have no distortion (undistortion is the identity).
     ideal_pixels: bool,
+    /// The constants of [`VccModel::check_marker`] as scalars (built once here, not per call).
+    tri: Tri,
 }
 
 impl VccModel {
@@ -138,7 +140,7 @@ impl VccModel {
         // Exactly the sub-expressions `triangulate` evaluated per call, in the same order, so its
         // results are unchanged to the last bit.
         let tri_normal_base = r_v0.row(0).transpose() * k_v.fx + r_v0.row(1).transpose() * k_v.skew;
-        Ok(Self {
+        let mut model = Self {
             rig,
             r_vl,
             r_v0,
@@ -148,7 +150,10 @@ impl VccModel {
             tri_normal_base,
             baseline: rig.right.centre - rig.left.centre,
             ideal_pixels: rig.left.distortion.is_none() && rig.right.distortion.is_none(),
-        })
+            tri: Tri::EMPTY,
+        };
+        model.tri = Tri::of(&model);
+        Ok(model)
     }
 
     /// Builds the model of a [`RigSetup`] with the default [`Limits`].
@@ -576,7 +581,8 @@ fn rows(m: &Mat3) -> [V3; 3] {
     ]
 }
 
-/// The per-call constants of [`VccModel::check_marker`] as scalars.
+/// The constants of [`VccModel::check_marker`] as scalars (copies of `VccModel` fields).
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Tri {
     cl: V3,
     cr: V3,
@@ -597,7 +603,20 @@ struct Tri {
 }
 
 impl Tri {
-    #[inline(always)]
+    const EMPTY: Tri = Tri {
+        cl: [0.0; 3],
+        cr: [0.0; 3],
+        l: [[0.0; 3]; 3],
+        rr3: [0.0; 3],
+        v: [[0.0; 3]; 3],
+        base: [0.0; 3],
+        tri: [0.0; 3],
+        kl: [0.0; 5],
+        cxv: 0.0,
+        min_depth: 0.0,
+        min_virtual_depth: 0.0,
+    };
+
     fn of(m: &VccModel) -> Self {
         let k = &m.rig.left.intrinsics;
         Self {
@@ -754,10 +773,10 @@ impl VccModel {
     /// (`tests::fused_step_matches_the_composition`); written out as scalar code.
     #[inline]
     pub fn check_marker(&self, f: &MarkerFeatures) -> Result<CheckedMarker> {
-        let t = Tri::of(self);
+        let t = &self.tri;
         let p_o = t.triangulate(&f.centre)?;
         let (z, d) = t.depths(&p_o)?;
-        let j_x = self.jacobian_at(&t, &p_o, z, d)?;
+        let j_x = self.jacobian_at(t, &p_o, z, d)?;
         let exact_from = self
             .limits
             .cond_exact_above
