@@ -39,8 +39,15 @@ impl Twist {
     }
 
     /// True if all six components are finite.
+    #[inline]
     pub fn is_finite(&self) -> bool {
-        self.v.iter().chain(self.w.iter()).all(|x| x.is_finite())
+        let (v, w) = (&self.v, &self.w);
+        v.x.is_finite()
+            && v.y.is_finite()
+            && v.z.is_finite()
+            && w.x.is_finite()
+            && w.y.is_finite()
+            && w.z.is_finite()
     }
 }
 

@@ -53,7 +53,15 @@ pub fn exp(w: &Vec3) -> Mat3 {
 ///
 /// `r` is assumed to be a rotation; it is not re-orthonormalised.
 pub fn log(r: &Mat3) -> Result<Vec3> {
-    finite(r)?;
+    let finite = [
+        r.m11, r.m12, r.m13, r.m21, r.m22, r.m23, r.m31, r.m32, r.m33,
+    ]
+    .iter()
+    .fold(0.0, |s, x| s + x * 0.0);
+    // x * 0 is 0 for a finite x and NaN for an infinite or NaN one
+    if finite != 0.0 {
+        return Err(Error::NonFinite);
+    }
     let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
     let v = Vec3::new(r.m32 - r.m23, r.m13 - r.m31, r.m21 - r.m12);
     // th = acos(c) as in docs/method.md §1, evaluated as atan2(sin, cos) with sin th = |v|/2: the same
@@ -181,6 +189,13 @@ mod tests {
         let w = log(&r).unwrap();
         assert!((w.norm() - core::f64::consts::PI).abs() < 1e-9);
         assert!((exp(&w) - r).abs().max() < 1e-9);
+        for bad in [f64::NAN, f64::INFINITY, -f64::INFINITY] {
+            for k in 0..9 {
+                let mut m = exp(&Vec3::new(0.1, 0.2, 0.3));
+                m[k] = bad;
+                assert_eq!(log(&m), Err(Error::NonFinite));
+            }
+        }
     }
 
     #[test]

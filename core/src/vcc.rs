@@ -465,12 +465,13 @@ impl VccModel {
         let (li, ri) = if self.ideal_pixels {
             // Undistortion is the identity: only its finiteness check remains (the same error,
             // before any other, as the general path).
-            let all_finite = obs
+            // x * 0 is 0 for a finite x and NaN for an infinite or NaN one
+            let zero = obs
                 .left
                 .iter()
                 .chain(obs.right.iter())
-                .all(|p| p.x.is_finite() && p.y.is_finite());
-            if !all_finite {
+                .fold(0.0, |s, p| s + p.x * 0.0 + p.y * 0.0);
+            if zero != 0.0 {
                 return Err(Error::NonFinite);
             }
             (obs.left, obs.right)
