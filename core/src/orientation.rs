@@ -365,7 +365,9 @@ mod tests {
             match k % 8 {
                 // R_s R_sd^T near pi: the other branch of the log
                 1 => {
-                    let r_s = exp(&(v(&mut r).normalize() * (3.14 - 0.05 * r().abs()))) * r_sd;
+                    let r_s = exp(&(v(&mut r).normalize()
+                        * (core::f64::consts::PI - 0.002 - 0.05 * r().abs())))
+                        * r_sd;
                     p = [p[1] + r_s.column(0) * 0.3, p[1], p[1] - r_s.column(1) * 0.2];
                 }
                 2 => p[2] = p[1] + (p[0] - p[1]) * r(),

@@ -200,11 +200,11 @@ impl Controller {
     /// <!-- step-counts:begin -->
     /// | controller | instructions per step |
     /// |---|---|
-    /// | `smc` | 44,399 |
-    /// | `smc_pixels` | 44,771 |
+    /// | `smc` | 43,052 |
+    /// | `smc_pixels` | 43,432 |
     ///
     /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
-    /// under callgrind, commit e300c84, rustc 1.95.0, valgrind-3.19.0.
+    /// under callgrind, commit b025298, rustc 1.95.0, valgrind-3.19.0.
     /// <!-- step-counts:end -->
     pub fn step(&mut self, inp: &ControlInputs<'_>) -> Result<(Command, Conditioning)> {
         match self {
