@@ -24,7 +24,7 @@ use ipc_support::{PY_DIR, TestDomain, VCC, VccProcess, venv_python, wait_for};
 use vcc_core::{Mat6, Vec6};
 use vcc_ipc::Topic;
 use vcc_ipc::clock::monotonic_ns;
-use vcc_ipc::msgs::{CommandMode, JointCommand, JointState};
+use vcc_ipc::msgs::{CommandMode, JointCommand, JointState, MAX_JOINTS};
 
 const ROBOTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/robots");
 
@@ -316,7 +316,7 @@ fn the_mujoco_plant_takes_commands_like_the_built_in_one() {
     // A's controller restarts its counter on the same publisher: the first lower seq is
     // rejected, the second (higher than the first) accepted as a restart (validate.rs's rule)
     let restart = |seq: u64| {
-        let mut values = [0.0; 6];
+        let mut values = [0.0; MAX_JOINTS];
         values[5] = 5.0;
         cmd_pub
             .publish(&JointCommand {
@@ -324,6 +324,7 @@ fn the_mujoco_plant_takes_commands_like_the_built_in_one() {
                 seq,
                 session: session_a,
                 mode: CommandMode::Torque as u32,
+                joints: 6,
                 values,
                 ..JointCommand::default()
             })
