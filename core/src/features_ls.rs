@@ -74,6 +74,19 @@ pub struct SwitchConfig {
     pub ratio: f64,
     /// See [`SwitchConfig::floor`], frames (>= 1).
     pub persist: u16,
+    /// The progress test of the near mode: it is also left when the filtered triangulated
+    /// distance `d` has not fallen below `stall_ratio` times its value at the last progress mark
+    /// for `stall_frames` frames in a row while `d > stall_floor`. Under a calibration error the
+    /// pixel fit's pose and the true pose are coupled (a rotation about the marker centre moves
+    /// the fitted centre), and on some poses the near-mode loop is an undamped oscillation
+    /// (docs/method.md §6.1 LS-6); the far law has no such coupling. A converging near mode
+    /// halves `d` every `ln 2 / lambda` (0.14 s at 5 1/s), and under pixel noise `d` settles
+    /// below `stall_floor`, so neither trips the test.
+    pub stall_floor: f64,
+    /// See [`SwitchConfig::stall_floor`], in (0, 1).
+    pub stall_ratio: f64,
+    /// See [`SwitchConfig::stall_floor`], frames (>= 1).
+    pub stall_frames: u16,
 }
 
 /// Configuration of a least-squares VCC law.
@@ -144,6 +157,9 @@ impl LsqPreset {
                 floor: 0.05,
                 ratio: 2.0,
                 persist: 50,
+                stall_floor: 0.3,
+                stall_ratio: 0.5,
+                stall_frames: 40,
             }),
             _ => None,
         };
@@ -426,6 +442,10 @@ struct SwitchState {
     exits: u8,
     /// Consecutive near-mode frames that failed the consistency test.
     inconsistent: u16,
+    /// The progress test: `d` at the last progress mark.
+    mark: f64,
+    /// The progress test: frames since the last progress mark.
+    stalled: u16,
 }
 
 impl LsqLaw {
@@ -466,6 +486,11 @@ impl LsqLaw {
                 && w.ratio.is_finite()
                 && w.ratio > 1.0
                 && w.persist >= 1
+                && w.stall_floor.is_finite()
+                && w.stall_floor > 0.0
+                && w.stall_ratio > 0.0
+                && w.stall_ratio < 1.0
+                && w.stall_frames >= 1
                 && cfg.filter.is_none()
                 && cfg.centre == CentreSource::AllRays;
             if !ok {
@@ -565,8 +590,21 @@ impl LsqLaw {
         let d_p = Vec3::new(ebar.x, ebar.y, ebar.z).norm() / sw.r_pos;
         let d_w = Vec3::new(ebar.w, ebar.a, ebar.b).norm() / sw.r_ang;
         let d = d_p.max(d_w);
+        if self.sw.near {
+            if d < sw.stall_ratio * self.sw.mark || d <= sw.stall_floor {
+                self.sw.mark = d;
+                self.sw.stalled = 0;
+            } else {
+                self.sw.stalled = self.sw.stalled.saturating_add(1);
+            }
+        } else {
+            self.sw.mark = d;
+            self.sw.stalled = 0;
+        }
         let near = if self.sw.near {
-            d <= sw.hysteresis && self.sw.inconsistent < sw.persist
+            d <= sw.hysteresis
+                && self.sw.inconsistent < sw.persist
+                && self.sw.stalled < sw.stall_frames
         } else {
             d < 1.0 && self.sw.exits < sw.max_exits
         };

@@ -388,6 +388,18 @@ fn switch_settings_are_checked() {
         },
         vcc_core::features_ls::SwitchConfig { ratio: 1.0, ..sw },
         vcc_core::features_ls::SwitchConfig { persist: 0, ..sw },
+        vcc_core::features_ls::SwitchConfig {
+            stall_floor: 0.0,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            stall_ratio: 1.0,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            stall_frames: 0,
+            ..sw
+        },
     ];
     for b in bad {
         let mut cfg = base;
