@@ -457,22 +457,22 @@ impl Law {
     /// <!-- step-counts:begin -->
     /// | law | instructions per step |
     /// |---|---|
-    /// | `classical` | 32,404 |
-    /// | `classical_current` | 31,675 |
-    /// | `classical_desired` | 28,818 |
-    /// | `vcc_paper_printed` | 3,279 |
-    /// | `vcc_paper_T` | 3,311 |
-    /// | `vcc_log` | 2,578 |
-    /// | `vcc_undist_log` | 3,258 |
-    /// | `vcc_tri_eulerT` | 3,294 |
-    /// | `vcc_tri_log` | 2,410 |
+    /// | `classical` | 32,407 |
+    /// | `classical_current` | 31,678 |
+    /// | `classical_desired` | 28,821 |
+    /// | `vcc_paper_printed` | 3,282 |
+    /// | `vcc_paper_T` | 3,312 |
+    /// | `vcc_log` | 2,581 |
+    /// | `vcc_undist_log` | 3,261 |
+    /// | `vcc_tri_eulerT` | 3,295 |
+    /// | `vcc_tri_log` | 2,413 |
     /// | `vcc_kabsch_log` | 10,635 |
-    /// | `vcc_lsq_log` | 24,101 |
+    /// | `vcc_lsq_log` | 24,125 |
     /// | `vcc_lsq_filt` | 25,410 |
-    /// | `vcc_lsq_hyb` | 10,925 |
+    /// | `vcc_lsq_hyb` | 10,933 |
     ///
     /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
-    /// under callgrind, commit b025298, rustc 1.95.0, valgrind-3.19.0.
+    /// under callgrind, commit 1d4d940, rustc 1.95.0, valgrind-3.19.0.
     /// <!-- step-counts:end -->
     pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
         match self {

@@ -200,11 +200,11 @@ impl Controller {
     /// <!-- step-counts:begin -->
     /// | controller | instructions per step |
     /// |---|---|
-    /// | `smc` | 43,052 |
-    /// | `smc_pixels` | 43,432 |
+    /// | `smc` | 27,348 |
+    /// | `smc_pixels` | 27,728 |
     ///
     /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
-    /// under callgrind, commit b025298, rustc 1.95.0, valgrind-3.19.0.
+    /// under callgrind, commit 1d4d940, rustc 1.95.0, valgrind-3.19.0.
     /// <!-- step-counts:end -->
     pub fn step(&mut self, inp: &ControlInputs<'_>) -> Result<(Command, Conditioning)> {
         match self {
