@@ -1,4 +1,6 @@
 //! `vcc montecarlo`: the Monte Carlo study of docs/method.md §9 across methods and conditions.
+// The clap help texts name TOML tables (`[workspace]`), which rustdoc would read as links.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 use std::io::Write;
 use std::time::Instant;

@@ -1,5 +1,7 @@
 //! `vcc rig tune` and `vcc rig check`: the virtual camera chosen for the rig, and the rig checked
 //! over its workspace before it servoes (docs/method.md §2.1, §2.4; [`vcc_rig::tune`]).
+// The clap help texts name TOML tables (`[workspace]`), which rustdoc would read as links.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
