@@ -55,7 +55,8 @@ fn compare_dh_dynamics(label: &str, text: &str) {
     let serial = vcc_arm::dh::DhTable::from_toml(text)
         .and_then(|t| t.to_serial())
         .expect("serial form");
-    let dir = std::env::temp_dir().join(format!("vcc-mj-dh-{}", std::process::id()));
+    // one directory per table: the tests run in parallel threads of one process
+    let dir = std::env::temp_dir().join(format!("vcc-mj-dh-{}-{label}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(format!("{label}.urdf"));
     std::fs::write(&path, vcc_arm::export::to_urdf(&arm.name, &serial)).unwrap();
@@ -489,6 +490,7 @@ fn the_mujoco_plant_checks_command_seq_like_the_rust_validator() {
                 t_ns: now,
                 seq,
                 mode: CommandMode::Hold as u32,
+                joints: 6,
                 ..JointCommand::default()
             };
             match v.accept_from(&msg, Some(PublisherId(o)), now) {
