@@ -32,6 +32,7 @@ pub mod cycle;
 pub mod ipc_floor;
 pub mod os;
 pub mod ports;
+pub mod redundant;
 pub mod safety;
 pub mod setup;
 pub mod shaping;

@@ -1,0 +1,825 @@
+//! The 7-joint arm (e.g. the Franka Panda of `robots/panda.urdf`) in vcc-rt: its set-up, its
+//! limits and the redundant kinematic law's real-time cycle.
+//!
+//! # How vcc-rt handles N in {6, 7} (design)
+//!
+//! The core is const-generic (`Chain<N>`, `RedundantLaw<N>`) and the wire carries the joint
+//! count (`vcc.JointState.v3` / `vcc.JointCommand.v3`: arrays of `MAX_JOINTS = 7`, `joints`).
+//! vcc-rt instantiates the core twice and chooses at start-up, never in the cycle:
+//!
+//! * **Set-up**: [`resolve_any`] reads the model's joint count ([`joint_count`]) and resolves
+//!   either the 6-joint [`Setup`] (unchanged: UR5, UR10e, any 6-joint file; every 6-joint
+//!   result stays bit-identical because that path is not touched) or a [`RedundantSetup`]
+//!   (7 joints): rig, base, start, goal, limits.
+//! * **Cycle**: the 6-joint [`crate::cycle::Cycle`] (registry controllers, shaper, supervisor)
+//!   stays as it is; the 7-joint arm has its own [`RedundantCycle`] around
+//!   [`vcc_core::control::redundant::RedundantLaw`]`<7>` (minimum norm + joint centring,
+//!   saturation in the null space, docs/method.md §7.2), with fixed-size arrays of 7 only: no
+//!   heap, no `dyn`, nothing allocated per cycle. Its shaping (speed clamp and acceleration
+//!   limit per joint) and safety (stale features or joint state, position limit fault) are the
+//!   minimal ones of that law; see "What remains" below.
+//! * **Process**: `vcc rt` / `vcc-rt` dispatch on the set-up ([`run_process`] for 7 joints);
+//!   the ports are the same [`crate::ports::CyclePorts`].
+//! * **Limits** ([`Limits7`]): position, velocity and effort from the model; the configuration's
+//!   `[limits]` arrays (6 entries, their defaults the UR5's) tighten them where they are tighter,
+//!   joint 7 taking the 6th entry; they never loosen the model's.
+//! * **Base** (`robot.base = "auto"`): the marker faces both cameras at the rig's workspace
+//!   centre and the base is placed so that the arm is at [`Q_START_7`] there; `"explicit"` as
+//!   for 6 joints. The goal is `[goal]` relative to the start pose (`robot.q_ref` is 6-joint and
+//!   not used).
+//!
+//! What remains for one shared code path (the next session): the supervisor state machine
+//! (`safety.rs`), the shaper (`shaping.rs`), the joint-state checks and the status message over
+//! `[f64; MAX_JOINTS]` with an active count `n`, so that the 7-joint cycle gets the full
+//! Holding/Fault/recovery behaviour, the status publisher and the summary of the 6-joint one.
+
+use std::path::{Path, PathBuf};
+
+use vcc_arm::ArmModelN;
+use vcc_core::control::redundant::{RedundantConfig, RedundantLaw};
+use vcc_core::control::{ChainOptions, MarkerMount, VisualReference};
+use vcc_core::marker::{SquareMarker, StereoObservation};
+use vcc_core::pose::Pose;
+use vcc_core::robot::JointVec;
+use vcc_core::robot::placement::{facing_pose, workspace_centre};
+use vcc_core::so3::exp;
+use vcc_core::vcc::{MarkerFeatures, VccModel};
+use vcc_core::{Vec3, Vec6};
+use vcc_ipc::msgs::{CommandMode, JointCommand, JointState, MAX_JOINTS, StereoFeatures};
+use vcc_ipc::validate::{JointStateRules, Validator};
+use vcc_ipc::{Domain, Received, Topic};
+use vcc_rig::{RigDocument, resolve_rig_document};
+
+use crate::config::{BaseMode, Config, ConfigError};
+use crate::cycle::Counters;
+use crate::ports::CyclePorts;
+use crate::setup::{BaseSource, Setup};
+
+/// Joints of the redundant arm.
+pub const JOINTS7: usize = 7;
+
+/// The 7-joint arm's start configuration, rad: Franka's "ready" pose `(0, -pi/4, 0, -3 pi/4,
+/// 0, pi/2, pi/4)`, every joint well inside the Panda's range (the simulator's
+/// `vcc_sim::redundant_scenario::PANDA_Q_START`).
+pub const Q_START_7: [f64; JOINTS7] = [
+    0.0,
+    -core::f64::consts::FRAC_PI_4,
+    0.0,
+    -3.0 * core::f64::consts::FRAC_PI_4,
+    0.0,
+    core::f64::consts::FRAC_PI_2,
+    core::f64::consts::FRAC_PI_4,
+];
+
+fn setup_error(field: &'static str, error: impl std::fmt::Display) -> ConfigError {
+    ConfigError::Setup {
+        field,
+        error: error.to_string(),
+    }
+}
+
+/// `robot.model` as a path (against `config_dir` if it exists there), `None` for the built-in
+/// UR5.
+pub fn model_path(cfg: &Config, config_dir: &Path) -> Option<PathBuf> {
+    let m = cfg.robot.model.as_ref()?;
+    let p = Path::new(m);
+    let cand = config_dir.join(p);
+    let path = if p.is_absolute() || !cand.exists() {
+        p.to_path_buf()
+    } else {
+        cand
+    };
+    Some(std::fs::canonicalize(&path).unwrap_or(path))
+}
+
+/// The number of movable joints of `robot.model` (6 for the built-in UR5). Errors: the model
+/// cannot be read ([`ConfigError::Setup`] naming `robot.model`).
+pub fn joint_count(cfg: &Config, config_dir: &Path) -> Result<usize, ConfigError> {
+    let Some(path) = model_path(cfg, config_dir) else {
+        return Ok(6);
+    };
+    match vcc_arm::ArmModel::load(&path, cfg.robot.tip.as_deref()) {
+        Ok(_) => Ok(6),
+        Err(vcc_arm::Error::JointCount { found, .. }) => Ok(found),
+        Err(e) => Err(setup_error("robot.model", e)),
+    }
+}
+
+/// A resolved configuration of either joint count.
+#[derive(Debug, Clone)]
+pub enum AnySetup {
+    /// A 6-joint arm ([`crate::setup::resolve`]).
+    Six(Box<Setup>),
+    /// A 7-joint arm ([`resolve_redundant`]).
+    Seven(Box<RedundantSetup>),
+}
+
+/// Resolves the configuration for the model's joint count: 6 ([`crate::setup::resolve`]) or 7
+/// ([`resolve_redundant`]); another count is [`ConfigError::Setup`] naming `robot.model`.
+pub fn resolve_any(cfg: &Config, config_dir: &Path) -> Result<AnySetup, ConfigError> {
+    match joint_count(cfg, config_dir)? {
+        6 => crate::setup::resolve(cfg, config_dir).map(|s| AnySetup::Six(Box::new(s))),
+        7 => resolve_redundant(cfg, config_dir).map(|s| AnySetup::Seven(Box::new(s))),
+        n => Err(setup_error(
+            "robot.model",
+            format!("{n} movable joints: vcc-rt takes arms of 6 or 7 joints"),
+        )),
+    }
+}
+
+/// The effective joint limits of the 7-joint arm: the model's, tightened by `[limits]` (each
+/// array's entry `j` for joint `j`, joint 7 taking entry 6; an entry looser than the model's is
+/// the model's).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits7 {
+    /// Lower position limits, rad.
+    pub q_min: [f64; JOINTS7],
+    /// Upper position limits, rad.
+    pub q_max: [f64; JOINTS7],
+    /// Speed limits, rad/s.
+    pub speed: [f64; JOINTS7],
+    /// Effort (torque) limits, N m.
+    pub effort: [f64; JOINTS7],
+    /// Acceleration limits of the commanded velocity, rad/s^2 (`[limits] acceleration`).
+    pub acceleration: [f64; JOINTS7],
+    /// Deceleration of the ramp to standstill, rad/s^2 (`limits.hold_deceleration`).
+    pub hold_deceleration: f64,
+}
+
+impl Limits7 {
+    /// The limits of `arm` tightened by `cfg` (see the type).
+    pub fn of(cfg: &Config, arm: &vcc_core::robot::Chain<JOINTS7>) -> Self {
+        let l = &cfg.limits;
+        let pos = arm.position_limits();
+        let lim = arm.limits();
+        let k = |j: usize| j.min(5);
+        Self {
+            q_min: core::array::from_fn(|j| pos.min[j].max(l.position_min[k(j)])),
+            q_max: core::array::from_fn(|j| pos.max[j].min(l.position_max[k(j)])),
+            speed: core::array::from_fn(|j| lim.speed[j].min(l.velocity[k(j)])),
+            effort: core::array::from_fn(|j| lim.torque[j].min(l.torque[k(j)])),
+            acceleration: core::array::from_fn(|j| l.acceleration[k(j)]),
+            hold_deceleration: l.hold_deceleration,
+        }
+    }
+
+    /// The joint-state validation rules of these limits: positions within `[q_min, q_max]`,
+    /// speeds up to 1.5 times the limit, torques up to twice the effort limit, 7 joints.
+    pub fn joint_state_rules(&self) -> JointStateRules {
+        JointStateRules::UR5
+            .with_positions(self.q_min, self.q_max)
+            .with_rates(self.speed.map(|v| 1.5 * v), self.effort.map(|t| 2.0 * t))
+    }
+}
+
+/// A resolved 7-joint configuration: the rig, the base, the start, the goal and the limits.
+#[derive(Debug, Clone)]
+pub struct RedundantSetup {
+    /// The rig as written into another configuration file (see [`Setup::rig_spec`]).
+    pub rig_spec: String,
+    /// The rig.
+    pub rig: RigDocument,
+    /// The base pose `T_0b` (frame 0).
+    pub base: Pose,
+    /// Where the base came from.
+    pub source: BaseSource,
+    /// The marker on the flange.
+    pub mount: MarkerMount,
+    /// The flange marker's square.
+    pub marker: SquareMarker,
+    /// The flange marker's ArUco id.
+    pub aruco_id: u32,
+    /// The start configuration, rad ([`Q_START_7`]).
+    pub q_start: JointVec<JOINTS7>,
+    /// The marker pose (frame 0) at [`RedundantSetup::q_start`] on this base.
+    pub start: Pose,
+    /// The arm model (`robot.model`).
+    pub arm: ArmModelN<JOINTS7>,
+    /// `robot.model` as an absolute path.
+    pub arm_spec: String,
+    /// The rig's VCC model (exact conditioning above `safety.cond_exit`).
+    pub model: VccModel,
+    /// The goal marker pose (frame 0): `[goal]` relative to the start pose.
+    pub goal: Pose,
+    /// The goal's visual reference.
+    pub reference: VisualReference,
+    /// The effective joint limits.
+    pub limits: Limits7,
+}
+
+/// Resolves a configuration whose `robot.model` has 7 movable joints (see the module docs).
+/// Errors: [`ConfigError::Setup`] naming `robot.model` (unreadable, not 7 joints), `rig`,
+/// `robot.base_position`, `robot` (kinematics) or `goal` (not in view / not valid for the VCC
+/// model).
+pub fn resolve_redundant(cfg: &Config, config_dir: &Path) -> Result<RedundantSetup, ConfigError> {
+    let path = model_path(cfg, config_dir).ok_or_else(|| {
+        setup_error(
+            "robot.model",
+            "the built-in UR5 has 6 joints; a 7-joint arm needs a URDF",
+        )
+    })?;
+    let arm = ArmModelN::<JOINTS7>::load_urdf(&path, cfg.robot.tip.as_deref())
+        .map_err(|e| setup_error("robot.model", e))?;
+    let spec = crate::setup::rig_spec(config_dir, &cfg.rig.0);
+    let rig = resolve_rig_document(&spec).map_err(|e| setup_error("rig", e))?;
+    let rs = rig.setup;
+    let mount = cfg.marker.mount();
+    let marker = cfg.marker.marker();
+    let q_start = JointVec::<JOINTS7>::from(Q_START_7);
+    let t_fo = Pose::new(mount.rot_fo, mount.r_fo).map_err(|e| setup_error("marker", e))?;
+    let t_bo = arm
+        .chain
+        .flange(&q_start)
+        .map_err(|e| setup_error("robot", e))?
+        .compose(&t_fo);
+    let (base, start, source) = match cfg.robot.base {
+        BaseMode::Auto => {
+            let centre = workspace_centre(&rig.name, &rs);
+            let start = facing_pose(&rs, &centre).map_err(|e| setup_error("robot.base", e))?;
+            let b = start.compose(&t_bo.inverse());
+            let base = Pose::new(b.r, b.t).map_err(|e| setup_error("robot.base", e))?;
+            let distance = (centre - 0.5 * (rs.rig.left.centre + rs.rig.right.centre)).norm();
+            (
+                base,
+                start,
+                BaseSource::Auto {
+                    distance,
+                    preferred: true,
+                },
+            )
+        }
+        BaseMode::Explicit => {
+            let rv = Vec3::from(cfg.robot.base_rotvec_deg).map(f64::to_radians);
+            let base = Pose::new(exp(&rv), Vec3::from(cfg.robot.base_position))
+                .map_err(|e| setup_error("robot.base_position", e))?;
+            (base, base.compose(&t_bo), BaseSource::Explicit)
+        }
+    };
+    let model = VccModel::from_setup(&rs)
+        .and_then(|m| m.with_cond_exact_above(cfg.safety.cond_exit))
+        .map_err(|e| setup_error("rig", e))?;
+    let dp = Vec3::from(cfg.goal.offset_m);
+    let rot = Vec3::from(cfg.goal.rotvec_deg).map(f64::to_radians);
+    let goal = Pose::new(start.r * exp(&rot), start.t + start.r * dp)
+        .map_err(|e| setup_error("goal", e))?;
+    let ysign = ChainOptions::default().ysign;
+    let reference = StereoObservation::project(&rs.rig, &marker, &goal.t, &goal.r)
+        .and_then(|obs| model.marker_features(&obs))
+        .and_then(|f| model.check_marker(&f).map(|_| ()))
+        .and_then(|()| {
+            Ok(VisualReference {
+                xs: model.features_from_point(&goal.t)?,
+                r_s: crate::target::frame_of(&goal.r, ysign),
+                dw: Vec6::zeros(),
+                ddw: Vec6::zeros(),
+            })
+        })
+        .map_err(|e| setup_error("goal", format!("not valid for the VCC model: {e}")))?;
+    let limits = Limits7::of(cfg, &arm.chain);
+    Ok(RedundantSetup {
+        rig_spec: spec,
+        rig,
+        base,
+        source,
+        mount,
+        marker,
+        aruco_id: cfg.marker.aruco_id,
+        q_start,
+        start,
+        arm,
+        arm_spec: path.display().to_string(),
+        model,
+        goal,
+        reference,
+        limits,
+    })
+}
+
+fn v3(v: &Vec3) -> String {
+    format!("({:.4}, {:.4}, {:.4})", v.x, v.y, v.z)
+}
+
+impl RedundantSetup {
+    /// One line on the base (as [`Setup::base_summary`]).
+    pub fn base_summary(&self) -> String {
+        let how = match self.source {
+            BaseSource::Auto { distance, .. } => format!(
+                "auto (7 joints at Q_START_7, marker facing the cameras at the rig's workspace \
+                 centre, {distance:.2} m from the cameras)"
+            ),
+            BaseSource::Explicit => "explicit".to_owned(),
+        };
+        format!(
+            "base {how} at {} m; marker start at {} m",
+            v3(&self.base.t),
+            v3(&self.start.t)
+        )
+    }
+
+    /// The law's gains and limits: `controller.k_p`, joint centring `k_c = 1`, `k_lim = 10`,
+    /// margins 0.05 rad, the effective speed limits.
+    pub fn law_config(&self, cfg: &Config) -> RedundantConfig<JOINTS7> {
+        let mut c = RedundantConfig::for_chain(&self.arm.chain);
+        c.k_p = Vec6::from(cfg.controller.k_p);
+        c.speed_limit = JointVec::<JOINTS7>::from(self.limits.speed);
+        c
+    }
+
+    /// The redundant law of this set-up. Errors: the law's ([`RedundantLaw::new`]).
+    pub fn law(&self, cfg: &Config) -> Result<RedundantLaw<JOINTS7>, vcc_core::Error> {
+        RedundantLaw::new(
+            self.model,
+            self.arm.chain,
+            self.base,
+            self.mount,
+            ChainOptions::default(),
+            self.law_config(cfg),
+        )
+    }
+}
+
+/// Why the 7-joint cycle commands standstill.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stop7 {
+    /// No valid joint state yet, or none for `safety.joint_state_stale_cycles`.
+    NoJointState,
+    /// No valid features yet, or none for `safety.feature_stale_frames` frames.
+    NoFeatures,
+    /// The law failed this cycle (e.g. singular, marker check).
+    LawError,
+    /// A measured joint position beyond its limits (latched).
+    PositionLimit,
+}
+
+/// Counters of the 7-joint cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counters7 {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles in which the law's command was sent (servoing).
+    pub servo_cycles: u64,
+    /// Cycles with a law error.
+    pub law_errors: u64,
+    /// Commands with a joint clamped to its speed or acceleration limit.
+    pub clamped: u64,
+}
+
+/// The real-time cycle of the 7-joint arm: validated features and joint state in, the redundant
+/// law's joint velocity (speed and acceleration limited) out, as a `vcc.JointCommand.v3` with
+/// `joints = 7`. Allocation-free: everything is fixed-size.
+#[derive(Debug, Clone)]
+pub struct RedundantCycle {
+    law: RedundantLaw<JOINTS7>,
+    model: VccModel,
+    reference: VisualReference,
+    limits: Limits7,
+    features: Validator<StereoFeatures>,
+    joints: Validator<JointState>,
+    held: Option<MarkerFeatures>,
+    last_joint: Option<JointState>,
+    since_features: u64,
+    since_joint: u64,
+    feature_stale: u64,
+    joint_stale: u64,
+    dt: f64,
+    cmd: [f64; JOINTS7],
+    cmd_seq: u64,
+    session: u64,
+    latched: Option<Stop7>,
+    stop: Option<Stop7>,
+    /// Receive counters (the ports count skips and errors here).
+    pub io: Counters,
+    /// The cycle's own counters.
+    pub counters: Counters7,
+}
+
+impl RedundantCycle {
+    /// The cycle of `setup` with the configuration's period, staleness limits and feature rules.
+    /// Errors: the law's ([`RedundantLaw::new`]).
+    pub fn new(cfg: &Config, setup: &RedundantSetup) -> Result<Self, vcc_core::Error> {
+        let rate = f64::from(cfg.loop_.rate_hz);
+        let frames = f64::from(cfg.safety.feature_stale_frames);
+        Ok(Self {
+            law: setup.law(cfg)?,
+            model: setup.model,
+            reference: setup.reference,
+            limits: setup.limits,
+            features: Validator::new(cfg.feature_rules(&setup.rig.setup.rig)),
+            joints: Validator::new(setup.limits.joint_state_rules()),
+            held: None,
+            last_joint: None,
+            since_features: u64::MAX,
+            since_joint: u64::MAX,
+            feature_stale: (frames * rate / cfg.safety.frame_rate_hz).ceil() as u64,
+            joint_stale: u64::from(cfg.safety.joint_state_stale_cycles),
+            dt: 1.0 / rate,
+            cmd: [0.0; JOINTS7],
+            cmd_seq: 0,
+            session: 0,
+            latched: None,
+            stop: Some(Stop7::NoJointState),
+            io: Counters::default(),
+            counters: Counters7::default(),
+        })
+    }
+
+    /// Sets the session id of the commands (the command lease).
+    pub fn set_session(&mut self, session: u64) {
+        self.session = session;
+    }
+
+    /// Why the last cycle commanded standstill (`None`: servoing).
+    pub fn stop_reason(&self) -> Option<Stop7> {
+        self.stop
+    }
+
+    /// The last commanded velocity, rad/s.
+    pub fn command(&self) -> &[f64; JOINTS7] {
+        &self.cmd
+    }
+
+    /// The newest valid joint state.
+    pub fn last_joint(&self) -> Option<&JointState> {
+        self.last_joint.as_ref()
+    }
+
+    /// The law (its diagnostics).
+    pub fn law(&self) -> &RedundantLaw<JOINTS7> {
+        &self.law
+    }
+
+    fn intake(
+        &mut self,
+        now_ns: u64,
+        features: Option<Received<StereoFeatures>>,
+        joint: Option<Received<JointState>>,
+    ) {
+        self.since_features = self.since_features.saturating_add(1);
+        self.since_joint = self.since_joint.saturating_add(1);
+        if let Some(r) = features {
+            let f = self
+                .features
+                .accept(&r, now_ns)
+                .ok()
+                .and_then(|_| r.msg.to_observation().ok())
+                .and_then(|obs| self.model.marker_features(&obs).ok());
+            if let Some(f) = f {
+                self.held = Some(f);
+                self.since_features = 0;
+                self.io.features_accepted += 1;
+            } else {
+                self.io.features_rejected += 1;
+            }
+        }
+        if let Some(r) = joint {
+            if self.joints.accept(&r, now_ns).is_ok() {
+                self.last_joint = Some(r.msg);
+                self.since_joint = 0;
+                self.io.joints_accepted += 1;
+            } else {
+                self.io.joints_rejected += 1;
+                // a state outside the position limits latches the fault
+                let out = (0..JOINTS7).any(|j| {
+                    r.msg.q[j] < self.limits.q_min[j] || r.msg.q[j] > self.limits.q_max[j]
+                });
+                if out && r.msg.joints as usize == JOINTS7 {
+                    self.latched = Some(Stop7::PositionLimit);
+                }
+            }
+        }
+    }
+
+    /// The law's velocity, or why not.
+    fn desired(&mut self) -> Result<[f64; JOINTS7], Stop7> {
+        if let Some(l) = self.latched {
+            return Err(l);
+        }
+        let j = match &self.last_joint {
+            Some(j) if self.since_joint <= self.joint_stale => *j,
+            _ => return Err(Stop7::NoJointState),
+        };
+        let f = match &self.held {
+            Some(f) if self.since_features <= self.feature_stale => *f,
+            _ => return Err(Stop7::NoFeatures),
+        };
+        let q = JointVec::<JOINTS7>::from_fn(|i, _| j.q[i]);
+        match self.law.step(&f, &q, &self.reference) {
+            Ok(v) => Ok(core::array::from_fn(|i| v[i])),
+            Err(_) => {
+                self.counters.law_errors += 1;
+                Err(Stop7::LawError)
+            }
+        }
+    }
+
+    /// Moves the command towards `want`, each joint within its speed limit and by at most
+    /// `rate * dt`; true if a joint was clamped.
+    fn shape(&mut self, want: &[f64; JOINTS7], rate: &[f64; JOINTS7]) -> bool {
+        let mut clamped = false;
+        for j in 0..JOINTS7 {
+            let s = self.limits.speed[j];
+            let v = want[j].clamp(-s, s);
+            let dv = rate[j] * self.dt;
+            let out = v.clamp(self.cmd[j] - dv, self.cmd[j] + dv);
+            clamped |= out != want[j];
+            self.cmd[j] = out;
+        }
+        clamped
+    }
+
+    /// One cycle at `now_ns` with the newest samples (`None` = nothing new): the command.
+    pub fn step(
+        &mut self,
+        now_ns: u64,
+        features: Option<Received<StereoFeatures>>,
+        joint: Option<Received<JointState>>,
+    ) -> JointCommand {
+        self.counters.cycles += 1;
+        self.intake(now_ns, features, joint);
+        match self.desired() {
+            Ok(v) => {
+                self.stop = None;
+                self.counters.servo_cycles += 1;
+                let acc = self.limits.acceleration;
+                if self.shape(&v, &acc) {
+                    self.counters.clamped += 1;
+                }
+            }
+            Err(why) => {
+                self.stop = Some(why);
+                let dec = [self.limits.hold_deceleration; JOINTS7];
+                self.shape(&[0.0; JOINTS7], &dec);
+            }
+        }
+        self.message(now_ns)
+    }
+
+    /// The next command of the ramp to standstill (shutdown) and whether it is at zero.
+    pub fn ramp_command(&mut self, now_ns: u64) -> (JointCommand, bool) {
+        let dec = [self.limits.hold_deceleration; JOINTS7];
+        self.shape(&[0.0; JOINTS7], &dec);
+        let at_rest = self.cmd.iter().all(|v| *v == 0.0);
+        (self.message(now_ns), at_rest)
+    }
+
+    fn message(&mut self, now_ns: u64) -> JointCommand {
+        self.cmd_seq += 1;
+        let mut values = [0.0; MAX_JOINTS];
+        values[..JOINTS7].copy_from_slice(&self.cmd);
+        JointCommand {
+            t_ns: now_ns,
+            seq: self.cmd_seq,
+            session: self.session,
+            cycle: self.counters.cycles,
+            state_seq: self.last_joint.as_ref().map_or(0, |j| j.seq),
+            mode: CommandMode::Velocity as u32,
+            joints: JOINTS7 as u32,
+            values,
+        }
+    }
+}
+
+/// What [`run_process`] reports at exit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary7 {
+    /// The cycle's counters.
+    pub counters: Counters7,
+    /// The receive counters.
+    pub io: Counters,
+    /// Why the last cycle stood still (`None`: servoing).
+    pub last_stop: Option<Stop7>,
+    /// Cycles whose wake-up was a period or more late.
+    pub overruns: u64,
+}
+
+/// Runs the 7-joint loop at `loop.rate_hz` on `cfg.ipc.domain` until SIGINT/SIGTERM (or
+/// `loop.duration_s`), then ramps the command to zero and returns. Normal scheduling (no
+/// real-time set-up: see "What remains" in the module docs).
+pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, vcc_ipc::IpcError> {
+    let domain = Domain::new(&cfg.ipc.domain)?;
+    cycle.set_session(vcc_ipc::lease::new_session_id());
+    let (node, _) = vcc_ipc::create_node(&domain, crate::app::NODE_NAME)?;
+    let f_t = Topic::<StereoFeatures>::open(&node, &domain)?;
+    let j_t = Topic::<JointState>::open(&node, &domain)?;
+    let c_t = Topic::<JointCommand>::open(&node, &domain)?;
+    let t_t = Topic::<vcc_ipc::msgs::Target>::open(&node, &domain)?;
+    let ports = CyclePorts {
+        features: f_t.subscriber(Some(1))?,
+        joints: j_t.subscriber(Some(1))?,
+        commands: c_t.publisher()?,
+        targets: t_t.subscriber(None)?,
+    };
+    ports.update_connections()?;
+    let period = std::time::Duration::from_nanos(cfg.period_ns());
+    let max_cycles = (cfg.loop_.duration_s * f64::from(cfg.loop_.rate_hz)).round() as u64;
+    log::info!(
+        "armed (7 joints, redundant kinematic law): {} Hz, domain `{}`, session {:#018x}",
+        cfg.loop_.rate_hz,
+        domain.name(),
+        cycle.session
+    );
+    let mut next = std::time::Instant::now() + period;
+    let mut overruns = 0u64;
+    let mut last_stop = cycle.stop_reason();
+    let wait = |next: std::time::Instant| -> Result<bool, vcc_ipc::IpcError> {
+        let d = next.saturating_duration_since(std::time::Instant::now());
+        match vcc_ipc::node::wait(&node, d) {
+            Ok(()) => Ok(true),
+            Err(vcc_ipc::IpcError::TerminationRequested(_)) => Ok(false),
+            Err(e) => Err(e),
+        }
+    };
+    loop {
+        if !wait(next)? {
+            break;
+        }
+        let now = std::time::Instant::now();
+        if now >= next + period {
+            overruns += 1;
+            next = now;
+        }
+        next += period;
+        let p = ports.poll_some(&mut cycle.io, false);
+        let cmd = cycle.step(vcc_ipc::clock::monotonic_ns(), p.features, p.joint);
+        ports.publish(&cmd, &mut cycle.io);
+        if cycle.stop_reason() != last_stop {
+            log::info!(
+                "cycle {}: {}",
+                cycle.counters.cycles,
+                match cycle.stop_reason() {
+                    None => "servoing".to_owned(),
+                    Some(s) => format!("standstill ({s:?})"),
+                }
+            );
+            last_stop = cycle.stop_reason();
+        }
+        if max_cycles > 0 && cycle.counters.cycles >= max_cycles {
+            break;
+        }
+    }
+    // the ramp to standstill (at most 10 s)
+    for _ in 0..(10 * cfg.loop_.rate_hz) {
+        let (cmd, rest) = cycle.ramp_command(vcc_ipc::clock::monotonic_ns());
+        ports.publish(&cmd, &mut cycle.io);
+        if rest {
+            break;
+        }
+        std::thread::sleep(period);
+    }
+    Ok(Summary7 {
+        counters: cycle.counters,
+        io: cycle.io,
+        last_stop: cycle.stop_reason(),
+        overruns,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vcc_ipc::ports::PublisherId;
+
+    const PANDA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/panda.urdf");
+
+    fn cfg() -> Config {
+        let mut c = Config::from_toml("rig = \"o\"\n").unwrap();
+        c.robot.model = Some(PANDA.to_owned());
+        c
+    }
+
+    fn features(s: &RedundantSetup, pose: &Pose, seq: u64, t_ns: u64) -> Received<StereoFeatures> {
+        let obs =
+            StereoObservation::project(&s.rig.setup.rig, &s.marker, &pose.t, &pose.r).unwrap();
+        let mut msg = StereoFeatures {
+            t_capture_ns: t_ns,
+            t_publish_ns: t_ns,
+            seq,
+            frame_id: seq,
+            ..StereoFeatures::default()
+        };
+        msg.set_observation(&obs);
+        Received {
+            msg,
+            origin: PublisherId(1),
+        }
+    }
+
+    fn joint(q: &[f64; JOINTS7], seq: u64, t_ns: u64) -> Received<JointState> {
+        let mut msg = JointState {
+            t_ns,
+            seq,
+            joints: JOINTS7 as u32,
+            ..JointState::default()
+        };
+        msg.q[..JOINTS7].copy_from_slice(q);
+        Received {
+            msg,
+            origin: PublisherId(2),
+        }
+    }
+
+    #[test]
+    fn the_panda_has_seven_joints_and_the_default_arm_six() {
+        let c = cfg();
+        assert_eq!(joint_count(&c, Path::new(".")).unwrap(), 7);
+        let ur5 = Config::from_toml("rig = \"o\"\n").unwrap();
+        assert_eq!(joint_count(&ur5, Path::new(".")).unwrap(), 6);
+        assert!(matches!(
+            resolve_any(&c, Path::new(".")).unwrap(),
+            AnySetup::Seven(_)
+        ));
+        assert!(matches!(
+            resolve_any(&ur5, Path::new(".")).unwrap(),
+            AnySetup::Six(_)
+        ));
+    }
+
+    #[test]
+    fn auto_base_puts_the_marker_facing_the_cameras_at_the_workspace_centre() {
+        let s = resolve_redundant(&cfg(), Path::new(".")).unwrap();
+        let rig = vcc_core::rigs::builtin("o").unwrap();
+        let want = facing_pose(&rig, &Vec3::zeros()).unwrap();
+        let t_fo = Pose::new(s.mount.rot_fo, s.mount.r_fo).unwrap();
+        let at_start = s
+            .base
+            .compose(&s.arm.chain.flange(&s.q_start).unwrap())
+            .compose(&t_fo);
+        assert!((at_start.t - want.t).norm() < 1e-12, "{:?}", at_start.t);
+        assert!((at_start.r - want.r).norm() < 1e-12);
+        assert_eq!(s.start, want);
+        // the goal: 8 cm and 25 deg from the start (configs' defaults), in view
+        assert!((s.goal.t - s.start.t).norm() > 0.01);
+        assert!(s.reference.xs.iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn limits_are_the_models_tightened_by_the_configuration() {
+        let mut c = cfg();
+        let s = resolve_redundant(&c, Path::new(".")).unwrap();
+        let arm = &s.arm.chain;
+        for j in 0..JOINTS7 {
+            assert!(s.limits.speed[j] <= arm.limits().speed[j]);
+            assert!(s.limits.effort[j] <= arm.limits().torque[j]);
+            // the default configuration's UR5 ranges (+-2 pi) are looser: the model's stay
+            assert_eq!(s.limits.q_min[j], arm.position_limits().min[j]);
+            assert_eq!(s.limits.q_max[j], arm.position_limits().max[j]);
+        }
+        // the UR5 default torques (150 N m) never loosen the Panda's 87 N m
+        assert_eq!(s.limits.effort[0], arm.limits().torque[0]);
+        // a tighter entry is taken; entry 6 also limits joint 7
+        c.limits.velocity[0] = 0.5;
+        c.limits.velocity[5] = 0.4;
+        c.limits.position_max[2] = 1.0;
+        let t = Limits7::of(&c, arm);
+        assert_eq!(t.speed[0], 0.5);
+        assert_eq!(t.speed[5], 0.4);
+        assert_eq!(t.speed[6], 0.4);
+        assert_eq!(t.q_max[2], 1.0);
+    }
+
+    #[test]
+    fn the_cycle_stands_still_without_inputs_and_servos_with_them() {
+        let c = cfg();
+        let s = resolve_redundant(&c, Path::new(".")).unwrap();
+        let mut cy = RedundantCycle::new(&c, &s).unwrap();
+        let t0 = vcc_ipc::clock::monotonic_ns();
+        let cmd = cy.step(t0, None, None);
+        assert_eq!(cmd.joints, 7);
+        assert_eq!(cmd.mode, CommandMode::Velocity as u32);
+        assert!(cmd.values.iter().all(|v| *v == 0.0));
+        assert_eq!(cy.stop_reason(), Some(Stop7::NoJointState));
+        let q = Q_START_7;
+        let cmd = cy.step(t0 + 1_000_000, None, Some(joint(&q, 1, t0 + 1_000_000)));
+        assert!(cmd.values.iter().all(|v| *v == 0.0));
+        assert_eq!(cy.stop_reason(), Some(Stop7::NoFeatures));
+        // features of the start pose: the law moves towards the goal, within the limits
+        let mut last = [0.0; JOINTS7];
+        for k in 2..200u64 {
+            let t = t0 + k * 1_000_000;
+            // a frame every 33 cycles (30 Hz), as the cameras
+            let f = (k % 33 == 2).then(|| features(&s, &s.start, k, t));
+            let cmd = cy.step(t, f, Some(joint(&q, k, t)));
+            assert_eq!(cy.stop_reason(), None, "cycle {k}");
+            for (j, v) in cmd.values[..JOINTS7].iter().enumerate() {
+                assert!(v.abs() <= s.limits.speed[j]);
+                // acceleration limit per cycle
+                assert!((v - last[j]).abs() <= s.limits.acceleration[j] * 1e-3 + 1e-15);
+            }
+            assert_eq!(cmd.values[7..], [0.0; MAX_JOINTS - JOINTS7][..]);
+            last = core::array::from_fn(|j| cmd.values[j]);
+        }
+        assert!(last.iter().any(|v| v.abs() > 1e-3), "{last:?}");
+        // a joint state beyond a position limit latches the fault: the ramp to standstill
+        let mut bad = q;
+        bad[3] = s.limits.q_max[3] + 0.1;
+        let t = t0 + 300 * 1_000_000;
+        cy.step(t, None, Some(joint(&bad, 300, t)));
+        assert_eq!(cy.stop_reason(), Some(Stop7::PositionLimit));
+        for k in 301..3000u64 {
+            let t = t0 + k * 1_000_000;
+            cy.step(t, None, Some(joint(&q, k, t)));
+        }
+        assert_eq!(cy.stop_reason(), Some(Stop7::PositionLimit));
+        assert!(cy.command().iter().all(|v| *v == 0.0));
+    }
+}
