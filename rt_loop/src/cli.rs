@@ -194,6 +194,11 @@ pub fn run(args: Args) -> ExitCode {
     if let Err(e) = cfg.validate() {
         return config_error(e);
     }
+    match crate::redundant::joint_count(&cfg, setup::config_dir(&args.config)) {
+        Ok(7) => return run_seven(&cfg, &args),
+        Ok(_) => {}
+        Err(e) => return config_error(e),
+    }
     let prepared = match prepare(&cfg, &args.config) {
         Ok(p) => p,
         Err(e) => return config_error(e),
@@ -281,6 +286,106 @@ pub fn run(args: Args) -> ExitCode {
         Err(e) => {
             eprintln!("vcc-rt: {e}");
             ExitCode::from(e.code())
+        }
+    }
+}
+
+/// [`run`] for a 7-joint arm ([`crate::redundant`]): the redundant kinematic law's loop.
+fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
+    use crate::redundant::{RedundantCycle, resolve_redundant, run_process};
+    let s = match resolve_redundant(cfg, setup::config_dir(&args.config)) {
+        Ok(s) => s,
+        Err(e) => return config_error(e),
+    };
+    let cycle = match RedundantCycle::new(cfg, &s) {
+        Ok(c) => c,
+        Err(e) => {
+            return config_error(ConfigError::Setup {
+                field: "controller",
+                error: format!("the redundant law: {e:?}"),
+            });
+        }
+    };
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.4}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let l = &s.limits;
+    let text = format!(
+        "vcc-rt: configuration OK: {} Hz, 7-joint arm `{}` ({}), the redundant kinematic law \
+         (minimum norm + joint centring, saturation in the null space; controller.kind is not \
+         used), rig `{}`, domain `{}`\n{}\ngoal at {:?} m\n\
+         joint limits (the model's, tightened by [limits]): position [{}] .. [{}] rad, speed [{}] \
+         rad/s, effort [{}] N m",
+        cfg.loop_.rate_hz,
+        s.arm.name,
+        s.arm_spec,
+        s.rig.name,
+        cfg.ipc.domain,
+        s.base_summary(),
+        s.goal.t.as_slice(),
+        list(&l.q_min),
+        list(&l.q_max),
+        list(&l.speed),
+        list(&l.effort),
+    );
+    if args.check {
+        println!("{text}");
+        return ExitCode::SUCCESS;
+    }
+    for line in text.lines() {
+        log::info!("{line}");
+    }
+    match run_process(cfg, cycle) {
+        Ok(sum) => {
+            let c = &sum.counters;
+            println!(
+                "vcc-rt (7 joints): {} cycles, {} servoing, {} law errors, {} clamped; features \
+                 accepted {} rejected {}; joint states accepted {} rejected {}; commands sent {} \
+                 failed {}; {} late cycles; last standstill reason {:?}",
+                c.cycles,
+                c.servo_cycles,
+                c.law_errors,
+                c.clamped,
+                sum.io.features_accepted,
+                sum.io.features_rejected,
+                sum.io.joints_accepted,
+                sum.io.joints_rejected,
+                sum.io.commands_sent,
+                sum.io.commands_failed,
+                sum.overruns,
+                sum.last_stop,
+            );
+            if let Some(p) = &args.summary {
+                let json = serde_json::json!({
+                    "joints": 7,
+                    "cycles": c.cycles,
+                    "servo_cycles": c.servo_cycles,
+                    "law_errors": c.law_errors,
+                    "clamped": c.clamped,
+                    "features_accepted": sum.io.features_accepted,
+                    "features_rejected": sum.io.features_rejected,
+                    "joints_accepted": sum.io.joints_accepted,
+                    "joints_rejected": sum.io.joints_rejected,
+                    "commands_sent": sum.io.commands_sent,
+                    "late_cycles": sum.overruns,
+                    "position_fault": sum.last_stop == Some(crate::redundant::Stop7::PositionLimit),
+                });
+                if let Err(e) = std::fs::write(p, json.to_string()) {
+                    eprintln!("vcc-rt: writing {}: {e}", p.display());
+                }
+            }
+            if sum.last_stop == Some(crate::redundant::Stop7::PositionLimit) {
+                ExitCode::from(exit::FAULT)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("vcc-rt: {e}");
+            ExitCode::from(1)
         }
     }
 }

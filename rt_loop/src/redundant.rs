@@ -127,6 +127,66 @@ pub fn resolve_any(cfg: &Config, config_dir: &Path) -> Result<AnySetup, ConfigEr
     }
 }
 
+impl AnySetup {
+    /// The joint count (6 or 7).
+    pub fn joints(&self) -> usize {
+        match self {
+            AnySetup::Six(_) => 6,
+            AnySetup::Seven(_) => JOINTS7,
+        }
+    }
+
+    /// What the simulators take from it.
+    pub fn scene(&self) -> Scene {
+        match self {
+            AnySetup::Six(s) => Scene {
+                rig: s.rig.clone(),
+                base: s.base,
+                mount: s.mount,
+                marker: s.marker,
+                aruco_id: s.aruco_id,
+                start: s.start,
+                summary: s.base_summary(),
+            },
+            AnySetup::Seven(s) => Scene {
+                rig: s.rig.clone(),
+                base: s.base,
+                mount: s.mount,
+                marker: s.marker,
+                aruco_id: s.aruco_id,
+                start: s.start,
+                summary: s.base_summary(),
+            },
+        }
+    }
+}
+
+/// What the simulators (`vcc sim-camera`) take from a set-up of either joint count.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// The rig.
+    pub rig: RigDocument,
+    /// The base pose `T_0b` (frame 0).
+    pub base: Pose,
+    /// The marker on the flange.
+    pub mount: MarkerMount,
+    /// The flange marker's square.
+    pub marker: SquareMarker,
+    /// The flange marker's ArUco id.
+    pub aruco_id: u32,
+    /// The marker's start pose (frame 0).
+    pub start: Pose,
+    summary: String,
+}
+
+impl Scene {
+    /// The set-up's one line on the base ([`Setup::base_summary`],
+    /// [`RedundantSetup::base_summary`]).
+    pub fn base_summary(&self) -> String {
+        self.summary.clone()
+    }
+}
+
 /// The effective joint limits of the 7-joint arm: the model's, tightened by `[limits]` (each
 /// array's entry `j` for joint `j`, joint 7 taking entry 6; an entry looser than the model's is
 /// the model's).

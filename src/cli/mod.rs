@@ -17,6 +17,7 @@ pub mod rig;
 pub mod scenario;
 pub mod sim_camera;
 pub mod sim_robot;
+pub mod sim_robot7;
 pub mod target;
 pub mod ur5;
 
@@ -169,9 +170,11 @@ pub struct SetupArg {
 }
 
 impl SetupArg {
-    /// The configuration (`--config`, or the defaults with `rig = --rig`) and its resolved set-up;
-    /// a failure is a usage error (exit code 2) naming the option.
-    pub fn resolve(&self) -> Result<(vcc_rt::config::Config, vcc_rt::setup::Setup), Failure> {
+    /// The configuration (with `--robot` applied), the directory its relative paths are relative
+    /// to, and the option it came from.
+    fn config_of(
+        &self,
+    ) -> Result<(vcc_rt::config::Config, std::path::PathBuf, &'static str), Failure> {
         let (mut cfg, dir, what) = match &self.config {
             Some(p) => (
                 vcc_rt::config::Config::load(p)
@@ -191,7 +194,17 @@ impl SetupArg {
         if let Some(r) = &self.robot {
             cfg.robot.model = Some(absolute(r).display().to_string());
         }
-        let setup = vcc_rt::setup::resolve(&cfg, &dir)
+        Ok((cfg, dir, what))
+    }
+
+    /// The configuration (`--config`, or the defaults with `rig = --rig`) and its resolved set-up
+    /// for an arm of 6 or 7 joints ([`vcc_rt::redundant::resolve_any`]); a failure is a usage
+    /// error (exit code 2) naming the option.
+    pub fn resolve_any(
+        &self,
+    ) -> Result<(vcc_rt::config::Config, vcc_rt::redundant::AnySetup), Failure> {
+        let (cfg, dir, what) = self.config_of()?;
+        let setup = vcc_rt::redundant::resolve_any(&cfg, &dir)
             .map_err(|e| Failure::usage(anyhow::anyhow!("{what}: {e}")))?;
         Ok((cfg, setup))
     }

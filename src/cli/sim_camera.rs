@@ -217,7 +217,8 @@ impl ScriptedPath {
 /// Runs `vcc sim-camera`.
 pub fn run(args: &SimCameraArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let domain = args.domain.resolve()?;
-    let (_, setup) = args.setup.resolve()?;
+    let (_, any) = args.setup.resolve_any()?;
+    let setup = any.scene();
     let doc = &setup.rig;
     let period = period_of(args.rate, "--rate")?;
     if !(args.noise >= 0.0 && args.noise.is_finite()) {
@@ -450,7 +451,7 @@ impl PoseTrack {
 /// `X_s(flange start) - offset`.
 fn target_start(
     args: &SimCameraArgs,
-    setup: &vcc_rt::setup::Setup,
+    setup: &vcc_rt::redundant::Scene,
 ) -> Result<(Vec3, Mat3), Failure> {
     let Some(off) = args.target_xs_offset else {
         return Ok((setup.start.t + args.target_shift, setup.start.r));
@@ -507,7 +508,7 @@ fn target_path(args: &SimCameraArgs) -> Result<vcc_sim::ur5_scenario::TargetPath
 fn run_render(
     args: &SimCameraArgs,
     domain: &vcc_ipc::Domain,
-    setup: &vcc_rt::setup::Setup,
+    setup: &vcc_rt::redundant::Scene,
     period: Duration,
     out: &mut dyn Write,
 ) -> Result<(), Failure> {

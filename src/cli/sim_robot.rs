@@ -83,12 +83,12 @@ pub enum BackendArg {
 #[derive(Debug, Clone, Args)]
 pub struct SimRobotArgs {
     #[command(flatten)]
-    domain: DomainArg,
+    pub(super) domain: DomainArg,
     #[command(flatten)]
     setup: SetupArg,
     /// Tick rate, Hz (plant step, command intake and publication).
     #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
-    rate: f64,
+    pub(super) rate: f64,
     /// Fall back to hold after this long without a valid command, ms.
     #[arg(long, default_value_t = 50.0, value_name = "MS")]
     command_timeout_ms: f64,
@@ -101,14 +101,14 @@ pub struct SimRobotArgs {
     velocity_loop: LoopArg,
     /// Stop after this many seconds (0 = run until SIGINT/SIGTERM).
     #[arg(long, default_value_t = 0.0, value_name = "S")]
-    duration: f64,
+    pub(super) duration: f64,
     /// No status lines.
     #[arg(long)]
-    quiet: bool,
+    pub(super) quiet: bool,
     /// The plant: `builtin` (vcc_sim::ur5, RK4) or `mujoco` (ipc_bridge/python/mujoco_plant.py
     /// on the arm's URDF; needs the venv of ipc_bridge/python/setup_venv.sh).
     #[arg(long, value_enum, default_value_t = BackendArg::Builtin)]
-    backend: BackendArg,
+    pub(super) backend: BackendArg,
     /// Python of the MuJoCo plant (default: $VCC_PYTHON, else this checkout's
     /// target/iceoryx2-venv).
     #[arg(long, value_name = "FILE")]
@@ -269,30 +269,43 @@ fn core_err(what: &str, e: vcc_core::Error) -> Failure {
     Failure::other(anyhow::anyhow!("{what}: {e:?}"))
 }
 
-/// Runs `vcc sim-robot`.
+impl SimRobotArgs {
+    /// The command timeout (ns) and the command lease of --command-timeout-ms and
+    /// --lease-timeout-ms (usage errors if they are not > 0 and ordered).
+    pub(super) fn timing(&self) -> Result<(u64, CommandLease), Failure> {
+        if !(self.command_timeout_ms > 0.0) {
+            return Err(Failure::usage(anyhow::anyhow!(
+                "--command-timeout-ms: must be > 0, got {}",
+                self.command_timeout_ms
+            )));
+        }
+        if !(self.lease_timeout_ms >= self.command_timeout_ms) {
+            return Err(Failure::usage(anyhow::anyhow!(
+                "--lease-timeout-ms: must be >= --command-timeout-ms ({}), got {}",
+                self.command_timeout_ms,
+                self.lease_timeout_ms
+            )));
+        }
+        let timeout_ns = (self.command_timeout_ms * 1e6) as u64;
+        let lease = CommandLease::new(LeaseConfig {
+            timeout_ns: (self.lease_timeout_ms * 1e6) as u64,
+            active_ns: timeout_ns,
+        });
+        Ok((timeout_ns, lease))
+    }
+}
+
+/// Runs `vcc sim-robot` (a 7-joint model: [`super::sim_robot7::run`]).
 pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
+    let (_, any) = args.setup.resolve_any()?;
+    let setup = match any {
+        vcc_rt::redundant::AnySetup::Six(s) => *s,
+        vcc_rt::redundant::AnySetup::Seven(s) => return super::sim_robot7::run(args, &s, out),
+    };
     let domain = args.domain.resolve()?;
-    let (_, setup) = args.setup.resolve()?;
     let doc = &setup.rig;
     let period = period_of(args.rate, "--rate")?;
-    if !(args.command_timeout_ms > 0.0) {
-        return Err(Failure::usage(anyhow::anyhow!(
-            "--command-timeout-ms: must be > 0, got {}",
-            args.command_timeout_ms
-        )));
-    }
-    if !(args.lease_timeout_ms >= args.command_timeout_ms) {
-        return Err(Failure::usage(anyhow::anyhow!(
-            "--lease-timeout-ms: must be >= --command-timeout-ms ({}), got {}",
-            args.command_timeout_ms,
-            args.lease_timeout_ms
-        )));
-    }
-    let timeout_ns = (args.command_timeout_ms * 1e6) as u64;
-    let mut lease = CommandLease::new(LeaseConfig {
-        timeout_ns: (args.lease_timeout_ms * 1e6) as u64,
-        active_ns: timeout_ns,
-    });
+    let (timeout_ns, mut lease) = args.timing()?;
     let dt = period.as_secs_f64();
 
     let scene = Ur5Scene {
