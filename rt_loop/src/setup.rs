@@ -361,28 +361,41 @@ impl Setup {
 /// [`ConfigError::Parse`] if `text` is not TOML, [`ConfigError::Setup`] if the base rotation has
 /// no logarithm.
 pub fn effective_toml(text: &str, setup: &Setup) -> Result<String, ConfigError> {
+    effective_toml_of(
+        text,
+        &setup.rig_spec,
+        &setup.base,
+        setup.arm_spec.as_deref(),
+    )
+}
+
+/// [`effective_toml`] from its parts: the rig `rig_spec`, the base `T_0b` and `robot.model`
+/// (`None`: left as it is), for a set-up of either joint count.
+pub fn effective_toml_of(
+    text: &str,
+    rig_spec: &str,
+    base: &Pose,
+    arm_spec: Option<&str>,
+) -> Result<String, ConfigError> {
     let mut table: toml::Table = text
         .parse()
         .map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))?;
-    table.insert(
-        "rig".to_owned(),
-        toml::Value::String(setup.rig_spec.clone()),
-    );
+    table.insert("rig".to_owned(), toml::Value::String(rig_spec.to_owned()));
     let robot = table
         .entry("robot")
         .or_insert_with(|| toml::Value::Table(toml::Table::new()));
     let Some(robot) = robot.as_table_mut() else {
         return Err(ConfigError::Parse("robot: must be a table".to_owned()));
     };
-    let rotvec = log(&setup.base.r).map_err(|e| setup_error("robot.base_rotvec_deg", e))?;
+    let rotvec = log(&base.r).map_err(|e| setup_error("robot.base_rotvec_deg", e))?;
     let array = |v: Vec3| toml::Value::Array(v.iter().map(|x| toml::Value::Float(*x)).collect());
     robot.insert(
         "base".to_owned(),
         toml::Value::String("explicit".to_owned()),
     );
-    robot.insert("base_position".to_owned(), array(setup.base.t));
-    if let Some(m) = &setup.arm_spec {
-        robot.insert("model".to_owned(), toml::Value::String(m.clone()));
+    robot.insert("base_position".to_owned(), array(base.t));
+    if let Some(m) = arm_spec {
+        robot.insert("model".to_owned(), toml::Value::String(m.to_owned()));
     }
     robot.insert(
         "base_rotvec_deg".to_owned(),

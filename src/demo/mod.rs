@@ -6,6 +6,7 @@
 //! The command line (`src/cli/demo.rs`) only parses its arguments into [`DemoOptions`], calls
 //! [`run`] and turns the [`DemoOutcome`] or [`DemoError`] into an exit code.
 
+pub mod seven;
 pub mod track;
 
 use std::io::Write;
@@ -135,6 +136,8 @@ pub struct DemoOutcome {
     pub tracking: Option<track::Tracking>,
     /// Capture -> command latency of the frames vcc-rt used (`None`: no status sampled).
     pub latency: Option<track::Latency>,
+    /// The joint-limit statistics of a 7-joint run ([`seven`]; `None` for 6 joints).
+    pub joint_limits: Option<seven::JointLimitReport>,
 }
 
 /// Why the demo could not be set up or run.
@@ -284,6 +287,11 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
     let kind = args.controller;
     if let Some(k) = kind {
         cfg.controller.kind = k;
+    }
+    match vcc_rt::redundant::joint_count(&cfg, &dir) {
+        Ok(7) => return seven::run(args, out, &text, &cfg, &dir, &tmp, &domain),
+        Ok(_) => {}
+        Err(e) => return Err(usage("configuration", &e)),
     }
     let first = setup::resolve(&cfg, &dir).map_err(|e| usage("configuration", &e))?;
     // The one configuration of the three processes; the demo measures with what they read.
@@ -924,6 +932,7 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
         failure,
         tracking,
         latency,
+        joint_limits: None,
     })
 }
 
