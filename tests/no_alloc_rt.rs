@@ -341,3 +341,89 @@ fn smc_cycle_does_not_allocate() {
 fn smc_cycle_with_the_torque_hold_does_not_allocate() {
     run("smc", "torque");
 }
+
+/// The 7-joint cycle (vcc_rt::redundant, the Franka Panda of robots/panda.urdf with the
+/// redundant kinematic law) does not allocate either: poll, validation, the law, shaping and
+/// publication, 5,000 cycles with 30 Hz frames.
+#[test]
+fn redundant_cycle_does_not_allocate() {
+    use vcc_rt::redundant::{JOINTS7, Q_START_7, RedundantCycle, resolve_redundant};
+    let td = ipc_support::TestDomain::new("noalloc-redundant");
+    let domain = td.domain();
+    let mut cfg = Config::from_toml("rig = \"o\"\n").unwrap();
+    cfg.robot.model = Some(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/panda.urdf").to_owned());
+    let s = resolve_redundant(&cfg, std::path::Path::new(".")).unwrap();
+    let mut cycle = RedundantCycle::new(&cfg, &s).unwrap();
+    let (node, _) = vcc_ipc::create_node(&domain, "ut-rt-noalloc7").unwrap();
+    let f_t = Topic::<StereoFeatures>::open(&node, &domain).unwrap();
+    let j_t = Topic::<JointState>::open(&node, &domain).unwrap();
+    let c_t = Topic::<JointCommand>::open(&node, &domain).unwrap();
+    let t_t = Topic::<Target>::open(&node, &domain).unwrap();
+    let f_pub = f_t.publisher().unwrap();
+    let j_pub = j_t.publisher().unwrap();
+    let c_sub = c_t.subscriber(None).unwrap();
+    let ports = CyclePorts {
+        features: f_t.subscriber(Some(1)).unwrap(),
+        joints: j_t.subscriber(Some(1)).unwrap(),
+        commands: c_t.publisher().unwrap(),
+        targets: t_t.subscriber(None).unwrap(),
+    };
+    f_pub.update_connections().unwrap();
+    j_pub.update_connections().unwrap();
+    ports.update_connections().unwrap();
+    c_sub.update_connections().unwrap();
+    let obs =
+        StereoObservation::project(&s.rig.setup.rig, &s.marker, &s.start.t, &s.start.r).unwrap();
+    let mut frame = StereoFeatures::default();
+    frame.set_observation(&obs);
+    let mut q = [0.0; vcc_ipc::msgs::MAX_JOINTS];
+    q[..JOINTS7].copy_from_slice(&Q_START_7);
+    let mut received = 0u64;
+    let mut moving = 0u64;
+    let mut wrong_count = 0u64;
+    let mut step = |k: u64| {
+        let now = T0 + k * PERIOD_NS;
+        j_pub
+            .publish(&JointState {
+                t_ns: now,
+                seq: k + 1,
+                joints: JOINTS7 as u32,
+                q,
+                ..JointState::default()
+            })
+            .unwrap();
+        if k.is_multiple_of(33) {
+            let mut f = frame;
+            f.seq = k + 1;
+            f.frame_id = k + 1;
+            f.t_capture_ns = now - 33_000_000;
+            f.t_publish_ns = now;
+            f_pub.publish(&f).unwrap();
+        }
+        let p = ports.poll_some(&mut cycle.io, false);
+        let cmd = cycle.step(now, p.features, p.joint);
+        ports.publish(&cmd, &mut cycle.io);
+        while let Ok(Some(c)) = c_sub.receive() {
+            received += 1;
+            wrong_count += u64::from(c.msg.joints != JOINTS7 as u32);
+            moving += u64::from(c.msg.values.iter().any(|v| *v != 0.0));
+        }
+    };
+    for k in 0..100 {
+        step(k);
+    }
+    reset_violation_count();
+    assert_no_alloc(|| {
+        for k in 100..5100 {
+            step(k);
+        }
+    });
+    assert_eq!(violation_count(), 0, "allocations in the 7-joint cycle");
+    assert!(received >= 5000, "{received}");
+    assert_eq!(wrong_count, 0);
+    assert!(moving > 4000, "{moving} moving commands");
+    assert!(cycle.counters.servo_cycles > 4000, "{:?}", cycle.counters);
+    assert_eq!(cycle.counters.law_errors, 0);
+    drop(ports);
+    drop(node);
+}
