@@ -520,7 +520,8 @@ pub fn init_logging(level: log::LevelFilter) {
     log::set_max_level(level);
 }
 
-fn rt_request(cfg: &Config) -> os::RtRequest {
+/// The real-time set-up `loop` asks for (memory lock, CPU, SCHED_FIFO priority, stack prefault).
+pub(crate) fn rt_request(cfg: &Config) -> os::RtRequest {
     let l = &cfg.loop_;
     let on = l.realtime != RealtimeMode::Off;
     os::RtRequest {

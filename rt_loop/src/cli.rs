@@ -293,6 +293,15 @@ pub fn run(args: Args) -> ExitCode {
 /// [`run`] for a 7-joint arm ([`crate::redundant`]): the redundant kinematic law's loop.
 fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
     use crate::redundant::{RedundantCycle, resolve_redundant, run_process};
+    if cfg.controller.kind != vcc_core::control::ControllerKind::Kinematic {
+        return config_error(ConfigError::Setup {
+            field: "controller.kind",
+            error: format!(
+                "\"{}\": a 7-joint arm runs the redundant kinematic law only; use \"kinematic\"",
+                cfg.controller.kind.name()
+            ),
+        });
+    }
     let s = match resolve_redundant(cfg, setup::config_dir(&args.config)) {
         Ok(s) => s,
         Err(e) => return config_error(e),
@@ -315,8 +324,8 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
     let l = &s.limits;
     let text = format!(
         "vcc-rt: configuration OK: {} Hz, 7-joint arm `{}` ({}), the redundant kinematic law \
-         (minimum norm + joint centring, saturation in the null space; controller.kind is not \
-         used), rig `{}`, domain `{}`\n{}\ngoal at {:?} m\n\
+         (minimum norm + joint centring, saturation in the null space, K_p = controller.k_p), \
+         rig `{}`, domain `{}`\n{}\ngoal at {:?} m\n\
          joint limits (the model's, tightened by [limits]): position [{}] .. [{}] rad, speed [{}] \
          rad/s, effort [{}] N m",
         cfg.loop_.rate_hz,
@@ -344,7 +353,8 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
             println!(
                 "vcc-rt (7 joints): {} cycles, {} servoing, {} law errors, {} clamped; features \
                  accepted {} rejected {}; joint states accepted {} rejected {}; commands sent {} \
-                 failed {}; {} late cycles; last standstill reason {:?}",
+                 failed {}; {} late cycles; compute p50/p99/max {:.1}/{:.1}/{:.1} us, wake-up \
+                 lateness p50/p99/max {:.1}/{:.1}/{:.1} us{}; last standstill reason {:?}",
                 c.cycles,
                 c.servo_cycles,
                 c.law_errors,
@@ -356,6 +366,17 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
                 sum.io.commands_sent,
                 sum.io.commands_failed,
                 sum.overruns,
+                sum.compute_ns[0] as f64 / 1e3,
+                sum.compute_ns[1] as f64 / 1e3,
+                sum.compute_ns[2] as f64 / 1e3,
+                sum.lateness_ns[0] as f64 / 1e3,
+                sum.lateness_ns[1] as f64 / 1e3,
+                sum.lateness_ns[2] as f64 / 1e3,
+                if sum.rt_warnings > 0 {
+                    " (no real-time scheduling: best effort)"
+                } else {
+                    ""
+                },
                 sum.last_stop,
             );
             if let Some(p) = &args.summary {
@@ -371,6 +392,9 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
                     "joints_rejected": sum.io.joints_rejected,
                     "commands_sent": sum.io.commands_sent,
                     "late_cycles": sum.overruns,
+                    "compute_ns": sum.compute_ns,
+                    "lateness_ns": sum.lateness_ns,
+                    "realtime": sum.rt_warnings == 0,
                     "position_fault": sum.last_stop == Some(crate::redundant::Stop7::PositionLimit),
                 });
                 if let Err(e) = std::fs::write(p, json.to_string()) {

@@ -650,12 +650,24 @@ pub struct Summary7 {
     pub last_stop: Option<Stop7>,
     /// Cycles whose wake-up was a period or more late.
     pub overruns: u64,
+    /// Compute time (wake-up to command published) p50 / p99 / max, ns.
+    pub compute_ns: [u64; 3],
+    /// Wake-up lateness p50 / p99 / max, ns.
+    pub lateness_ns: [u64; 3],
+    /// The real-time set-up's warnings (empty: SCHED_FIFO and the memory lock as configured).
+    pub rt_warnings: usize,
 }
 
 /// Runs the 7-joint loop at `loop.rate_hz` on `cfg.ipc.domain` until SIGINT/SIGTERM (or
-/// `loop.duration_s`), then ramps the command to zero and returns. Normal scheduling (no
-/// real-time set-up: see "What remains" in the module docs).
+/// `loop.duration_s`), then ramps the command to zero and returns. The real-time set-up of
+/// `[loop]` (memory lock, SCHED_FIFO) as the 6-joint loop, warnings logged; the sleep to each
+/// deadline is iceoryx2's `Node::wait` (which also sees SIGINT/SIGTERM), one thread, no status
+/// publisher (see "What remains" in the module docs).
 pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, vcc_ipc::IpcError> {
+    let rt = crate::app::rt_request(cfg).apply();
+    for w in &rt.warnings {
+        log::warn!("{w}");
+    }
     let domain = Domain::new(&cfg.ipc.domain)?;
     cycle.set_session(vcc_ipc::lease::new_session_id());
     let (node, _) = vcc_ipc::create_node(&domain, crate::app::NODE_NAME)?;
@@ -680,6 +692,8 @@ pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, 
     );
     let mut next = std::time::Instant::now() + period;
     let mut overruns = 0u64;
+    let mut stats = crate::stats::LoopStats::new();
+    let period_ns = cfg.period_ns();
     let mut last_stop = cycle.stop_reason();
     let wait = |next: std::time::Instant| -> Result<bool, vcc_ipc::IpcError> {
         let d = next.saturating_duration_since(std::time::Instant::now());
@@ -694,14 +708,18 @@ pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, 
             break;
         }
         let now = std::time::Instant::now();
+        let late = now.saturating_duration_since(next).as_nanos() as u64;
+        stats.record_wakeup(late, period_ns);
         if now >= next + period {
             overruns += 1;
             next = now;
         }
         next += period;
+        let t_ns = vcc_ipc::clock::monotonic_ns();
         let p = ports.poll_some(&mut cycle.io, false);
-        let cmd = cycle.step(vcc_ipc::clock::monotonic_ns(), p.features, p.joint);
+        let cmd = cycle.step(t_ns, p.features, p.joint);
         ports.publish(&cmd, &mut cycle.io);
+        stats.record_compute(vcc_ipc::clock::monotonic_ns().saturating_sub(t_ns));
         if cycle.stop_reason() != last_stop {
             log::info!(
                 "cycle {}: {}",
@@ -731,6 +749,17 @@ pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, 
         io: cycle.io,
         last_stop: cycle.stop_reason(),
         overruns,
+        compute_ns: [
+            stats.compute.value_at_quantile(0.5),
+            stats.compute.value_at_quantile(0.99),
+            stats.compute.max(),
+        ],
+        lateness_ns: [
+            stats.lateness.value_at_quantile(0.5),
+            stats.lateness.value_at_quantile(0.99),
+            stats.lateness.max(),
+        ],
+        rt_warnings: rt.warnings.len(),
     })
 }
 

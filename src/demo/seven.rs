@@ -60,6 +60,14 @@ pub(super) fn run(
                 .to_owned(),
         ));
     }
+    if let Some(k) = args.controller
+        && k != vcc_core::control::ControllerKind::Kinematic
+    {
+        return Err(DemoError::Usage(format!(
+            "--controller {}: a 7-joint arm runs the redundant kinematic law only (kinematic)",
+            k.name()
+        )));
+    }
     let first = resolve_redundant(cfg, dir).map_err(|e| usage("configuration", &e))?;
     let config_path = tmp.join("rt.toml");
     let effective =
@@ -281,7 +289,8 @@ pub(super) fn run(
         Some(v) => writeln!(
             out,
             "vcc-rt (exit {rt_code:?}): {} cycles, {} servoing, {} law errors, {} clamped; \
-             features accepted {}, joint states accepted {} rejected {}; {} late cycles",
+             features accepted {}, joint states accepted {} rejected {}; {} late cycles; \
+             compute p50/p99/max {} us{}",
             v["cycles"],
             v["servo_cycles"],
             v["law_errors"],
@@ -289,7 +298,20 @@ pub(super) fn run(
             v["features_accepted"],
             v["joints_accepted"],
             v["joints_rejected"],
-            v["late_cycles"]
+            v["late_cycles"],
+            v["compute_ns"]
+                .as_array()
+                .map(|a| a
+                    .iter()
+                    .map(|x| format!("{:.1}", x.as_f64().unwrap_or(f64::NAN) / 1e3))
+                    .collect::<Vec<_>>()
+                    .join("/"))
+                .unwrap_or_default(),
+            if v["realtime"] == serde_json::Value::Bool(false) {
+                " (no real-time scheduling)"
+            } else {
+                ""
+            }
         )?,
         None => writeln!(
             out,
