@@ -401,7 +401,7 @@ fn redundant_cycle_does_not_allocate() {
             f_pub.publish(&f).unwrap();
         }
         let p = ports.poll_some(&mut cycle.io, false);
-        let cmd = cycle.step(now, p.features, p.joint);
+        let (cmd, _) = cycle.step(now, p.features, p.joint, 0);
         ports.publish(&cmd, &mut cycle.io);
         while let Ok(Some(c)) = c_sub.receive() {
             received += 1;
@@ -424,6 +424,7 @@ fn redundant_cycle_does_not_allocate() {
     assert!(moving > 4000, "{moving} moving commands");
     assert!(cycle.counters.servo_cycles > 4000, "{:?}", cycle.counters);
     assert_eq!(cycle.counters.law_errors, 0);
+    assert_eq!(cycle.state(), vcc_rt::safety::State::Servoing);
     drop(ports);
     drop(node);
 }

@@ -354,7 +354,8 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
                 "vcc-rt (7 joints): {} cycles, {} servoing, {} law errors, {} clamped; features \
                  accepted {} rejected {}; joint states accepted {} rejected {}; commands sent {} \
                  failed {}; {} late cycles; compute p50/p99/max {:.1}/{:.1}/{:.1} us, wake-up \
-                 lateness p50/p99/max {:.1}/{:.1}/{:.1} us{}; last standstill reason {:?}",
+                 lateness p50/p99/max {:.1}/{:.1}/{:.1} us{}; {} state transitions, final state \
+                 {}, latched fault {:?}",
                 c.cycles,
                 c.servo_cycles,
                 c.law_errors,
@@ -377,7 +378,9 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
                 } else {
                     ""
                 },
-                sum.last_stop,
+                sum.transitions,
+                sum.state.name(),
+                sum.fault,
             );
             if let Some(p) = &args.summary {
                 let json = serde_json::json!({
@@ -395,13 +398,15 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
                     "compute_ns": sum.compute_ns,
                     "lateness_ns": sum.lateness_ns,
                     "realtime": sum.rt_warnings == 0,
-                    "position_fault": sum.last_stop == Some(crate::redundant::Stop7::PositionLimit),
+                    "transitions": sum.transitions,
+                    "state": sum.state.name(),
+                    "fault": sum.fault.map(|r| format!("{r:?}")),
                 });
                 if let Err(e) = std::fs::write(p, json.to_string()) {
                     eprintln!("vcc-rt: writing {}: {e}", p.display());
                 }
             }
-            if sum.last_stop == Some(crate::redundant::Stop7::PositionLimit) {
+            if sum.fault.is_some() {
                 ExitCode::from(exit::FAULT)
             } else {
                 ExitCode::SUCCESS

@@ -15,9 +15,12 @@
 //!   stays as it is; the 7-joint arm has its own [`RedundantCycle`] around
 //!   [`vcc_core::control::redundant::RedundantLaw`]`<7>` (minimum norm + joint centring,
 //!   saturation in the null space, docs/method.md §7.2), with fixed-size arrays of 7 only: no
-//!   heap, no `dyn`, nothing allocated per cycle. Its shaping (speed clamp and acceleration
-//!   limit per joint) and safety (stale features or joint state, position limit fault) are the
-//!   minimal ones of that law; see "What remains" below.
+//!   heap, no `dyn`, nothing allocated per cycle (`tests/no_alloc_rt.rs`). Its state machine is
+//!   the 6-joint loop's [`Supervisor`] (its observation is joint-count free: Waiting, Servoing,
+//!   Holding, Fault with the `[safety]` thresholds, stale/invalid inputs, `max(cond J, cond
+//!   J_X)` hysteresis, overruns, the position-limit fault of a rejected joint state, SIGUSR1
+//!   reset); its shaping is a speed clamp and an acceleration limit per joint, the ramp to
+//!   standstill at `limits.hold_deceleration`.
 //! * **Process**: `vcc rt` / `vcc-rt` dispatch on the set-up ([`run_process`] for 7 joints);
 //!   the ports are the same [`crate::ports::CyclePorts`].
 //! * **Limits** ([`Limits7`]): position, velocity and effort from the model; the configuration's
@@ -28,10 +31,13 @@
 //!   for 6 joints. The goal is `[goal]` relative to the start pose (`robot.q_ref` is 6-joint and
 //!   not used).
 //!
-//! What remains for one shared code path (the next session): the supervisor state machine
-//! (`safety.rs`), the shaper (`shaping.rs`), the joint-state checks and the status message over
-//! `[f64; MAX_JOINTS]` with an active count `n`, so that the 7-joint cycle gets the full
-//! Holding/Fault/recovery behaviour, the status publisher and the summary of the 6-joint one.
+//! What remains for one shared code path (the next session): `shaping.rs` (the same clamp and
+//! acceleration limit, plus the torque clamp and the hold command at zero), `cycle.rs`'s `JointStateChecks` (joint jump, overspeed, over-acceleration and
+//! over-torque faults), `status.rs` (the `ControllerStatus` publisher: `vcc monitor`, the demo's
+//! `Running` wait) and `app.rs` (absolute `clock_nanosleep` deadlines, the log/status thread,
+//! the lease wait, the summary) over `[f64; MAX_JOINTS]` with an active count `n`, and
+//! `config.rs` arrays of 7; then the 7-joint `Controller` variant in the one
+//! [`crate::cycle::Cycle`] and this module's cycle goes.
 
 use std::path::{Path, PathBuf};
 
@@ -51,9 +57,11 @@ use vcc_ipc::{Domain, Received, Topic};
 use vcc_rig::{RigDocument, resolve_rig_document};
 
 use crate::config::{BaseMode, Config, ConfigError};
-use crate::cycle::Counters;
+use crate::cycle::{Counters, JointStateChecks};
 use crate::ports::CyclePorts;
+use crate::safety::{Observation, Reason, SafetyLimits, State, Supervisor, Transition};
 use crate::setup::{BaseSource, Setup};
+use vcc_ipc::reject::RejectCause;
 
 /// Joints of the redundant arm.
 pub const JOINTS7: usize = 7;
@@ -398,25 +406,12 @@ impl RedundantSetup {
     }
 }
 
-/// Why the 7-joint cycle commands standstill.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Stop7 {
-    /// No valid joint state yet, or none for `safety.joint_state_stale_cycles`.
-    NoJointState,
-    /// No valid features yet, or none for `safety.feature_stale_frames` frames.
-    NoFeatures,
-    /// The law failed this cycle (e.g. singular, marker check).
-    LawError,
-    /// A measured joint position beyond its limits (latched).
-    PositionLimit,
-}
-
 /// Counters of the 7-joint cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Counters7 {
     /// Cycles run.
     pub cycles: u64,
-    /// Cycles in which the law's command was sent (servoing).
+    /// Cycles in which the law's command was sent (Servoing).
     pub servo_cycles: u64,
     /// Cycles with a law error.
     pub law_errors: u64,
@@ -426,7 +421,10 @@ pub struct Counters7 {
 
 /// The real-time cycle of the 7-joint arm: validated features and joint state in, the redundant
 /// law's joint velocity (speed and acceleration limited) out, as a `vcc.JointCommand.v3` with
-/// `joints = 7`. Allocation-free: everything is fixed-size.
+/// `joints = 7`. The state machine is the 6-joint loop's [`Supervisor`] (Waiting, Servoing,
+/// Holding, Fault; `[safety]` thresholds): the law's command goes out only in Servoing, every
+/// other state ramps to standstill at `limits.hold_deceleration`. Allocation-free: everything is
+/// fixed-size.
 #[derive(Debug, Clone)]
 pub struct RedundantCycle {
     law: RedundantLaw<JOINTS7>,
@@ -435,18 +433,17 @@ pub struct RedundantCycle {
     limits: Limits7,
     features: Validator<StereoFeatures>,
     joints: Validator<JointState>,
+    supervisor: Supervisor,
     held: Option<MarkerFeatures>,
+    cond_jx: f64,
+    conditioning: f64,
     last_joint: Option<JointState>,
     since_features: u64,
     since_joint: u64,
-    feature_stale: u64,
-    joint_stale: u64,
     dt: f64,
     cmd: [f64; JOINTS7],
     cmd_seq: u64,
     session: u64,
-    latched: Option<Stop7>,
-    stop: Option<Stop7>,
     /// Receive counters (the ports count skips and errors here).
     pub io: Counters,
     /// The cycle's own counters.
@@ -454,11 +451,9 @@ pub struct RedundantCycle {
 }
 
 impl RedundantCycle {
-    /// The cycle of `setup` with the configuration's period, staleness limits and feature rules.
-    /// Errors: the law's ([`RedundantLaw::new`]).
+    /// The cycle of `setup` with the configuration's period, `[safety]` thresholds and feature
+    /// rules. Errors: the law's ([`RedundantLaw::new`]).
     pub fn new(cfg: &Config, setup: &RedundantSetup) -> Result<Self, vcc_core::Error> {
-        let rate = f64::from(cfg.loop_.rate_hz);
-        let frames = f64::from(cfg.safety.feature_stale_frames);
         Ok(Self {
             law: setup.law(cfg)?,
             model: setup.model,
@@ -466,18 +461,17 @@ impl RedundantCycle {
             limits: setup.limits,
             features: Validator::new(cfg.feature_rules(&setup.rig.setup.rig)),
             joints: Validator::new(setup.limits.joint_state_rules()),
+            supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
             held: None,
+            cond_jx: f64::INFINITY,
+            conditioning: f64::NAN,
             last_joint: None,
             since_features: u64::MAX,
             since_joint: u64::MAX,
-            feature_stale: (frames * rate / cfg.safety.frame_rate_hz).ceil() as u64,
-            joint_stale: u64::from(cfg.safety.joint_state_stale_cycles),
-            dt: 1.0 / rate,
+            dt: 1.0 / f64::from(cfg.loop_.rate_hz),
             cmd: [0.0; JOINTS7],
             cmd_seq: 0,
             session: 0,
-            latched: None,
-            stop: Some(Stop7::NoJointState),
             io: Counters::default(),
             counters: Counters7::default(),
         })
@@ -488,9 +482,24 @@ impl RedundantCycle {
         self.session = session;
     }
 
-    /// Why the last cycle commanded standstill (`None`: servoing).
-    pub fn stop_reason(&self) -> Option<Stop7> {
-        self.stop
+    /// The session id of the commands.
+    pub fn session(&self) -> u64 {
+        self.session
+    }
+
+    /// The state machine.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+
+    /// The current state.
+    pub fn state(&self) -> State {
+        self.supervisor.state()
+    }
+
+    /// Clears a latched fault (SIGUSR1, as the 6-joint loop).
+    pub fn reset_fault(&mut self) -> Option<Transition> {
+        self.supervisor.reset_fault()
     }
 
     /// The last commanded velocity, rad/s.
@@ -508,66 +517,88 @@ impl RedundantCycle {
         &self.law
     }
 
-    fn intake(
+    /// `max(cond J, cond J_X)` of the last evaluation (NaN: not evaluated, infinity: the law
+    /// failed).
+    pub fn conditioning(&self) -> f64 {
+        self.conditioning
+    }
+
+    /// The newest features: whether a new frame was accepted, and the rejection cause.
+    fn intake_features(
         &mut self,
+        r: Option<Received<StereoFeatures>>,
         now_ns: u64,
-        features: Option<Received<StereoFeatures>>,
-        joint: Option<Received<JointState>>,
-    ) {
-        self.since_features = self.since_features.saturating_add(1);
-        self.since_joint = self.since_joint.saturating_add(1);
-        if let Some(r) = features {
-            let f = self
-                .features
-                .accept(&r, now_ns)
-                .ok()
-                .and_then(|_| r.msg.to_observation().ok())
-                .and_then(|obs| self.model.marker_features(&obs).ok());
-            if let Some(f) = f {
+    ) -> (bool, Option<RejectCause>) {
+        let Some(r) = r else { return (false, None) };
+        let ok = self
+            .features
+            .accept(&r, now_ns)
+            .and_then(|_| r.msg.to_observation())
+            .map_err(|e| RejectCause::of(&e))
+            .and_then(|obs| {
+                self.model
+                    .marker_features(&obs)
+                    .map_err(|_| RejectCause::Unusable)
+            });
+        match ok {
+            Ok(f) => {
+                // J_X's conditioning changes with the frame only
+                self.cond_jx = self
+                    .law
+                    .measure(&f, &self.reference)
+                    .map_or(f64::INFINITY, |m| m.cond_jx);
                 self.held = Some(f);
                 self.since_features = 0;
                 self.io.features_accepted += 1;
-            } else {
-                self.io.features_rejected += 1;
+                (true, None)
             }
-        }
-        if let Some(r) = joint {
-            if self.joints.accept(&r, now_ns).is_ok() {
-                self.last_joint = Some(r.msg);
-                self.since_joint = 0;
-                self.io.joints_accepted += 1;
-            } else {
-                self.io.joints_rejected += 1;
-                // a state outside the position limits latches the fault
-                let out = (0..JOINTS7).any(|j| {
-                    r.msg.q[j] < self.limits.q_min[j] || r.msg.q[j] > self.limits.q_max[j]
-                });
-                if out && r.msg.joints as usize == JOINTS7 {
-                    self.latched = Some(Stop7::PositionLimit);
-                }
+            Err(cause) => {
+                self.io.features_rejected += 1;
+                self.io.feature_rejects.add(cause);
+                (false, Some(cause))
             }
         }
     }
 
-    /// The law's velocity, or why not.
-    fn desired(&mut self) -> Result<[f64; JOINTS7], Stop7> {
-        if let Some(l) = self.latched {
-            return Err(l);
+    /// The newest joint state: the rejection cause and the limit fault it latches, if any.
+    fn intake_joint(
+        &mut self,
+        r: Option<Received<JointState>>,
+        now_ns: u64,
+    ) -> (Option<RejectCause>, Option<Reason>) {
+        let Some(r) = r else { return (None, None) };
+        match self.joints.accept(&r, now_ns) {
+            Ok(_) => {
+                self.last_joint = Some(r.msg);
+                self.since_joint = 0;
+                self.io.joints_accepted += 1;
+                (None, None)
+            }
+            Err(e) => {
+                let cause = RejectCause::of(&e);
+                self.io.joints_rejected += 1;
+                self.io.joint_rejects.add(cause);
+                (Some(cause), JointStateChecks::fault_of_rejection(&e))
+            }
         }
-        let j = match &self.last_joint {
-            Some(j) if self.since_joint <= self.joint_stale => *j,
-            _ => return Err(Stop7::NoJointState),
-        };
-        let f = match &self.held {
-            Some(f) if self.since_features <= self.feature_stale => *f,
-            _ => return Err(Stop7::NoFeatures),
+    }
+
+    /// The law's velocity at the held inputs (`None`: no inputs, or the law failed).
+    fn evaluate(&mut self) -> Option<[f64; JOINTS7]> {
+        let (Some(f), Some(j)) = (self.held, self.last_joint) else {
+            self.conditioning = f64::NAN;
+            return None;
         };
         let q = JointVec::<JOINTS7>::from_fn(|i, _| j.q[i]);
         match self.law.step(&f, &q, &self.reference) {
-            Ok(v) => Ok(core::array::from_fn(|i| v[i])),
+            Ok(v) => {
+                self.conditioning = self.law.diagnostics().cond_j.max(self.cond_jx);
+                Some(core::array::from_fn(|i| v[i]))
+            }
             Err(_) => {
                 self.counters.law_errors += 1;
-                Err(Stop7::LawError)
+                self.conditioning = f64::INFINITY;
+                None
             }
         }
     }
@@ -587,31 +618,50 @@ impl RedundantCycle {
         clamped
     }
 
-    /// One cycle at `now_ns` with the newest samples (`None` = nothing new): the command.
+    /// One cycle at `now_ns` with the newest samples (`None` = nothing new) and the current run
+    /// of consecutive overruns: the command and the state transition, if any.
     pub fn step(
         &mut self,
         now_ns: u64,
         features: Option<Received<StereoFeatures>>,
         joint: Option<Received<JointState>>,
-    ) -> JointCommand {
+        consecutive_overruns: u32,
+    ) -> (JointCommand, Option<Transition>) {
         self.counters.cycles += 1;
-        self.intake(now_ns, features, joint);
-        match self.desired() {
-            Ok(v) => {
-                self.stop = None;
+        self.since_features = self.since_features.saturating_add(1);
+        self.since_joint = self.since_joint.saturating_add(1);
+        let (features_new, features_rejected) = self.intake_features(features, now_ns);
+        let (joint_rejected, joint_fault) = self.intake_joint(joint, now_ns);
+        let want = self.evaluate();
+        // never passed on: a non-finite velocity latches the fault (the law checks it already)
+        let non_finite = want.is_some_and(|v| !v.iter().all(|x| x.is_finite()));
+        let want = want.filter(|_| !non_finite);
+        let obs = Observation {
+            features_new,
+            features_rejected,
+            cycles_since_features: self.since_features,
+            joint_rejected,
+            cycles_since_joint: self.since_joint,
+            conditioning: (!self.conditioning.is_nan()).then_some(self.conditioning),
+            consecutive_overruns,
+            joint_fault,
+            non_finite_output: non_finite,
+        };
+        let transition = self.supervisor.step(&obs);
+        match (self.supervisor.state(), want) {
+            (State::Servoing, Some(v)) => {
                 self.counters.servo_cycles += 1;
                 let acc = self.limits.acceleration;
                 if self.shape(&v, &acc) {
                     self.counters.clamped += 1;
                 }
             }
-            Err(why) => {
-                self.stop = Some(why);
+            _ => {
                 let dec = [self.limits.hold_deceleration; JOINTS7];
                 self.shape(&[0.0; JOINTS7], &dec);
             }
         }
-        self.message(now_ns)
+        (self.message(now_ns), transition)
     }
 
     /// The next command of the ramp to standstill (shutdown) and whether it is at zero.
@@ -646,8 +696,12 @@ pub struct Summary7 {
     pub counters: Counters7,
     /// The receive counters.
     pub io: Counters,
-    /// Why the last cycle stood still (`None`: servoing).
-    pub last_stop: Option<Stop7>,
+    /// The state at the end.
+    pub state: State,
+    /// The latched fault, if any.
+    pub fault: Option<Reason>,
+    /// State transitions.
+    pub transitions: u64,
     /// Cycles whose wake-up was a period or more late.
     pub overruns: u64,
     /// Compute time (wake-up to command published) p50 / p99 / max, ns.
@@ -694,7 +748,9 @@ pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, 
     let mut overruns = 0u64;
     let mut stats = crate::stats::LoopStats::new();
     let period_ns = cfg.period_ns();
-    let mut last_stop = cycle.stop_reason();
+    if let Err(e) = crate::os::install_fault_reset_signal() {
+        log::warn!("SIGUSR1 (fault reset) not available: {e}");
+    }
     let wait = |next: std::time::Instant| -> Result<bool, vcc_ipc::IpcError> {
         let d = next.saturating_duration_since(std::time::Instant::now());
         match vcc_ipc::node::wait(&node, d) {
@@ -716,20 +772,26 @@ pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, 
         }
         next += period;
         let t_ns = vcc_ipc::clock::monotonic_ns();
+        if crate::os::take_fault_reset_request() {
+            match cycle.reset_fault() {
+                Some(t) => log::info!("fault reset: {:?} -> {:?}", t.from, t.to),
+                None => log::info!("fault reset ignored in {:?}", cycle.state()),
+            }
+        }
         let p = ports.poll_some(&mut cycle.io, false);
-        let cmd = cycle.step(t_ns, p.features, p.joint);
+        let (cmd, transition) = cycle.step(t_ns, p.features, p.joint, stats.consecutive);
         ports.publish(&cmd, &mut cycle.io);
         stats.record_compute(vcc_ipc::clock::monotonic_ns().saturating_sub(t_ns));
-        if cycle.stop_reason() != last_stop {
+        if let Some(t) = transition {
+            // (formats only on a transition; the 6-joint loop hands this to its status thread)
             log::info!(
-                "cycle {}: {}",
+                "cycle {}: {} -> {} ({:?}), conditioning {:.1}",
                 cycle.counters.cycles,
-                match cycle.stop_reason() {
-                    None => "servoing".to_owned(),
-                    Some(s) => format!("standstill ({s:?})"),
-                }
+                t.from.name(),
+                t.to.name(),
+                t.reason,
+                cycle.conditioning()
             );
-            last_stop = cycle.stop_reason();
         }
         if max_cycles > 0 && cycle.counters.cycles >= max_cycles {
             break;
@@ -747,7 +809,9 @@ pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, 
     Ok(Summary7 {
         counters: cycle.counters,
         io: cycle.io,
-        last_stop: cycle.stop_reason(),
+        state: cycle.state(),
+        fault: cycle.supervisor().fault(),
+        transitions: cycle.supervisor().total_transitions(),
         overruns,
         compute_ns: [
             stats.compute.value_at_quantile(0.5),
@@ -867,48 +931,68 @@ mod tests {
     }
 
     #[test]
-    fn the_cycle_stands_still_without_inputs_and_servos_with_them() {
+    fn the_cycle_waits_servos_within_the_limits_and_latches_a_position_fault() {
         let c = cfg();
         let s = resolve_redundant(&c, Path::new(".")).unwrap();
         let mut cy = RedundantCycle::new(&c, &s).unwrap();
         let t0 = vcc_ipc::clock::monotonic_ns();
-        let cmd = cy.step(t0, None, None);
+        let ms = 1_000_000;
+        let (cmd, _) = cy.step(t0, None, None, 0);
         assert_eq!(cmd.joints, 7);
         assert_eq!(cmd.mode, CommandMode::Velocity as u32);
         assert!(cmd.values.iter().all(|v| *v == 0.0));
-        assert_eq!(cy.stop_reason(), Some(Stop7::NoJointState));
+        assert_eq!(cy.state(), State::Waiting);
         let q = Q_START_7;
-        let cmd = cy.step(t0 + 1_000_000, None, Some(joint(&q, 1, t0 + 1_000_000)));
+        let (cmd, _) = cy.step(t0 + ms, None, Some(joint(&q, 1, t0 + ms)), 0);
         assert!(cmd.values.iter().all(|v| *v == 0.0));
-        assert_eq!(cy.stop_reason(), Some(Stop7::NoFeatures));
-        // features of the start pose: the law moves towards the goal, within the limits
+        assert_eq!(cy.state(), State::Waiting);
+        // features of the start pose every 33 cycles (30 Hz): Servoing, the law moves towards
+        // the goal within the speed and acceleration limits
         let mut last = [0.0; JOINTS7];
-        for k in 2..200u64 {
-            let t = t0 + k * 1_000_000;
-            // a frame every 33 cycles (30 Hz), as the cameras
+        let mut servoing_from = None;
+        for k in 2..300u64 {
+            let t = t0 + k * ms;
             let f = (k % 33 == 2).then(|| features(&s, &s.start, k, t));
-            let cmd = cy.step(t, f, Some(joint(&q, k, t)));
-            assert_eq!(cy.stop_reason(), None, "cycle {k}");
+            let (cmd, tr) = cy.step(t, f, Some(joint(&q, k, t)), 0);
+            if let Some(tr) = tr {
+                assert_eq!(
+                    (tr.from, tr.to),
+                    (State::Waiting, State::Servoing),
+                    "{tr:?}"
+                );
+                assert_eq!(tr.reason, Reason::InputsReady);
+                servoing_from.get_or_insert(k);
+            }
             for (j, v) in cmd.values[..JOINTS7].iter().enumerate() {
                 assert!(v.abs() <= s.limits.speed[j]);
-                // acceleration limit per cycle
                 assert!((v - last[j]).abs() <= s.limits.acceleration[j] * 1e-3 + 1e-15);
             }
             assert_eq!(cmd.values[7..], [0.0; MAX_JOINTS - JOINTS7][..]);
             last = core::array::from_fn(|j| cmd.values[j]);
         }
+        assert_eq!(cy.state(), State::Servoing);
+        assert!(servoing_from.is_some_and(|k| k < 10), "{servoing_from:?}");
         assert!(last.iter().any(|v| v.abs() > 1e-3), "{last:?}");
+        assert!(cy.conditioning().is_finite() && cy.conditioning() >= 1.0);
         // a joint state beyond a position limit latches the fault: the ramp to standstill
         let mut bad = q;
         bad[3] = s.limits.q_max[3] + 0.1;
-        let t = t0 + 300 * 1_000_000;
-        cy.step(t, None, Some(joint(&bad, 300, t)));
-        assert_eq!(cy.stop_reason(), Some(Stop7::PositionLimit));
+        let t = t0 + 300 * ms;
+        let (_, tr) = cy.step(t, None, Some(joint(&bad, 300, t)), 0);
+        assert_eq!(
+            tr.map(|t| (t.to, t.reason)),
+            Some((State::Fault, Reason::PositionLimit))
+        );
         for k in 301..3000u64 {
-            let t = t0 + k * 1_000_000;
-            cy.step(t, None, Some(joint(&q, k, t)));
+            let t = t0 + k * ms;
+            let f = (k % 33 == 2).then(|| features(&s, &s.start, k, t));
+            cy.step(t, f, Some(joint(&q, k, t)), 0);
         }
-        assert_eq!(cy.stop_reason(), Some(Stop7::PositionLimit));
+        assert_eq!(cy.state(), State::Fault);
+        assert_eq!(cy.supervisor().fault(), Some(Reason::PositionLimit));
         assert!(cy.command().iter().all(|v| *v == 0.0));
+        // the reset (SIGUSR1) leaves the fault
+        assert!(cy.reset_fault().is_some());
+        assert_ne!(cy.state(), State::Fault);
     }
 }

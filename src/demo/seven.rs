@@ -289,12 +289,16 @@ pub(super) fn run(
         Some(v) => writeln!(
             out,
             "vcc-rt (exit {rt_code:?}): {} cycles, {} servoing, {} law errors, {} clamped; \
+             {} state transitions, final state {}, fault {}; \
              features accepted {}, joint states accepted {} rejected {}; {} late cycles; \
              compute p50/p99/max {} us{}",
             v["cycles"],
             v["servo_cycles"],
             v["law_errors"],
             v["clamped"],
+            v["transitions"],
+            v["state"],
+            v["fault"],
             v["features_accepted"],
             v["joints_accepted"],
             v["joints_rejected"],
