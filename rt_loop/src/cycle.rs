@@ -104,20 +104,20 @@ pub const ACCELERATION_WINDOW_NS: u64 = 10_000_000;
 /// ([`Config::joint_state_rules`]); a state rejected for its position, speed or torque latches
 /// the same faults ([`JointStateChecks::fault_of_rejection`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct JointStateChecks {
+pub struct JointStateChecks<const N: usize = JOINTS> {
     /// Fault `limit_violated` above `overspeed_factor * limits.velocity`, rad/s.
-    pub overspeed: [f64; JOINTS],
+    pub overspeed: [f64; N],
     /// The continuity margin, rad (`safety.joint_jump_margin`).
     pub jump_margin: f64,
     /// Fault `over_acceleration` above `over_acceleration_factor * limits.acceleration`,
     /// rad/s^2.
-    pub acceleration: [f64; JOINTS],
+    pub acceleration: [f64; N],
     /// Fault `over_torque` above `over_torque_factor * limits.torque`, N m.
-    pub torque: [f64; JOINTS],
+    pub torque: [f64; N],
     /// The previous checked sample: time (ns) and positions (rad).
-    prev: Option<(u64, [f64; JOINTS])>,
+    prev: Option<(u64, [f64; N])>,
     /// The reference sample of the acceleration estimate: time (ns) and measured speeds.
-    accel_ref: Option<(u64, [f64; JOINTS])>,
+    accel_ref: Option<(u64, [f64; N])>,
 }
 
 impl JointStateChecks {
@@ -125,21 +125,12 @@ impl JointStateChecks {
     pub fn from_config(cfg: &Config) -> Self {
         let s = &cfg.safety;
         let l = &cfg.limits;
-        Self {
-            overspeed: l.velocity.map(|v| v * s.overspeed_factor),
-            jump_margin: s.joint_jump_margin,
-            acceleration: l.acceleration.map(|a| a * s.over_acceleration_factor),
-            torque: l.torque.map(|t| t * s.over_torque_factor),
-            prev: None,
-            accel_ref: None,
-        }
-    }
-
-    /// Forgets the previous samples (after a fault reset: what was measured before the
-    /// operator cleared the fault does not fault again).
-    pub fn reset(&mut self) {
-        self.prev = None;
-        self.accel_ref = None;
+        Self::new(
+            l.velocity.map(|v| v * s.overspeed_factor),
+            s.joint_jump_margin,
+            l.acceleration.map(|a| a * s.over_acceleration_factor),
+            l.torque.map(|t| t * s.over_torque_factor),
+        )
     }
 
     /// The fault of a joint state rejected by validation for a finite value beyond its limit:
@@ -151,6 +142,38 @@ impl JointStateChecks {
             IpcError::OutOfRange { field: "tau", .. } => Some(Reason::OverTorque),
             _ => None,
         }
+    }
+}
+
+/// The first `N` entries of a wire array (`N <= MAX_JOINTS`; zeros beyond it otherwise).
+fn head_n<const N: usize>(a: &[f64; vcc_ipc::msgs::MAX_JOINTS]) -> [f64; N] {
+    core::array::from_fn(|i| a.get(i).copied().unwrap_or(0.0))
+}
+
+impl<const N: usize> JointStateChecks<N> {
+    /// Checks of an `N`-joint arm with these fault thresholds: speed (rad/s), the continuity
+    /// margin (rad), acceleration (rad/s^2) and torque (N m).
+    pub fn new(
+        overspeed: [f64; N],
+        jump_margin: f64,
+        acceleration: [f64; N],
+        torque: [f64; N],
+    ) -> Self {
+        Self {
+            overspeed,
+            jump_margin,
+            acceleration,
+            torque,
+            prev: None,
+            accel_ref: None,
+        }
+    }
+
+    /// Forgets the previous samples (after a fault reset: what was measured before the
+    /// operator cleared the fault does not fault again).
+    pub fn reset(&mut self) {
+        self.prev = None;
+        self.accel_ref = None;
     }
 
     /// Checks an accepted joint state `j` against the previous checked ones: the first fault
@@ -174,7 +197,7 @@ impl JointStateChecks {
                 found(Reason::JointJump);
             }
         }
-        self.prev = Some((j.t_ns, first6(&j.q)));
+        self.prev = Some((j.t_ns, head_n(&j.q)));
         if j.qdot
             .iter()
             .zip(&self.overspeed)
@@ -196,10 +219,10 @@ impl JointStateChecks {
                     if over {
                         found(Reason::OverAcceleration);
                     }
-                    self.accel_ref = Some((j.t_ns, first6(&j.qdot)));
+                    self.accel_ref = Some((j.t_ns, head_n(&j.qdot)));
                 }
             }
-            _ => self.accel_ref = Some((j.t_ns, first6(&j.qdot))),
+            _ => self.accel_ref = Some((j.t_ns, head_n(&j.qdot))),
         }
         if j.tau
             .iter()

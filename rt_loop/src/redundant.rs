@@ -18,8 +18,9 @@
 //!   heap, no `dyn`, nothing allocated per cycle (`tests/no_alloc_rt.rs`). Its state machine is
 //!   the 6-joint loop's [`Supervisor`] (its observation is joint-count free: Waiting, Servoing,
 //!   Holding, Fault with the `[safety]` thresholds, stale/invalid inputs, `max(cond J, cond
-//!   J_X)` hysteresis, overruns, the position-limit fault of a rejected joint state, SIGUSR1
-//!   reset); its shaping is a speed clamp and an acceleration limit per joint, the ramp to
+//!   J_X)` hysteresis, overruns, SIGUSR1 reset) with the joint-state faults of
+//!   [`JointStateChecks`]`<7>` (position limit, joint jump, overspeed, over-acceleration,
+//!   over-torque against the effective limits); its shaping is a speed clamp and an acceleration limit per joint, the ramp to
 //!   standstill at `limits.hold_deceleration`.
 //! * **Process**: `vcc rt` / `vcc-rt` dispatch on the set-up ([`run_process`] for 7 joints);
 //!   the ports are the same [`crate::ports::CyclePorts`].
@@ -32,12 +33,12 @@
 //!   not used).
 //!
 //! What remains for one shared code path (the next session): `shaping.rs` (the same clamp and
-//! acceleration limit, plus the torque clamp and the hold command at zero), `cycle.rs`'s `JointStateChecks` (joint jump, overspeed, over-acceleration and
-//! over-torque faults), `status.rs` (the `ControllerStatus` publisher: `vcc monitor`, the demo's
-//! `Running` wait) and `app.rs` (absolute `clock_nanosleep` deadlines, the log/status thread,
-//! the lease wait, the summary) over `[f64; MAX_JOINTS]` with an active count `n`, and
-//! `config.rs` arrays of 7; then the 7-joint `Controller` variant in the one
-//! [`crate::cycle::Cycle`] and this module's cycle goes.
+//! acceleration limit, plus the torque clamp and the hold command at zero), `status.rs` (the
+//! `ControllerStatus` publisher: `vcc monitor`, the demo's `Running` wait) and `app.rs`
+//! (absolute `clock_nanosleep` deadlines, the log/status thread, the lease wait, the summary)
+//! over `[f64; MAX_JOINTS]` with an active count `n`, and `config.rs` arrays of 7; then the
+//! 7-joint `Controller` variant in the one [`crate::cycle::Cycle`] and this module's cycle goes.
+//! (`cycle.rs`'s `JointStateChecks<N>` already serves both.)
 
 use std::path::{Path, PathBuf};
 
@@ -434,6 +435,7 @@ pub struct RedundantCycle {
     features: Validator<StereoFeatures>,
     joints: Validator<JointState>,
     supervisor: Supervisor,
+    joint_checks: JointStateChecks<JOINTS7>,
     held: Option<MarkerFeatures>,
     cond_jx: f64,
     conditioning: f64,
@@ -462,6 +464,15 @@ impl RedundantCycle {
             features: Validator::new(cfg.feature_rules(&setup.rig.setup.rig)),
             joints: Validator::new(setup.limits.joint_state_rules()),
             supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
+            joint_checks: {
+                let (sf, l) = (&cfg.safety, &setup.limits);
+                JointStateChecks::new(
+                    l.speed.map(|v| v * sf.overspeed_factor),
+                    sf.joint_jump_margin,
+                    l.acceleration.map(|a| a * sf.over_acceleration_factor),
+                    l.effort.map(|t| t * sf.over_torque_factor),
+                )
+            },
             held: None,
             cond_jx: f64::INFINITY,
             conditioning: f64::NAN,
@@ -499,7 +510,11 @@ impl RedundantCycle {
 
     /// Clears a latched fault (SIGUSR1, as the 6-joint loop).
     pub fn reset_fault(&mut self) -> Option<Transition> {
-        self.supervisor.reset_fault()
+        let t = self.supervisor.reset_fault();
+        if t.is_some() {
+            self.joint_checks.reset();
+        }
+        t
     }
 
     /// The last commanded velocity, rad/s.
@@ -569,10 +584,11 @@ impl RedundantCycle {
         let Some(r) = r else { return (None, None) };
         match self.joints.accept(&r, now_ns) {
             Ok(_) => {
+                let fault = self.joint_checks.check(&r.msg);
                 self.last_joint = Some(r.msg);
                 self.since_joint = 0;
                 self.io.joints_accepted += 1;
-                (None, None)
+                (None, fault)
             }
             Err(e) => {
                 let cause = RejectCause::of(&e);
@@ -994,5 +1010,29 @@ mod tests {
         // the reset (SIGUSR1) leaves the fault
         assert!(cy.reset_fault().is_some());
         assert_ne!(cy.state(), State::Fault);
+    }
+
+    #[test]
+    fn a_joint_jump_of_the_seventh_joint_latches_a_fault() {
+        let c = cfg();
+        let s = resolve_redundant(&c, Path::new(".")).unwrap();
+        let mut cy = RedundantCycle::new(&c, &s).unwrap();
+        let t0 = vcc_ipc::clock::monotonic_ns();
+        let ms = 1_000_000;
+        let mut q = Q_START_7;
+        for k in 0..100u64 {
+            let t = t0 + k * ms;
+            let f = (k % 33 == 0).then(|| features(&s, &s.start, k + 1, t));
+            cy.step(t, f, Some(joint(&q, k + 1, t)), 0);
+        }
+        assert_eq!(cy.state(), State::Servoing);
+        // joint 7 (index 6, beyond a 6-joint check) moves 0.1 rad in 1 ms
+        q[6] += 0.1;
+        let t = t0 + 100 * ms;
+        let (_, tr) = cy.step(t, None, Some(joint(&q, 101, t)), 0);
+        assert_eq!(
+            tr.map(|t| (t.to, t.reason)),
+            Some((State::Fault, Reason::JointJump))
+        );
     }
 }
