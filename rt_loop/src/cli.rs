@@ -99,21 +99,32 @@ fn report_of(
     cfg: &Config,
     workspace: Option<vcc_core::rigs::WorkspaceBox>,
 ) -> Result<CheckReport, String> {
+    rig_report(&p.rig, &p.rig_spec, &p.goal, cfg, workspace)
+}
+
+/// [`report_of`] from its parts (the rig, its spec and the goal pose), for either joint count.
+fn rig_report(
+    rig: &vcc_rig::RigDocument,
+    rig_spec: &str,
+    goal: &vcc_core::pose::Pose,
+    cfg: &Config,
+    workspace: Option<vcc_core::rigs::WorkspaceBox>,
+) -> Result<CheckReport, String> {
     let (b, src) = match workspace {
         Some(b) => (b, WorkspaceSource::Given),
-        None => workspace_of(&p.rig),
+        None => workspace_of(rig),
     };
-    let rig_source = if vcc_core::rigs::builtin(&p.rig_spec).is_some() {
+    let rig_source = if vcc_core::rigs::builtin(rig_spec).is_some() {
         "built-in".to_owned()
     } else {
-        p.rig_spec.clone()
+        rig_spec.to_owned()
     };
     check_rig(
-        &p.rig,
+        rig,
         &rig_source,
         &b,
         src,
-        Some(&p.goal),
+        Some(goal),
         cfg.safety.cond_enter,
         true,
     )
@@ -306,6 +317,21 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
         Ok(s) => s,
         Err(e) => return config_error(e),
     };
+    // the rig check and the goal's conditioning, as for 6 joints
+    let report = match rig_report(&s.rig, &s.rig_spec, &s.goal, cfg, None) {
+        Ok(r) => r,
+        Err(e) => return config_error(e),
+    };
+    if args.check {
+        print!("{report}");
+    } else if report.recommendation != Recommendation::Vcc {
+        for line in report.to_string().lines() {
+            log::warn!("rig check: {line}");
+        }
+    }
+    if let Some(refusal) = report.goal_refusal("safety.cond_enter") {
+        return config_error(refusal);
+    }
     let cycle = match RedundantCycle::new(cfg, &s) {
         Ok(c) => c,
         Err(e) => {
