@@ -287,6 +287,15 @@ pub fn resolve_redundant(cfg: &Config, config_dir: &Path) -> Result<RedundantSet
             "the built-in UR5 has 6 joints; a 7-joint arm needs a URDF",
         )
     })?;
+    if path.extension().and_then(|e| e.to_str()) == Some("toml") {
+        return Err(setup_error(
+            "robot.model",
+            format!(
+                "{}: a 7-joint DH table is not supported yet (7 joints: URDF only)",
+                path.display()
+            ),
+        ));
+    }
     let arm = ArmModelN::<JOINTS7>::load_urdf(&path, cfg.robot.tip.as_deref())
         .map_err(|e| setup_error("robot.model", e))?;
     let spec = crate::setup::rig_spec(config_dir, &cfg.rig.0);
