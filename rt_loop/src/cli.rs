@@ -99,21 +99,32 @@ fn report_of(
     cfg: &Config,
     workspace: Option<vcc_core::rigs::WorkspaceBox>,
 ) -> Result<CheckReport, String> {
+    rig_report(&p.rig, &p.rig_spec, &p.goal, cfg, workspace)
+}
+
+/// [`report_of`] from its parts (the rig, its spec and the goal pose), for either joint count.
+fn rig_report(
+    rig: &vcc_rig::RigDocument,
+    rig_spec: &str,
+    goal: &vcc_core::pose::Pose,
+    cfg: &Config,
+    workspace: Option<vcc_core::rigs::WorkspaceBox>,
+) -> Result<CheckReport, String> {
     let (b, src) = match workspace {
         Some(b) => (b, WorkspaceSource::Given),
-        None => workspace_of(&p.rig),
+        None => workspace_of(rig),
     };
-    let rig_source = if vcc_core::rigs::builtin(&p.rig_spec).is_some() {
+    let rig_source = if vcc_core::rigs::builtin(rig_spec).is_some() {
         "built-in".to_owned()
     } else {
-        p.rig_spec.clone()
+        rig_spec.to_owned()
     };
     check_rig(
-        &p.rig,
+        rig,
         &rig_source,
         &b,
         src,
-        Some(&p.goal),
+        Some(goal),
         cfg.safety.cond_enter,
         true,
     )
@@ -193,6 +204,11 @@ pub fn run(args: Args) -> ExitCode {
     }
     if let Err(e) = cfg.validate() {
         return config_error(e);
+    }
+    match crate::redundant::joint_count(&cfg, setup::config_dir(&args.config)) {
+        Ok(7) => return run_seven(&cfg, &args),
+        Ok(_) => {}
+        Err(e) => return config_error(e),
     }
     let prepared = match prepare(&cfg, &args.config) {
         Ok(p) => p,
@@ -281,6 +297,150 @@ pub fn run(args: Args) -> ExitCode {
         Err(e) => {
             eprintln!("vcc-rt: {e}");
             ExitCode::from(e.code())
+        }
+    }
+}
+
+/// [`run`] for a 7-joint arm ([`crate::redundant`]): the redundant kinematic law's loop.
+fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
+    use crate::redundant::{RedundantCycle, resolve_redundant, run_process};
+    if cfg.controller.kind != vcc_core::control::ControllerKind::Kinematic {
+        return config_error(ConfigError::Setup {
+            field: "controller.kind",
+            error: format!(
+                "\"{}\": a 7-joint arm runs the redundant kinematic law only; use \"kinematic\"",
+                cfg.controller.kind.name()
+            ),
+        });
+    }
+    let s = match resolve_redundant(cfg, setup::config_dir(&args.config)) {
+        Ok(s) => s,
+        Err(e) => return config_error(e),
+    };
+    // the rig check and the goal's conditioning, as for 6 joints
+    let report = match rig_report(&s.rig, &s.rig_spec, &s.goal, cfg, None) {
+        Ok(r) => r,
+        Err(e) => return config_error(e),
+    };
+    if args.check {
+        print!("{report}");
+    } else if report.recommendation != Recommendation::Vcc {
+        for line in report.to_string().lines() {
+            log::warn!("rig check: {line}");
+        }
+    }
+    if let Some(refusal) = report.goal_refusal("safety.cond_enter") {
+        return config_error(refusal);
+    }
+    let cycle = match RedundantCycle::new(cfg, &s) {
+        Ok(c) => c,
+        Err(e) => {
+            return config_error(ConfigError::Setup {
+                field: "controller",
+                error: format!("the redundant law: {e:?}"),
+            });
+        }
+    };
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.4}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let l = &s.limits;
+    let text = format!(
+        "vcc-rt: configuration OK: {} Hz, 7-joint arm `{}` ({}), the redundant kinematic law \
+         (minimum norm + joint centring, saturation in the null space, K_p = controller.k_p), \
+         rig `{}`, domain `{}`\n{}\ngoal at {:?} m\n\
+         joint limits (the model's, tightened by [limits]): position [{}] .. [{}] rad, speed [{}] \
+         rad/s, effort [{}] N m",
+        cfg.loop_.rate_hz,
+        s.arm.name,
+        s.arm_spec,
+        s.rig.name,
+        cfg.ipc.domain,
+        s.base_summary(),
+        s.goal.t.as_slice(),
+        list(&l.q_min),
+        list(&l.q_max),
+        list(&l.speed),
+        list(&l.effort),
+    );
+    if args.check {
+        println!("{text}");
+        return ExitCode::SUCCESS;
+    }
+    for line in text.lines() {
+        log::info!("{line}");
+    }
+    match run_process(cfg, cycle) {
+        Ok(sum) => {
+            let c = &sum.counters;
+            println!(
+                "vcc-rt (7 joints): {} cycles, {} servoing, {} law errors, {} clamped; features \
+                 accepted {} rejected {}; joint states accepted {} rejected {}; commands sent {} \
+                 failed {}; {} late cycles; compute p50/p99/max {:.1}/{:.1}/{:.1} us, wake-up \
+                 lateness p50/p99/max {:.1}/{:.1}/{:.1} us{}; {} state transitions, final state \
+                 {}, latched fault {:?}",
+                c.cycles,
+                c.servo_cycles,
+                c.law_errors,
+                c.clamped,
+                sum.io.features_accepted,
+                sum.io.features_rejected,
+                sum.io.joints_accepted,
+                sum.io.joints_rejected,
+                sum.io.commands_sent,
+                sum.io.commands_failed,
+                sum.overruns,
+                sum.compute_ns[0] as f64 / 1e3,
+                sum.compute_ns[1] as f64 / 1e3,
+                sum.compute_ns[2] as f64 / 1e3,
+                sum.lateness_ns[0] as f64 / 1e3,
+                sum.lateness_ns[1] as f64 / 1e3,
+                sum.lateness_ns[2] as f64 / 1e3,
+                if sum.rt_warnings > 0 {
+                    " (no real-time scheduling: best effort)"
+                } else {
+                    ""
+                },
+                sum.transitions,
+                sum.state.name(),
+                sum.fault,
+            );
+            if let Some(p) = &args.summary {
+                let json = serde_json::json!({
+                    "joints": 7,
+                    "cycles": c.cycles,
+                    "servo_cycles": c.servo_cycles,
+                    "law_errors": c.law_errors,
+                    "clamped": c.clamped,
+                    "features_accepted": sum.io.features_accepted,
+                    "features_rejected": sum.io.features_rejected,
+                    "joints_accepted": sum.io.joints_accepted,
+                    "joints_rejected": sum.io.joints_rejected,
+                    "commands_sent": sum.io.commands_sent,
+                    "late_cycles": sum.overruns,
+                    "compute_ns": sum.compute_ns,
+                    "lateness_ns": sum.lateness_ns,
+                    "realtime": sum.rt_warnings == 0,
+                    "transitions": sum.transitions,
+                    "state": sum.state.name(),
+                    "fault": sum.fault.map(|r| format!("{r:?}")),
+                });
+                if let Err(e) = std::fs::write(p, json.to_string()) {
+                    eprintln!("vcc-rt: writing {}: {e}", p.display());
+                }
+            }
+            if sum.fault.is_some() {
+                ExitCode::from(exit::FAULT)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("vcc-rt: {e}");
+            ExitCode::from(1)
         }
     }
 }
