@@ -343,17 +343,28 @@ fn smc_cycle_with_the_torque_hold_does_not_allocate() {
 }
 
 /// The 7-joint cycle (vcc_rt::redundant, the Franka Panda of robots/panda.urdf with the
-/// redundant kinematic law) does not allocate either: poll, validation, the law, shaping and
-/// publication, 5,000 cycles with 30 Hz frames.
+/// redundant kinematic law) does not allocate either: the process driver's calls
+/// ([`vcc_rt::app::LoopCycle`]: poll, validation, the law, shaping, publication, the phases of
+/// `loop.profile`, the wait and lease events) and the `ControllerStatus` build, 5,000 cycles
+/// with 30 Hz frames.
 #[test]
 fn redundant_cycle_does_not_allocate() {
+    use vcc_ipc::msgs::ControllerStatus;
+    use vcc_rt::app::LoopCycle;
     use vcc_rt::redundant::{JOINTS7, Q_START_7, RedundantCycle, resolve_redundant};
+    use vcc_rt::stats::LoopStats;
+    use vcc_rt::status::StatusBuilder;
     let td = ipc_support::TestDomain::new("noalloc-redundant");
     let domain = td.domain();
     let mut cfg = Config::from_toml("rig = \"o\"\n").unwrap();
     cfg.robot.model = Some(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/panda.urdf").to_owned());
+    cfg.loop_.profile = true;
     let s = resolve_redundant(&cfg, std::path::Path::new(".")).unwrap();
     let mut cycle = RedundantCycle::new(&cfg, &s).unwrap();
+    let mut status = StatusBuilder::new(PERIOD_NS);
+    let mut stats = LoopStats::new();
+    let mut last_status = ControllerStatus::default();
+    let mut phases = 0u64;
     let (node, _) = vcc_ipc::create_node(&domain, "ut-rt-noalloc7").unwrap();
     let f_t = Topic::<StereoFeatures>::open(&node, &domain).unwrap();
     let j_t = Topic::<JointState>::open(&node, &domain).unwrap();
@@ -400,9 +411,17 @@ fn redundant_cycle_does_not_allocate() {
             f.t_publish_ns = now;
             f_pub.publish(&f).unwrap();
         }
-        let p = ports.poll_some(&mut cycle.io, false);
-        let (cmd, _) = cycle.step(now, p.features, p.joint, 0);
-        ports.publish(&cmd, &mut cycle.io);
+        let ev = LoopCycle::run_cycle(&mut cycle, &ports, now, 0, 1);
+        phases += u64::from(ev.phases.is_some());
+        if let Some(t) = ev.transition {
+            status.note_transition(&t, cycle.counters.cycles);
+        }
+        let _ = LoopCycle::lease_change(&mut cycle);
+        stats.record_wakeup(1_000 + k % 7, PERIOD_NS);
+        stats.record_compute(20_000 + k % 13);
+        if k.is_multiple_of(100) || k == 5099 {
+            last_status = cycle.build_status(&mut status, &stats, now);
+        }
         while let Ok(Some(c)) = c_sub.receive() {
             received += 1;
             wrong_count += u64::from(c.msg.joints != JOINTS7 as u32);
@@ -423,8 +442,23 @@ fn redundant_cycle_does_not_allocate() {
     assert_eq!(wrong_count, 0);
     assert!(moving > 4000, "{moving} moving commands");
     assert!(cycle.counters.servo_cycles > 4000, "{:?}", cycle.counters);
-    assert_eq!(cycle.counters.law_errors, 0);
+    assert_eq!(cycle.counters.controller_errors, 0);
     assert_eq!(cycle.state(), vcc_rt::safety::State::Servoing);
+    assert_eq!(phases, 5100);
+    // the status the process publishes: running, the 6-D visual error of the held frame
+    assert_eq!(last_status.state_name(), "running");
+    assert_eq!(last_status.cycles, 5100);
+    assert_eq!(
+        last_status.features_accepted,
+        cycle.counters.features_accepted
+    );
+    assert!(
+        last_status.e.iter().all(|x| x.is_finite()),
+        "{:?}",
+        last_status.e
+    );
+    assert!(last_status.e_lin_px > 1.0, "{}", last_status.e_lin_px);
+    assert!(last_status.cond_j.is_finite() && last_status.cond_j >= 1.0);
     drop(ports);
     drop(node);
 }

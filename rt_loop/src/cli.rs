@@ -170,6 +170,14 @@ fn build(cfg: &Config, setup: Setup) -> Result<Built, ConfigError> {
     Ok(Built { cycle, setup })
 }
 
+/// The 6-joint cycle of a resolved configuration as `vcc-rt` builds it (the controller of
+/// `controller.kind` on the set-up's visual chain, the configuration's validation rules and
+/// target intake), for [`crate::app::run`]. Errors: the controller cannot be built
+/// ([`ConfigError::Setup`] naming `controller`).
+pub fn six_joint_cycle(cfg: &Config, setup: Setup) -> Result<Cycle, ConfigError> {
+    build(cfg, setup).map(|b| b.cycle)
+}
+
 /// Runs the process with the command line of this executable (the `vcc-rt` binary).
 pub fn main() -> ExitCode {
     run(Args::parse())
@@ -283,27 +291,12 @@ pub fn run(args: Args) -> ExitCode {
         return ExitCode::SUCCESS;
     }
     log::info!("rig `{}`: {}", s.rig.name, s.base_summary());
-    match app::run(&cfg, built.cycle) {
-        Ok(summary) => {
-            print!("{}", summary.text());
-            if let Some(p) = &args.summary {
-                let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
-                if let Err(e) = std::fs::write(p, json) {
-                    eprintln!("vcc-rt: writing {}: {e}", p.display());
-                }
-            }
-            ExitCode::from(summary.exit_code())
-        }
-        Err(e) => {
-            eprintln!("vcc-rt: {e}");
-            ExitCode::from(e.code())
-        }
-    }
+    print_outcome(app::run(&cfg, built.cycle), &args)
 }
 
 /// [`run`] for a 7-joint arm ([`crate::redundant`]): the redundant kinematic law's loop.
 fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
-    use crate::redundant::{RedundantCycle, resolve_redundant, run_process};
+    use crate::redundant::{RedundantCycle, resolve_redundant};
     if cfg.controller.kind != vcc_core::control::ControllerKind::Kinematic {
         return config_error(ConfigError::Setup {
             field: "controller.kind",
@@ -373,74 +366,25 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
     for line in text.lines() {
         log::info!("{line}");
     }
-    match run_process(cfg, cycle) {
-        Ok(sum) => {
-            let c = &sum.counters;
-            println!(
-                "vcc-rt (7 joints): {} cycles, {} servoing, {} law errors, {} clamped; features \
-                 accepted {} rejected {}; joint states accepted {} rejected {}; commands sent {} \
-                 failed {}; {} late cycles; compute p50/p99/max {:.1}/{:.1}/{:.1} us, wake-up \
-                 lateness p50/p99/max {:.1}/{:.1}/{:.1} us{}; {} state transitions, final state \
-                 {}, latched fault {:?}",
-                c.cycles,
-                c.servo_cycles,
-                c.law_errors,
-                c.clamped,
-                sum.io.features_accepted,
-                sum.io.features_rejected,
-                sum.io.joints_accepted,
-                sum.io.joints_rejected,
-                sum.io.commands_sent,
-                sum.io.commands_failed,
-                sum.overruns,
-                sum.compute_ns[0] as f64 / 1e3,
-                sum.compute_ns[1] as f64 / 1e3,
-                sum.compute_ns[2] as f64 / 1e3,
-                sum.lateness_ns[0] as f64 / 1e3,
-                sum.lateness_ns[1] as f64 / 1e3,
-                sum.lateness_ns[2] as f64 / 1e3,
-                if sum.rt_warnings > 0 {
-                    " (no real-time scheduling: best effort)"
-                } else {
-                    ""
-                },
-                sum.transitions,
-                sum.state.name(),
-                sum.fault,
-            );
+    print_outcome(app::run(cfg, cycle), args)
+}
+
+/// Prints the summary of a run (and writes it as JSON with `--summary`): the exit code.
+fn print_outcome(r: Result<app::Summary, app::AppError>, args: &Args) -> ExitCode {
+    match r {
+        Ok(summary) => {
+            print!("{}", summary.text());
             if let Some(p) = &args.summary {
-                let json = serde_json::json!({
-                    "joints": 7,
-                    "cycles": c.cycles,
-                    "servo_cycles": c.servo_cycles,
-                    "law_errors": c.law_errors,
-                    "clamped": c.clamped,
-                    "features_accepted": sum.io.features_accepted,
-                    "features_rejected": sum.io.features_rejected,
-                    "joints_accepted": sum.io.joints_accepted,
-                    "joints_rejected": sum.io.joints_rejected,
-                    "commands_sent": sum.io.commands_sent,
-                    "late_cycles": sum.overruns,
-                    "compute_ns": sum.compute_ns,
-                    "lateness_ns": sum.lateness_ns,
-                    "realtime": sum.rt_warnings == 0,
-                    "transitions": sum.transitions,
-                    "state": sum.state.name(),
-                    "fault": sum.fault.map(|r| format!("{r:?}")),
-                });
-                if let Err(e) = std::fs::write(p, json.to_string()) {
+                let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
+                if let Err(e) = std::fs::write(p, json) {
                     eprintln!("vcc-rt: writing {}: {e}", p.display());
                 }
             }
-            if sum.fault.is_some() {
-                ExitCode::from(exit::FAULT)
-            } else {
-                ExitCode::SUCCESS
-            }
+            ExitCode::from(summary.exit_code())
         }
         Err(e) => {
             eprintln!("vcc-rt: {e}");
-            ExitCode::from(1)
+            ExitCode::from(e.code())
         }
     }
 }

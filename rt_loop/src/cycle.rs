@@ -35,6 +35,8 @@ use crate::target::TargetIntake;
 pub struct Counters {
     /// Cycles run.
     pub cycles: u64,
+    /// Cycles whose command was the control law's (Servoing).
+    pub servo_cycles: u64,
     /// Feature samples accepted.
     pub features_accepted: u64,
     /// Feature samples rejected (validation, or unusable corners).
@@ -724,6 +726,7 @@ impl Cycle {
         }
         let command = match (now, shaped) {
             (State::Servoing, Some(Shaped::Ok { command, .. })) => {
+                self.counters.servo_cycles += 1;
                 if matches!(command, Command::Torque(_)) {
                     self.torque_active = true;
                 }

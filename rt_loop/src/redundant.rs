@@ -22,8 +22,14 @@
 //!   [`JointStateChecks`]`<7>` (position limit, joint jump, overspeed, over-acceleration,
 //!   over-torque against the effective limits); its shaping is a speed clamp and an acceleration limit per joint, the ramp to
 //!   standstill at `limits.hold_deceleration`.
-//! * **Process**: `vcc rt` / `vcc-rt` dispatch on the set-up ([`run_process`] for 7 joints);
-//!   the ports are the same [`crate::ports::CyclePorts`].
+//! * **Process**: `vcc rt` / `vcc-rt` dispatch on the set-up; both cycles run in the one
+//!   process driver [`crate::app::run`] through [`crate::app::LoopCycle`] (static dispatch):
+//!   absolute `clock_nanosleep` deadlines and the overrun policy, the status/log thread (every
+//!   transition, wait reason, lease change and fault reset goes through its event queue:
+//!   nothing is formatted in the loop thread), the `ControllerStatus` publisher
+//!   ([`crate::status::StatusBuilder::build_redundant`]: `vcc monitor`, the demo's `Running`
+//!   wait), the lease wait (exit 73), `loop.profile`, the no-work baseline and the same
+//!   [`crate::app::Summary`]; the ports are the same [`crate::ports::CyclePorts`].
 //! * **Limits** ([`Limits7`]): position, velocity and effort from the model; the configuration's
 //!   `[limits]` arrays (6 entries, their defaults the UR5's) tighten them where they are tighter,
 //!   joint 7 taking the 6th entry; they never loosen the model's.
@@ -52,16 +58,22 @@ use vcc_core::robot::placement::{facing_pose, workspace_centre};
 use vcc_core::so3::exp;
 use vcc_core::vcc::{MarkerFeatures, VccModel};
 use vcc_core::{Vec3, Vec6};
-use vcc_ipc::msgs::{CommandMode, JointCommand, JointState, MAX_JOINTS, StereoFeatures};
+use vcc_ipc::Received;
+use vcc_ipc::msgs::{
+    CommandMode, ControllerStatus, JointCommand, JointState, MAX_JOINTS, StereoFeatures,
+};
 use vcc_ipc::validate::{JointStateRules, Validator};
-use vcc_ipc::{Domain, Received, Topic};
 use vcc_rig::{RigDocument, resolve_rig_document};
 
+use crate::app::LoopCycle;
 use crate::config::{BaseMode, Config, ConfigError};
-use crate::cycle::{Counters, JointStateChecks};
-use crate::ports::CyclePorts;
+use crate::cycle::{Counters, JointStateChecks, WaitEvent};
+use crate::ports::{CycleEvents, CyclePorts, Phases};
 use crate::safety::{Observation, Reason, SafetyLimits, State, Supervisor, Transition};
 use crate::setup::{BaseSource, Setup};
+use crate::stats::LoopStats;
+use crate::status::StatusBuilder;
+use crate::target::TargetCounters;
 use vcc_ipc::reject::RejectCause;
 
 /// Joints of the redundant arm.
@@ -416,25 +428,14 @@ impl RedundantSetup {
     }
 }
 
-/// Counters of the 7-joint cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Counters7 {
-    /// Cycles run.
-    pub cycles: u64,
-    /// Cycles in which the law's command was sent (Servoing).
-    pub servo_cycles: u64,
-    /// Cycles with a law error.
-    pub law_errors: u64,
-    /// Commands with a joint clamped to its speed or acceleration limit.
-    pub clamped: u64,
-}
-
 /// The real-time cycle of the 7-joint arm: validated features and joint state in, the redundant
 /// law's joint velocity (speed and acceleration limited) out, as a `vcc.JointCommand.v3` with
 /// `joints = 7`. The state machine is the 6-joint loop's [`Supervisor`] (Waiting, Servoing,
-/// Holding, Fault; `[safety]` thresholds): the law's command goes out only in Servoing, every
-/// other state ramps to standstill at `limits.hold_deceleration`. Allocation-free: everything is
-/// fixed-size.
+/// Holding, Fault; `[safety]` thresholds): the law's command goes out only in Servoing (and
+/// only while no other controller holds the robot's lease), every other state ramps to
+/// standstill at `limits.hold_deceleration`. It runs in the same process driver as the 6-joint
+/// [`crate::cycle::Cycle`] ([`crate::app::run`] through [`crate::app::LoopCycle`]).
+/// Allocation-free: everything is fixed-size.
 #[derive(Debug, Clone)]
 pub struct RedundantCycle {
     law: RedundantLaw<JOINTS7>,
@@ -455,10 +456,25 @@ pub struct RedundantCycle {
     cmd: [f64; JOINTS7],
     cmd_seq: u64,
     session: u64,
-    /// Receive counters (the ports count skips and errors here).
-    pub io: Counters,
-    /// The cycle's own counters.
-    pub counters: Counters7,
+    /// The lease holder the newest accepted joint state named (0 = none).
+    lease_holder: u64,
+    /// The holder reported last ([`RedundantCycle::lease_change`]).
+    lease_reported: u64,
+    /// Since when (ns) the joint states have named another session as the holder.
+    lease_foreign_since: Option<u64>,
+    /// The wait reason reported last.
+    wait_reported: Option<Reason>,
+    /// Time the phases (`loop.profile`).
+    profile: bool,
+    /// Validation and law durations of the last step, ns (profiling on).
+    phases: [u64; 2],
+    /// Age (now - capture) of the newest accepted features, ns, and the largest.
+    feature_age_ns: [u64; 2],
+    /// The last command message built (for the status).
+    last_command: JointCommand,
+    /// The counters (the 6-joint loop's: `controller_errors` counts law errors,
+    /// `commands_clamped` commands a speed or acceleration limit changed).
+    pub counters: Counters,
 }
 
 impl RedundantCycle {
@@ -492,8 +508,15 @@ impl RedundantCycle {
             cmd: [0.0; JOINTS7],
             cmd_seq: 0,
             session: 0,
-            io: Counters::default(),
-            counters: Counters7::default(),
+            lease_holder: 0,
+            lease_reported: 0,
+            lease_foreign_since: None,
+            wait_reported: None,
+            profile: cfg.loop_.profile,
+            phases: [0; 2],
+            feature_age_ns: [0; 2],
+            last_command: JointCommand::default(),
+            counters: Counters::default(),
         })
     }
 
@@ -505,6 +528,22 @@ impl RedundantCycle {
     /// The session id of the commands.
     pub fn session(&self) -> u64 {
         self.session
+    }
+
+    /// If the robot names another session as its lease holder: that session and for how long
+    /// (ns, up to `now_ns`) it has done so without a break (as
+    /// [`crate::cycle::Cycle::lease_foreign`]; the cycle does not servo meanwhile).
+    pub fn lease_foreign(&self, now_ns: u64) -> Option<(u64, u64)> {
+        self.lease_foreign_since
+            .map(|t| (self.lease_holder, now_ns.saturating_sub(t)))
+    }
+
+    /// The lease holder if it changed since it was last reported (for the log).
+    pub fn lease_change(&mut self) -> Option<u64> {
+        (self.lease_holder != self.lease_reported).then(|| {
+            self.lease_reported = self.lease_holder;
+            self.lease_holder
+        })
     }
 
     /// The state machine.
@@ -531,9 +570,34 @@ impl RedundantCycle {
         &self.cmd
     }
 
+    /// The last command message built (published, or attempted).
+    pub fn last_command(&self) -> &JointCommand {
+        &self.last_command
+    }
+
     /// The newest valid joint state.
     pub fn last_joint(&self) -> Option<&JointState> {
         self.last_joint.as_ref()
+    }
+
+    /// The VCC features of the held frame (`None` before the first frame).
+    pub fn held_features(&self) -> Option<&MarkerFeatures> {
+        self.held.as_ref()
+    }
+
+    /// The visual reference (the configuration's goal).
+    pub fn reference(&self) -> &VisualReference {
+        &self.reference
+    }
+
+    /// Cycles since the last valid frame (`u64::MAX` = none yet).
+    pub fn cycles_since_features(&self) -> u64 {
+        self.since_features
+    }
+
+    /// Cycles since the last valid joint state (`u64::MAX` = none yet).
+    pub fn cycles_since_joint(&self) -> u64 {
+        self.since_joint
     }
 
     /// The law (its diagnostics).
@@ -547,6 +611,56 @@ impl RedundantCycle {
         self.conditioning
     }
 
+    /// The stream counters of the feature and joint-state validators.
+    pub fn stream_stats(
+        &self,
+    ) -> (
+        vcc_ipc::validate::ValidatorStats,
+        vcc_ipc::validate::ValidatorStats,
+    ) {
+        (self.features.stats(), self.joints.stats())
+    }
+
+    /// The wait reason if it changed since it was last reported (as
+    /// [`crate::cycle::Cycle::wait_event`]).
+    pub fn wait_event(&mut self) -> Option<WaitEvent> {
+        let now = self.supervisor.wait_reason();
+        (now != self.wait_reported).then(|| {
+            self.wait_reported = now;
+            WaitEvent {
+                reason: now,
+                conditioning: self.conditioning,
+            }
+        })
+    }
+
+    /// `CLOCK_MONOTONIC` in ns when profiling, else 0 (no clock read).
+    fn profile_clock(&self) -> u64 {
+        if self.profile {
+            vcc_ipc::clock::monotonic_ns()
+        } else {
+            0
+        }
+    }
+
+    /// Fills the cycle's part of a [`ControllerStatus`] (as
+    /// [`crate::cycle::Cycle::fill_status`]).
+    pub fn fill_status(&self, s: &mut ControllerStatus) {
+        let c = &self.counters;
+        s.state = self.supervisor.state().wire() as u32;
+        s.faults = self.supervisor.fault_bits();
+        s.cycles = c.cycles;
+        s.features_accepted = c.features_accepted;
+        s.features_rejected = c.features_rejected;
+        s.joint_states_accepted = c.joints_accepted;
+        s.joint_states_rejected = c.joints_rejected;
+        s.commands_sent = c.commands_sent;
+        s.commands_failed = c.commands_failed;
+        [s.feature_age_last_ns, s.feature_age_max_ns] = self.feature_age_ns;
+        s.last_features_seq = self.features.last_seq().unwrap_or(0);
+        s.last_joint_state_seq = self.joints.last_seq().unwrap_or(0);
+    }
+
     /// The newest features: whether a new frame was accepted, and the rejection cause.
     fn intake_features(
         &mut self,
@@ -557,15 +671,16 @@ impl RedundantCycle {
         let ok = self
             .features
             .accept(&r, now_ns)
-            .and_then(|_| r.msg.to_observation())
+            .and_then(|a| Ok((a, r.msg.to_observation()?)))
             .map_err(|e| RejectCause::of(&e))
-            .and_then(|obs| {
+            .and_then(|(a, obs)| {
                 self.model
                     .marker_features(&obs)
+                    .map(|f| (a, f))
                     .map_err(|_| RejectCause::Unusable)
             });
         match ok {
-            Ok(f) => {
+            Ok((a, f)) => {
                 // J_X's conditioning changes with the frame only
                 self.cond_jx = self
                     .law
@@ -573,12 +688,13 @@ impl RedundantCycle {
                     .map_or(f64::INFINITY, |m| m.cond_jx);
                 self.held = Some(f);
                 self.since_features = 0;
-                self.io.features_accepted += 1;
+                self.feature_age_ns = [a.age_ns, self.feature_age_ns[1].max(a.age_ns)];
+                self.counters.features_accepted += 1;
                 (true, None)
             }
             Err(cause) => {
-                self.io.features_rejected += 1;
-                self.io.feature_rejects.add(cause);
+                self.counters.features_rejected += 1;
+                self.counters.feature_rejects.add(cause);
                 (false, Some(cause))
             }
         }
@@ -596,13 +712,20 @@ impl RedundantCycle {
                 let fault = self.joint_checks.check(&r.msg);
                 self.last_joint = Some(r.msg);
                 self.since_joint = 0;
-                self.io.joints_accepted += 1;
+                self.counters.joints_accepted += 1;
+                let holder = r.msg.lease_session;
+                if holder != 0 && holder != self.session {
+                    self.lease_foreign_since.get_or_insert(now_ns);
+                } else {
+                    self.lease_foreign_since = None;
+                }
+                self.lease_holder = holder;
                 (None, fault)
             }
             Err(e) => {
                 let cause = RejectCause::of(&e);
-                self.io.joints_rejected += 1;
-                self.io.joint_rejects.add(cause);
+                self.counters.joints_rejected += 1;
+                self.counters.joint_rejects.add(cause);
                 (Some(cause), JointStateChecks::fault_of_rejection(&e))
             }
         }
@@ -621,7 +744,7 @@ impl RedundantCycle {
                 Some(core::array::from_fn(|i| v[i]))
             }
             Err(_) => {
-                self.counters.law_errors += 1;
+                self.counters.controller_errors += 1;
                 self.conditioning = f64::INFINITY;
                 None
             }
@@ -655,12 +778,22 @@ impl RedundantCycle {
         self.counters.cycles += 1;
         self.since_features = self.since_features.saturating_add(1);
         self.since_joint = self.since_joint.saturating_add(1);
+        let t0 = self.profile_clock();
         let (features_new, features_rejected) = self.intake_features(features, now_ns);
         let (joint_rejected, joint_fault) = self.intake_joint(joint, now_ns);
+        let t1 = self.profile_clock();
         let want = self.evaluate();
+        if self.profile {
+            let t2 = vcc_ipc::clock::monotonic_ns();
+            self.phases = [t1.saturating_sub(t0), t2.saturating_sub(t1)];
+        }
         // never passed on: a non-finite velocity latches the fault (the law checks it already)
         let non_finite = want.is_some_and(|v| !v.iter().all(|x| x.is_finite()));
-        let want = want.filter(|_| !non_finite);
+        if non_finite {
+            self.counters.non_finite += 1;
+        }
+        // another controller holds the robot: the law's request is not sent
+        let want = want.filter(|_| !non_finite && self.lease_foreign_since.is_none());
         let obs = Observation {
             features_new,
             features_rejected,
@@ -678,7 +811,7 @@ impl RedundantCycle {
                 self.counters.servo_cycles += 1;
                 let acc = self.limits.acceleration;
                 if self.shape(&v, &acc) {
-                    self.counters.clamped += 1;
+                    self.counters.commands_clamped += 1;
                 }
             }
             _ => {
@@ -701,7 +834,7 @@ impl RedundantCycle {
         self.cmd_seq += 1;
         let mut values = [0.0; MAX_JOINTS];
         values[..JOINTS7].copy_from_slice(&self.cmd);
-        JointCommand {
+        self.last_command = JointCommand {
             t_ns: now_ns,
             seq: self.cmd_seq,
             session: self.session,
@@ -710,146 +843,113 @@ impl RedundantCycle {
             mode: CommandMode::Velocity as u32,
             joints: JOINTS7 as u32,
             values,
-        }
+        };
+        self.last_command
     }
 }
 
-/// What [`run_process`] reports at exit.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Summary7 {
-    /// The cycle's counters.
-    pub counters: Counters7,
-    /// The receive counters.
-    pub io: Counters,
-    /// The state at the end.
-    pub state: State,
-    /// The latched fault, if any.
-    pub fault: Option<Reason>,
-    /// State transitions.
-    pub transitions: u64,
-    /// Cycles whose wake-up was a period or more late.
-    pub overruns: u64,
-    /// Compute time (wake-up to command published) p50 / p99 / max, ns.
-    pub compute_ns: [u64; 3],
-    /// Wake-up lateness p50 / p99 / max, ns.
-    pub lateness_ns: [u64; 3],
-    /// The real-time set-up's warnings (empty: SCHED_FIFO and the memory lock as configured).
-    pub rt_warnings: usize,
-}
-
-/// Runs the 7-joint loop at `loop.rate_hz` on `cfg.ipc.domain` until SIGINT/SIGTERM (or
-/// `loop.duration_s`), then ramps the command to zero and returns. The real-time set-up of
-/// `[loop]` (memory lock, SCHED_FIFO) as the 6-joint loop, warnings logged; the sleep to each
-/// deadline is iceoryx2's `Node::wait` (which also sees SIGINT/SIGTERM), one thread, no status
-/// publisher (see "What remains" in the module docs).
-pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, vcc_ipc::IpcError> {
-    let rt = crate::app::rt_request(cfg).apply();
-    for w in &rt.warnings {
-        log::warn!("{w}");
+impl LoopCycle for RedundantCycle {
+    fn controller_name(&self, _cfg: &Config) -> &'static str {
+        "redundant kinematic (7 joints)"
     }
-    let domain = Domain::new(&cfg.ipc.domain)?;
-    cycle.set_session(vcc_ipc::lease::new_session_id());
-    let (node, _) = vcc_ipc::create_node(&domain, crate::app::NODE_NAME)?;
-    let f_t = Topic::<StereoFeatures>::open(&node, &domain)?;
-    let j_t = Topic::<JointState>::open(&node, &domain)?;
-    let c_t = Topic::<JointCommand>::open(&node, &domain)?;
-    let t_t = Topic::<vcc_ipc::msgs::Target>::open(&node, &domain)?;
-    let ports = CyclePorts {
-        features: f_t.subscriber(Some(1))?,
-        joints: j_t.subscriber(Some(1))?,
-        commands: c_t.publisher()?,
-        targets: t_t.subscriber(None)?,
-    };
-    ports.update_connections()?;
-    let period = std::time::Duration::from_nanos(cfg.period_ns());
-    let max_cycles = (cfg.loop_.duration_s * f64::from(cfg.loop_.rate_hz)).round() as u64;
-    log::info!(
-        "armed (7 joints, redundant kinematic law): {} Hz, domain `{}`, session {:#018x}",
-        cfg.loop_.rate_hz,
-        domain.name(),
-        cycle.session
-    );
-    let mut next = std::time::Instant::now() + period;
-    let mut overruns = 0u64;
-    let mut stats = crate::stats::LoopStats::new();
-    let period_ns = cfg.period_ns();
-    if let Err(e) = crate::os::install_fault_reset_signal() {
-        log::warn!("SIGUSR1 (fault reset) not available: {e}");
+    fn set_session(&mut self, session: u64) {
+        RedundantCycle::set_session(self, session);
     }
-    let wait = |next: std::time::Instant| -> Result<bool, vcc_ipc::IpcError> {
-        let d = next.saturating_duration_since(std::time::Instant::now());
-        match vcc_ipc::node::wait(&node, d) {
-            Ok(()) => Ok(true),
-            Err(vcc_ipc::IpcError::TerminationRequested(_)) => Ok(false),
-            Err(e) => Err(e),
-        }
-    };
-    loop {
-        if !wait(next)? {
-            break;
-        }
-        let now = std::time::Instant::now();
-        let late = now.saturating_duration_since(next).as_nanos() as u64;
-        stats.record_wakeup(late, period_ns);
-        if now >= next + period {
-            overruns += 1;
-            next = now;
-        }
-        next += period;
-        let t_ns = vcc_ipc::clock::monotonic_ns();
-        if crate::os::take_fault_reset_request() {
-            match cycle.reset_fault() {
-                Some(t) => log::info!("fault reset: {:?} -> {:?}", t.from, t.to),
-                None => log::info!("fault reset ignored in {:?}", cycle.state()),
+    fn session(&self) -> u64 {
+        RedundantCycle::session(self)
+    }
+    fn counters(&self) -> &Counters {
+        &self.counters
+    }
+    fn supervisor(&self) -> &Supervisor {
+        RedundantCycle::supervisor(self)
+    }
+    fn reset_fault(&mut self) -> Option<Transition> {
+        RedundantCycle::reset_fault(self)
+    }
+    fn cycles_since_features(&self) -> u64 {
+        self.since_features
+    }
+    fn conditioning(&self) -> f64 {
+        self.conditioning
+    }
+    /// Poll (no Target service: the 7-joint arm servos to the configuration's goal), step,
+    /// publish, with the phases as the 6-joint [`CyclePorts::run_cycle`] times them.
+    fn run_cycle(
+        &mut self,
+        ports: &CyclePorts,
+        now_ns: u64,
+        consecutive_overruns: u32,
+        _target_every: u64,
+    ) -> CycleEvents {
+        let p = ports.poll_some(&mut self.counters, false);
+        let t_recv = self.profile_clock();
+        let (cmd, transition) = self.step(now_ns, p.features, p.joint, consecutive_overruns);
+        let t_step = self.profile_clock();
+        ports.publish(&cmd, &mut self.counters);
+        let t_pub = self.profile_clock();
+        let phases = self.profile.then(|| {
+            let inner = self.phases;
+            Phases {
+                receive: t_recv.saturating_sub(now_ns),
+                validation: inner[0],
+                controller: inner[1],
+                shaping: t_step
+                    .saturating_sub(t_recv)
+                    .saturating_sub(inner[0] + inner[1]),
+                publish: t_pub.saturating_sub(t_step),
+                end_ns: t_pub,
             }
-        }
-        let p = ports.poll_some(&mut cycle.io, false);
-        let (cmd, transition) = cycle.step(t_ns, p.features, p.joint, stats.consecutive);
-        ports.publish(&cmd, &mut cycle.io);
-        stats.record_compute(vcc_ipc::clock::monotonic_ns().saturating_sub(t_ns));
-        if let Some(t) = transition {
-            // (formats only on a transition; the 6-joint loop hands this to its status thread)
-            log::info!(
-                "cycle {}: {} -> {} ({:?}), conditioning {:.1}",
-                cycle.counters.cycles,
-                t.from.name(),
-                t.to.name(),
-                t.reason,
-                cycle.conditioning()
-            );
-        }
-        if max_cycles > 0 && cycle.counters.cycles >= max_cycles {
-            break;
+        });
+        CycleEvents {
+            transition,
+            target: None,
+            wait: self.wait_event(),
+            phases,
         }
     }
-    // the ramp to standstill (at most 10 s)
-    for _ in 0..(10 * cfg.loop_.rate_hz) {
-        let (cmd, rest) = cycle.ramp_command(vcc_ipc::clock::monotonic_ns());
-        ports.publish(&cmd, &mut cycle.io);
-        if rest {
-            break;
-        }
-        std::thread::sleep(period);
+    fn lease_change(&mut self) -> Option<u64> {
+        RedundantCycle::lease_change(self)
     }
-    Ok(Summary7 {
-        counters: cycle.counters,
-        io: cycle.io,
-        state: cycle.state(),
-        fault: cycle.supervisor().fault(),
-        transitions: cycle.supervisor().total_transitions(),
-        overruns,
-        compute_ns: [
-            stats.compute.value_at_quantile(0.5),
-            stats.compute.value_at_quantile(0.99),
-            stats.compute.max(),
-        ],
-        lateness_ns: [
-            stats.lateness.value_at_quantile(0.5),
-            stats.lateness.value_at_quantile(0.99),
-            stats.lateness.max(),
-        ],
-        rt_warnings: rt.warnings.len(),
-    })
+    fn lease_foreign(&self, now_ns: u64) -> Option<(u64, u64)> {
+        RedundantCycle::lease_foreign(self, now_ns)
+    }
+    fn build_status(
+        &self,
+        builder: &mut StatusBuilder,
+        stats: &LoopStats,
+        now_ns: u64,
+    ) -> ControllerStatus {
+        builder.build_redundant(self, stats, now_ns)
+    }
+    fn begin_ramp(&mut self) {}
+    fn ramp_step(&mut self, ports: &CyclePorts) -> bool {
+        // the joint states keep the validator's stream and the lease current
+        let joint = ports.poll_some(&mut self.counters, false).joint;
+        let now_ns = vcc_ipc::clock::monotonic_ns();
+        self.since_joint = self.since_joint.saturating_add(1);
+        let _ = self.intake_joint(joint, now_ns);
+        let (cmd, at_rest) = self.ramp_command(now_ns);
+        ports.publish(&cmd, &mut self.counters);
+        at_rest
+    }
+    fn publish_hold(&mut self, ports: &CyclePorts, now_ns: u64) {
+        // at standstill: a last zero-velocity command (the 7-joint command stays in velocity
+        // mode)
+        let (cmd, _) = self.ramp_command(now_ns);
+        ports.publish(&cmd, &mut self.counters);
+    }
+    fn target_counters(&self) -> TargetCounters {
+        TargetCounters::default()
+    }
+    fn stream_stats(
+        &self,
+    ) -> (
+        vcc_ipc::validate::ValidatorStats,
+        vcc_ipc::validate::ValidatorStats,
+    ) {
+        RedundantCycle::stream_stats(self)
+    }
 }
 
 #[cfg(test)]

@@ -11,9 +11,39 @@ use vcc_core::so3;
 use vcc_ipc::msgs::{ControllerState, ControllerStatus};
 use vcc_ipc::reject::{RejectCause, RejectCounts};
 
-use crate::cycle::Cycle;
-use crate::safety::{Reason, State, Transition};
+use crate::cycle::{Counters, Cycle};
+use crate::redundant::RedundantCycle;
+use crate::safety::{Reason, State, Supervisor, Transition};
 use crate::stats::LoopStats;
+use crate::target::TargetCounters;
+use vcc_core::control::VisualReference;
+use vcc_ipc::msgs::{JointCommand, JointState};
+
+/// What both cycles hand to [`StatusBuilder::common`].
+struct Common<'a> {
+    supervisor: &'a Supervisor,
+    command: &'a JointCommand,
+    conditioning: f64,
+    since_features: u64,
+    since_joint: u64,
+    last_joint: Option<&'a JointState>,
+    counters: &'a Counters,
+    targets: &'a TargetCounters,
+}
+
+/// The reference's features and orientation (NaN without a VCC reference).
+fn set_reference(s: &mut ControllerStatus, r: Option<&VisualReference>) {
+    match r {
+        Some(r) => {
+            s.reference_xs = r.xs.into();
+            s.reference_rotvec = so3::log(&r.r_s).map_or([f64::NAN; 3], Into::into);
+        }
+        None => {
+            s.reference_xs = [f64::NAN; 3];
+            s.reference_rotvec = [f64::NAN; 3];
+        }
+    }
+}
 
 /// The stable wire code of a [`Reason`] ([`vcc_ipc::msgs::status::CAUSE_NAMES`] index): its
 /// index in [`Reason::ALL`] plus one (0 = none).
@@ -79,36 +109,24 @@ impl StatusBuilder {
 
     /// The next status at `now_ns` (CLOCK_MONOTONIC, ns) from the cycle and the loop's timing.
     pub fn build(&mut self, cycle: &Cycle, stats: &LoopStats, now_ns: u64) -> ControllerStatus {
+        cycle.fill_status(&mut self.msg);
+        self.common(
+            &Common {
+                supervisor: cycle.supervisor(),
+                command: cycle.last_command(),
+                conditioning: cycle.conditioning(),
+                since_features: cycle.cycles_since_features(),
+                since_joint: cycle.cycles_since_joint(),
+                last_joint: cycle.last_joint(),
+                counters: &cycle.counters,
+                targets: cycle.target_counters(),
+            },
+            stats,
+            now_ns,
+        );
         let s = &mut self.msg;
-        s.seq += 1;
-        s.t_ns = now_ns;
-        cycle.fill_status(s);
-        stats.fill_status(s);
-        if self.last.is_none() {
-            s.last_from = s.state;
-            s.last_to = s.state;
-        }
-        // Why it is not running.
-        let sup = cycle.supervisor();
-        s.wait_cause = match sup.state() {
-            State::Servoing => 0,
-            State::Waiting => code_of(sup.wait_reason()),
-            State::Holding => code_of(self.last.map(|t| t.reason)),
-            State::Fault => code_of(sup.fault()),
-        };
-
         let ctrl = cycle.controller();
         s.controller = controller_code(ctrl.kind());
-        let cmd = cycle.last_command();
-        s.command_seq = cmd.seq;
-        s.command_mode = cmd.mode;
-        s.command = vcc_ipc::msgs::first6(&cmd.values);
-        s.conditioning = cycle.conditioning();
-        s.cycles_since_features = cycle.cycles_since_features();
-        s.cycles_since_joint_state = cycle.cycles_since_joint();
-        s.joint_state_age_ns = cycle
-            .last_joint()
-            .map_or(u64::MAX, |j| now_ns.saturating_sub(j.t_ns));
 
         // The visual error, cond(J_X) and cond(J) of the held frame.
         s.e = [f64::NAN; 6];
@@ -141,16 +159,7 @@ impl StatusBuilder {
             }
             _ => {}
         }
-        match cycle.reference() {
-            Some(r) => {
-                s.reference_xs = r.xs.into();
-                s.reference_rotvec = so3::log(&r.r_s).map_or([f64::NAN; 3], Into::into);
-            }
-            None => {
-                s.reference_xs = [f64::NAN; 3];
-                s.reference_rotvec = [f64::NAN; 3];
-            }
-        }
+        set_reference(s, cycle.reference());
 
         // The adaptive estimate.
         if let Controller::Smc(smc) = ctrl {
@@ -165,14 +174,89 @@ impl StatusBuilder {
                 *m = th.get(10 * i).copied().unwrap_or(f64::NAN);
             }
         }
+        *s
+    }
 
-        let c = &cycle.counters;
-        s.feature_rejects = rejects(&c.feature_rejects);
-        s.joint_state_rejects = rejects(&c.joint_rejects);
-        let t = cycle.target_counters();
-        s.target_rejects = rejects(&t.rejects);
-        s.targets_accepted = t.accepted;
-        s.target_seq = t.seq;
+    /// The next status of the 7-joint cycle at `now_ns` (CLOCK_MONOTONIC, ns): as
+    /// [`StatusBuilder::build`], the controller code `kinematic` (the redundant kinematic law),
+    /// `e` the 6-D visual error of the held frame, `cond_j` the 6x7 Jacobian's of the last law
+    /// evaluation; `command` carries the first 6 of the 7 joint velocities (the wire's v2
+    /// status is 6-wide).
+    pub fn build_redundant(
+        &mut self,
+        cycle: &RedundantCycle,
+        stats: &LoopStats,
+        now_ns: u64,
+    ) -> ControllerStatus {
+        cycle.fill_status(&mut self.msg);
+        let targets = TargetCounters::default();
+        self.common(
+            &Common {
+                supervisor: cycle.supervisor(),
+                command: cycle.last_command(),
+                conditioning: cycle.conditioning(),
+                since_features: cycle.cycles_since_features(),
+                since_joint: cycle.cycles_since_joint(),
+                last_joint: cycle.last_joint(),
+                counters: &cycle.counters,
+                targets: &targets,
+            },
+            stats,
+            now_ns,
+        );
+        let s = &mut self.msg;
+        s.controller = controller_code(vcc_core::control::ControllerKind::Kinematic);
+        s.e = [f64::NAN; 6];
+        s.e_lin_px = f64::NAN;
+        s.e_ang_rad = f64::NAN;
+        s.cond_jx = f64::NAN;
+        s.cond_j = f64::NAN;
+        if let Some(f) = cycle.held_features()
+            && let Ok(m) = cycle.law().measure(f, cycle.reference())
+        {
+            s.e = m.e.into();
+            s.e_lin_px = m.e.fixed_rows::<3>(0).norm();
+            s.e_ang_rad = m.e.fixed_rows::<3>(3).norm();
+            s.cond_jx = m.cond_jx;
+            s.cond_j = cycle.law().diagnostics().cond_j;
+        }
+        set_reference(s, Some(cycle.reference()));
+        *s
+    }
+
+    /// The parts of the status both cycles fill alike: sequence, time, timing, state, wait
+    /// cause, command, conditioning, ages, rejection counts, targets.
+    fn common(&mut self, c: &Common<'_>, stats: &LoopStats, now_ns: u64) {
+        let s = &mut self.msg;
+        s.seq += 1;
+        s.t_ns = now_ns;
+        stats.fill_status(s);
+        if self.last.is_none() {
+            s.last_from = s.state;
+            s.last_to = s.state;
+        }
+        // Why it is not running.
+        let sup = c.supervisor;
+        s.wait_cause = match sup.state() {
+            State::Servoing => 0,
+            State::Waiting => code_of(sup.wait_reason()),
+            State::Holding => code_of(self.last.map(|t| t.reason)),
+            State::Fault => code_of(sup.fault()),
+        };
+        s.command_seq = c.command.seq;
+        s.command_mode = c.command.mode;
+        s.command = vcc_ipc::msgs::first6(&c.command.values);
+        s.conditioning = c.conditioning;
+        s.cycles_since_features = c.since_features;
+        s.cycles_since_joint_state = c.since_joint;
+        s.joint_state_age_ns = c
+            .last_joint
+            .map_or(u64::MAX, |j| now_ns.saturating_sub(j.t_ns));
+        s.feature_rejects = rejects(&c.counters.feature_rejects);
+        s.joint_state_rejects = rejects(&c.counters.joint_rejects);
+        s.target_rejects = rejects(&c.targets.rejects);
+        s.targets_accepted = c.targets.accepted;
+        s.target_seq = c.targets.seq;
 
         let q3 = [0.5, 0.99, 0.999];
         let mut p = [0u64; 3];
@@ -184,7 +268,6 @@ impl StatusBuilder {
             *o = v;
         }
         [s.lateness_p50_ns, s.lateness_p99_ns, s.lateness_p999_ns] = p;
-        *s
     }
 
     /// The final status of a run: the last one built with the state `Fault` if a fault is

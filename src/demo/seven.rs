@@ -3,8 +3,9 @@
 //! redundant kinematic law, [`vcc_rt::redundant`]) as three processes, the demo watching the
 //! true marker pose and the joint states.
 //!
-//! Converged: `|e_lin| < 2 px` and the orientation error `< 1 deg` held for 1 s (the 7-joint
-//! loop publishes no controller status yet, so the rule does not also wait for `Running`).
+//! Converged: `|e_lin| < 2 px` and the orientation error `< 1 deg` held for 1 s while vcc-rt's
+//! `ControllerStatus` says `Running` (as for 6 joints: the 7-joint loop runs in the same process
+//! driver, `vcc_rt::app::run`).
 //! Joint limits: every joint state is checked against the model's position and speed limits;
 //! the summary reports the violations (expected 0) and the smallest distance to a position
 //! limit. Only `--perception sim`, `--plant builtin`, no `--track` (see the module
@@ -15,7 +16,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use vcc_core::Vec3;
-use vcc_ipc::msgs::{JointState, MarkerPose};
+use vcc_ipc::msgs::{ControllerState, ControllerStatus, JointState, MarkerPose};
 use vcc_ipc::{Domain, Topic};
 use vcc_rt::config::Config;
 use vcc_rt::redundant::{JOINTS7, resolve_redundant};
@@ -154,6 +155,8 @@ pub(super) fn run(
     let node = start_node(domain, "vcc-demo")?;
     let pose_sub = Topic::<MarkerPose>::open(&node, domain)?.subscriber(None)?;
     let joint_sub = Topic::<JointState>::open(&node, domain)?.subscriber(None)?;
+    let status_sub = Topic::<ControllerStatus>::open(&node, domain)?.subscriber(None)?;
+    let mut running = false;
     let pos = *s.arm.chain.position_limits();
     let speed = s.arm.chain.limits().speed;
     let mut lim = JointLimitReport {
@@ -204,6 +207,9 @@ pub(super) fn run(
             lim.position_violations += u64::from(outside);
             lim.speed_violations += u64::from(fast);
         }
+        while let Ok(Some(st)) = status_sub.receive() {
+            running = st.msg.controller_state() == Some(ControllerState::Running);
+        }
         let Ok(Some((mp, _))) = pose_sub.receive_latest() else {
             continue;
         };
@@ -215,7 +221,7 @@ pub(super) fn run(
         let t = t0.elapsed().as_secs_f64();
         samples.push((t, e.px, e.deg, e.mm, q_last));
         last = Some(e);
-        if e.px < 2.0 && e.deg < 1.0 {
+        if e.px < 2.0 && e.deg < 1.0 && running {
             let since = *good_since.get_or_insert_with(Instant::now);
             if since.elapsed() >= Duration::from_secs(1) {
                 converged_at = Some(t);
@@ -236,6 +242,7 @@ pub(super) fn run(
     }
     drop(pose_sub);
     drop(joint_sub);
+    drop(status_sub);
     let rt_code = rt.stop(Duration::from_secs(30));
     camera.stop(Duration::from_secs(5));
     robot.stop(Duration::from_secs(5));
@@ -286,6 +293,7 @@ pub(super) fn run(
             .join(", ")
     )?;
     match &summary {
+        // vcc-rt's summary (`vcc_rt::app::Summary`, the same for 6 and 7 joints)
         Some(v) => writeln!(
             out,
             "vcc-rt (exit {rt_code:?}): {} cycles, {} servoing, {} law errors, {} clamped; \
@@ -294,24 +302,30 @@ pub(super) fn run(
              compute p50/p99/max {} us{}",
             v["cycles"],
             v["servo_cycles"],
-            v["law_errors"],
-            v["clamped"],
-            v["transitions"],
-            v["state"],
+            v["controller_errors"],
+            v["commands"][2],
+            v["transitions"].as_array().map_or(0, |a| a
+                .iter()
+                .map(|t| t["count"].as_u64().unwrap_or(0))
+                .sum::<u64>()),
+            v["final_state"],
             v["fault"],
-            v["features_accepted"],
-            v["joints_accepted"],
-            v["joints_rejected"],
-            v["late_cycles"],
-            v["compute_ns"]
+            v["features"][0],
+            v["joint_states"][0],
+            v["joint_states"][1],
+            v["overruns"],
+            ["p50", "p99", "max"]
+                .iter()
+                .map(|k| format!(
+                    "{:.1}",
+                    v["compute_ns"][k].as_f64().unwrap_or(f64::NAN) / 1e3
+                ))
+                .collect::<Vec<_>>()
+                .join("/"),
+            if v["rt"]["warnings"]
                 .as_array()
-                .map(|a| a
-                    .iter()
-                    .map(|x| format!("{:.1}", x.as_f64().unwrap_or(f64::NAN) / 1e3))
-                    .collect::<Vec<_>>()
-                    .join("/"))
-                .unwrap_or_default(),
-            if v["realtime"] == serde_json::Value::Bool(false) {
+                .is_some_and(|w| !w.is_empty())
+            {
                 " (no real-time scheduling)"
             } else {
                 ""
