@@ -71,6 +71,7 @@ use crate::cycle::{Counters, JointStateChecks, WaitEvent};
 use crate::ports::{CycleEvents, CyclePorts, Phases};
 use crate::safety::{Observation, Reason, SafetyLimits, State, Supervisor, Transition};
 use crate::setup::{BaseSource, Setup};
+use crate::shaping::{Command, Shaped, Shaper};
 use crate::stats::LoopStats;
 use crate::status::StatusBuilder;
 use crate::target::TargetCounters;
@@ -441,7 +442,6 @@ pub struct RedundantCycle {
     law: RedundantLaw<JOINTS7>,
     model: VccModel,
     reference: VisualReference,
-    limits: Limits7,
     features: Validator<StereoFeatures>,
     joints: Validator<JointState>,
     supervisor: Supervisor,
@@ -452,8 +452,8 @@ pub struct RedundantCycle {
     last_joint: Option<JointState>,
     since_features: u64,
     since_joint: u64,
-    dt: f64,
-    cmd: [f64; JOINTS7],
+    /// The speed and acceleration limits, the ramp to standstill (the 6-joint loop's).
+    shaper: Shaper<JOINTS7>,
     cmd_seq: u64,
     session: u64,
     /// The lease holder the newest accepted joint state named (0 = none).
@@ -485,7 +485,6 @@ impl RedundantCycle {
             law: setup.law(cfg)?,
             model: setup.model,
             reference: setup.reference,
-            limits: setup.limits,
             features: Validator::new(cfg.feature_rules(&setup.rig.setup.rig)),
             joints: Validator::new(setup.limits.joint_state_rules()),
             supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
@@ -504,8 +503,11 @@ impl RedundantCycle {
             last_joint: None,
             since_features: u64::MAX,
             since_joint: u64::MAX,
-            dt: 1.0 / f64::from(cfg.loop_.rate_hz),
-            cmd: [0.0; JOINTS7],
+            shaper: {
+                let l = &setup.limits;
+                let dt = cfg.period_ns() as f64 * 1e-9;
+                Shaper::with_limits(l.speed, l.acceleration, l.effort, l.hold_deceleration, dt)
+            },
             cmd_seq: 0,
             session: 0,
             lease_holder: 0,
@@ -566,8 +568,8 @@ impl RedundantCycle {
     }
 
     /// The last commanded velocity, rad/s.
-    pub fn command(&self) -> &[f64; JOINTS7] {
-        &self.cmd
+    pub fn command(&self) -> [f64; JOINTS7] {
+        self.shaper.last_velocity()
     }
 
     /// The last command message built (published, or attempted).
@@ -751,21 +753,6 @@ impl RedundantCycle {
         }
     }
 
-    /// Moves the command towards `want`, each joint within its speed limit and by at most
-    /// `rate * dt`; true if a joint was clamped.
-    fn shape(&mut self, want: &[f64; JOINTS7], rate: &[f64; JOINTS7]) -> bool {
-        let mut clamped = false;
-        for j in 0..JOINTS7 {
-            let s = self.limits.speed[j];
-            let v = want[j].clamp(-s, s);
-            let dv = rate[j] * self.dt;
-            let out = v.clamp(self.cmd[j] - dv, self.cmd[j] + dv);
-            clamped |= out != want[j];
-            self.cmd[j] = out;
-        }
-        clamped
-    }
-
     /// One cycle at `now_ns` with the newest samples (`None` = nothing new) and the current run
     /// of consecutive overruns: the command and the state transition, if any.
     pub fn step(
@@ -806,41 +793,53 @@ impl RedundantCycle {
             non_finite_output: non_finite,
         };
         let transition = self.supervisor.step(&obs);
-        match (self.supervisor.state(), want) {
+        let command = match (self.supervisor.state(), want) {
             (State::Servoing, Some(v)) => {
                 self.counters.servo_cycles += 1;
-                let acc = self.limits.acceleration;
-                if self.shape(&v, &acc) {
+                let shaped = self.shaper.shape(&Command::Velocity(v));
+                if matches!(shaped, Shaped::Ok { clamped: true, .. }) {
                     self.counters.commands_clamped += 1;
                 }
+                shaped.command()
             }
-            _ => {
-                let dec = [self.limits.hold_deceleration; JOINTS7];
-                self.shape(&[0.0; JOINTS7], &dec);
-            }
-        }
-        (self.message(now_ns), transition)
+            _ => self.shaper.ramp_down(),
+        };
+        (self.message(now_ns, &command), transition)
     }
 
-    /// The next command of the ramp to standstill (shutdown) and whether it is at zero.
+    /// The next command of the ramp to standstill (shutdown) and whether it is at rest.
     pub fn ramp_command(&mut self, now_ns: u64) -> (JointCommand, bool) {
-        let dec = [self.limits.hold_deceleration; JOINTS7];
-        self.shape(&[0.0; JOINTS7], &dec);
-        let at_rest = self.cmd.iter().all(|v| *v == 0.0);
-        (self.message(now_ns), at_rest)
+        let c = self.shaper.ramp_down();
+        let at_rest = self.shaper.at_rest();
+        (self.message(now_ns, &c), at_rest)
     }
 
-    fn message(&mut self, now_ns: u64) -> JointCommand {
+    /// A hold command.
+    pub fn hold_command(&mut self, now_ns: u64) -> JointCommand {
+        self.message(now_ns, &Command::Hold)
+    }
+
+    fn message(&mut self, now_ns: u64, c: &Command<JOINTS7>) -> JointCommand {
         self.cmd_seq += 1;
         let mut values = [0.0; MAX_JOINTS];
-        values[..JOINTS7].copy_from_slice(&self.cmd);
+        let mode = match c {
+            Command::Velocity(v) => {
+                values[..JOINTS7].copy_from_slice(v);
+                CommandMode::Velocity
+            }
+            Command::Torque(t) => {
+                values[..JOINTS7].copy_from_slice(t);
+                CommandMode::Torque
+            }
+            Command::Hold => CommandMode::Hold,
+        };
         self.last_command = JointCommand {
             t_ns: now_ns,
             seq: self.cmd_seq,
             session: self.session,
             cycle: self.counters.cycles,
             state_seq: self.last_joint.as_ref().map_or(0, |j| j.seq),
-            mode: CommandMode::Velocity as u32,
+            mode: mode as u32,
             joints: JOINTS7 as u32,
             values,
         };
@@ -934,10 +933,8 @@ impl LoopCycle for RedundantCycle {
         at_rest
     }
     fn publish_hold(&mut self, ports: &CyclePorts, now_ns: u64) {
-        // at standstill: a last zero-velocity command (the 7-joint command stays in velocity
-        // mode)
-        let (cmd, _) = self.ramp_command(now_ns);
-        ports.publish(&cmd, &mut self.counters);
+        let hold = self.hold_command(now_ns);
+        ports.publish(&hold, &mut self.counters);
     }
     fn target_counters(&self) -> TargetCounters {
         TargetCounters::default()
@@ -1064,7 +1061,8 @@ mod tests {
         let ms = 1_000_000;
         let (cmd, _) = cy.step(t0, None, None, 0);
         assert_eq!(cmd.joints, 7);
-        assert_eq!(cmd.mode, CommandMode::Velocity as u32);
+        // at standstill outside Servoing: a hold, as the 6-joint loop's shaper sends
+        assert_eq!(cmd.mode, CommandMode::Hold as u32);
         assert!(cmd.values.iter().all(|v| *v == 0.0));
         assert_eq!(cy.state(), State::Waiting);
         let q = Q_START_7;

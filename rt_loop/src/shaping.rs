@@ -9,22 +9,23 @@
 //! * A non-finite value anywhere in a requested command is never passed on: the shaper returns
 //!   [`Shaped::NonFinite`] with a ramp-down command instead, and the caller latches a fault.
 //!
-//! Pure arithmetic on fixed-size arrays: no allocation, no panics.
+//! Pure arithmetic on fixed-size arrays of `N` joints (6 by default, 7 for the redundant arm of
+//! [`crate::redundant`]): no allocation, no panics.
 
 use crate::config::{JOINTS, LimitsConfig};
 
-/// A shaped command.
+/// A shaped command of `N` joints.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Command {
+pub enum Command<const N: usize = JOINTS> {
     /// Joint velocities, rad/s.
-    Velocity([f64; JOINTS]),
+    Velocity([f64; N]),
     /// Joint torques, N m.
-    Torque([f64; JOINTS]),
+    Torque([f64; N]),
     /// Hold position (standstill).
     Hold,
 }
 
-impl Command {
+impl<const N: usize> Command<N> {
     /// Whether every value is finite (a hold always is).
     pub fn is_finite(&self) -> bool {
         match self {
@@ -36,73 +37,94 @@ impl Command {
 
 /// The outcome of [`Shaper::shape`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Shaped {
+pub enum Shaped<const N: usize = JOINTS> {
     /// The command (possibly clamped); `clamped` says whether any limit acted.
     Ok {
         /// The command to send.
-        command: Command,
+        command: Command<N>,
         /// A limit changed the request.
         clamped: bool,
     },
     /// The request was non-finite; this ramp-down command goes out instead.
-    NonFinite(Command),
+    NonFinite(Command<N>),
 }
 
-impl Shaped {
+impl<const N: usize> Shaped<N> {
     /// The command to send.
-    pub fn command(&self) -> Command {
+    pub fn command(&self) -> Command<N> {
         match self {
             Shaped::Ok { command, .. } | Shaped::NonFinite(command) => *command,
         }
     }
 }
 
-/// Per-joint limits and the ramp state.
+/// Per-joint limits and the ramp state of `N` joints.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Shaper {
-    v_max: [f64; JOINTS],
-    dv_max: [f64; JOINTS],
-    tau_max: [f64; JOINTS],
+pub struct Shaper<const N: usize = JOINTS> {
+    v_max: [f64; N],
+    dv_max: [f64; N],
+    tau_max: [f64; N],
     dv_hold: f64,
     /// The last commanded velocity (the ramp's start).
-    prev: [f64; JOINTS],
+    prev: [f64; N],
 }
 
 impl Shaper {
-    /// A shaper for control period `dt` (s) at standstill.
+    /// A shaper of the 6-joint `[limits]` for control period `dt` (s) at standstill.
     pub fn new(limits: &LimitsConfig, dt: f64) -> Self {
+        Self::with_limits(
+            limits.velocity,
+            limits.acceleration,
+            limits.torque,
+            limits.hold_deceleration,
+            dt,
+        )
+    }
+}
+
+impl<const N: usize> Shaper<N> {
+    /// A shaper of `N` joints for control period `dt` (s) at standstill: speed limits
+    /// `velocity` (rad/s), acceleration limits `acceleration` (rad/s^2), torque limits `torque`
+    /// (N m) and the ramp's `hold_deceleration` (rad/s^2).
+    pub fn with_limits(
+        velocity: [f64; N],
+        acceleration: [f64; N],
+        torque: [f64; N],
+        hold_deceleration: f64,
+        dt: f64,
+    ) -> Self {
         Self {
-            v_max: limits.velocity,
-            dv_max: limits.acceleration.map(|a| a * dt),
-            tau_max: limits.torque,
-            dv_hold: limits.hold_deceleration * dt,
-            prev: [0.0; JOINTS],
+            v_max: velocity,
+            dv_max: acceleration.map(|a| a * dt),
+            tau_max: torque,
+            dv_hold: hold_deceleration * dt,
+            prev: [0.0; N],
         }
     }
 
     /// The last commanded velocity.
-    pub fn last_velocity(&self) -> [f64; JOINTS] {
+    pub fn last_velocity(&self) -> [f64; N] {
         self.prev
     }
 
     /// Starts the ramp from `qdot` (for example the measured velocity after torque commands).
     /// Non-finite entries start at 0; every entry is clamped to the speed limit.
-    pub fn set_velocity(&mut self, qdot: &[f64; JOINTS]) {
+    pub fn set_velocity(&mut self, qdot: &[f64; N]) {
         for ((p, q), v) in self.prev.iter_mut().zip(qdot).zip(&self.v_max) {
             *p = if q.is_finite() { q.clamp(-*v, *v) } else { 0.0 };
         }
     }
 
     /// Shapes a requested command (see the module docs).
-    pub fn shape(&mut self, request: &Command) -> Shaped {
+    pub fn shape(&mut self, request: &Command<N>) -> Shaped<N> {
         if !request.is_finite() {
             return Shaped::NonFinite(self.ramp_down());
         }
         match request {
             Command::Velocity(v) => {
-                let mut out = [0.0; JOINTS];
+                let mut out = [0.0; N];
                 let mut clamped = false;
-                for i in 0..JOINTS {
+                for i in 0..N {
                     let want = v[i].clamp(-self.v_max[i], self.v_max[i]);
                     let lo = self.prev[i] - self.dv_max[i];
                     let hi = self.prev[i] + self.dv_max[i];
@@ -116,9 +138,9 @@ impl Shaper {
                 }
             }
             Command::Torque(t) => {
-                let mut out = [0.0; JOINTS];
+                let mut out = [0.0; N];
                 let mut clamped = false;
-                for i in 0..JOINTS {
+                for i in 0..N {
                     out[i] = t[i].clamp(-self.tau_max[i], self.tau_max[i]);
                     clamped |= out[i] != t[i];
                 }
@@ -128,7 +150,7 @@ impl Shaper {
                 }
             }
             Command::Hold => {
-                self.prev = [0.0; JOINTS];
+                self.prev = [0.0; N];
                 Shaped::Ok {
                     command: Command::Hold,
                     clamped: false,
@@ -139,7 +161,7 @@ impl Shaper {
 
     /// One step of the ramp to standstill: a velocity command at most `hold_deceleration dt`
     /// closer to zero per joint, or [`Command::Hold`] once at zero.
-    pub fn ramp_down(&mut self) -> Command {
+    pub fn ramp_down(&mut self) -> Command<N> {
         if self.prev.iter().all(|v| *v == 0.0) {
             return Command::Hold;
         }
