@@ -96,6 +96,49 @@ pub struct WaitEvent {
     pub conditioning: f64,
 }
 
+/// Reports the wait reason when it changes (for the log), for either cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WaitReporter {
+    reported: Option<Reason>,
+}
+
+impl WaitReporter {
+    /// The event if the wait reason `now` differs from the one reported last (Waiting only,
+    /// and once more with `None` when Waiting is left), with the `conditioning` at the change.
+    pub fn event(&mut self, now: Option<Reason>, conditioning: f64) -> Option<WaitEvent> {
+        (now != self.reported).then(|| {
+            self.reported = now;
+            WaitEvent {
+                reason: now,
+                conditioning,
+            }
+        })
+    }
+}
+
+/// `CLOCK_MONOTONIC` in ns if `on` (`loop.profile`), else 0 (no clock read).
+pub fn profile_clock(on: bool) -> u64 {
+    if on {
+        vcc_ipc::clock::monotonic_ns()
+    } else {
+        0
+    }
+}
+
+impl Counters {
+    /// Fills the counts of a [`ControllerStatus`]: cycles, inputs accepted and rejected,
+    /// commands sent and failed.
+    pub fn fill_status(&self, s: &mut ControllerStatus) {
+        s.cycles = self.cycles;
+        s.features_accepted = self.features_accepted;
+        s.features_rejected = self.features_rejected;
+        s.joint_states_accepted = self.joints_accepted;
+        s.joint_states_rejected = self.joints_rejected;
+        s.commands_sent = self.commands_sent;
+        s.commands_failed = self.commands_failed;
+    }
+}
+
 /// The shortest sample-time baseline of the measured joint acceleration, ns (10 ms): the
 /// change of the measured speed is taken over at least this long, so that sample-time jitter
 /// (a late sample followed by an early one) and speed noise do not look like accelerations.
@@ -237,6 +280,127 @@ impl<const N: usize> JointStateChecks<N> {
     }
 }
 
+/// The joint-state intake of an `N`-joint cycle (6 for [`Cycle`], 7 for
+/// [`crate::redundant::RedundantCycle`]): validation, the limit checks
+/// ([`JointStateChecks`]), the newest accepted state and its age in cycles, and the command
+/// lease the states name. Fixed-size, allocation-free.
+#[derive(Debug, Clone)]
+pub struct JointIntake<const N: usize = JOINTS> {
+    validator: Validator<JointState>,
+    checks: JointStateChecks<N>,
+    last: Option<JointState>,
+    since: u64,
+    /// The lease holder the newest accepted joint state named (0 = none).
+    lease_holder: u64,
+    /// The holder reported last ([`JointIntake::lease_change`]).
+    lease_reported: u64,
+    /// Since when (ns) the joint states have named another session as the holder.
+    lease_foreign_since: Option<u64>,
+}
+
+impl<const N: usize> JointIntake<N> {
+    /// An intake with these validation rules and limit checks, before any state.
+    pub fn new(rules: JointStateRules, checks: JointStateChecks<N>) -> Self {
+        Self {
+            validator: Validator::new(rules),
+            checks,
+            last: None,
+            since: u64::MAX,
+            lease_holder: 0,
+            lease_reported: 0,
+            lease_foreign_since: None,
+        }
+    }
+
+    /// One more cycle since the last accepted state.
+    pub fn tick(&mut self) {
+        self.since = self.since.saturating_add(1);
+    }
+
+    /// Takes the newest joint state at `now_ns` for the controller of `session`, counting in
+    /// `counters`: the rejection cause (if rejected) and the limit fault (if any).
+    pub fn take(
+        &mut self,
+        r: Option<Received<JointState>>,
+        now_ns: u64,
+        session: u64,
+        counters: &mut Counters,
+    ) -> (Option<RejectCause>, Option<Reason>) {
+        let Some(r) = r else { return (None, None) };
+        match self.validator.accept(&r, now_ns) {
+            Ok(_) => {
+                let fault = self.checks.check(&r.msg);
+                counters.joints_accepted += 1;
+                self.last = Some(r.msg);
+                self.since = 0;
+                let holder = r.msg.lease_session;
+                if holder != 0 && holder != session {
+                    self.lease_foreign_since.get_or_insert(now_ns);
+                } else {
+                    self.lease_foreign_since = None;
+                }
+                self.lease_holder = holder;
+                (None, fault)
+            }
+            Err(e) => {
+                let cause = RejectCause::of(&e);
+                counters.joints_rejected += 1;
+                counters.joint_rejects.add(cause);
+                (Some(cause), JointStateChecks::fault_of_rejection(&e))
+            }
+        }
+    }
+
+    /// The newest accepted joint state.
+    pub fn last(&self) -> Option<&JointState> {
+        self.last.as_ref()
+    }
+
+    /// Cycles since the last accepted state (`u64::MAX` = none yet).
+    pub fn since(&self) -> u64 {
+        self.since
+    }
+
+    /// Forgets the limit checks' previous samples (after a fault reset).
+    pub fn reset_checks(&mut self) {
+        self.checks.reset();
+    }
+
+    /// The validator's stream counters.
+    pub fn stats(&self) -> vcc_ipc::validate::ValidatorStats {
+        self.validator.stats()
+    }
+
+    /// `seq` of the last accepted state.
+    pub fn last_seq(&self) -> Option<u64> {
+        self.validator.last_seq()
+    }
+
+    /// The lease holder the newest accepted state named (0 = none).
+    pub fn lease_holder(&self) -> u64 {
+        self.lease_holder
+    }
+
+    /// Whether the states name another session as the holder.
+    pub fn lease_foreign_now(&self) -> bool {
+        self.lease_foreign_since.is_some()
+    }
+
+    /// Another session named as the holder, and for how long (ns, up to `now_ns`).
+    pub fn lease_foreign(&self, now_ns: u64) -> Option<(u64, u64)> {
+        self.lease_foreign_since
+            .map(|t| (self.lease_holder, now_ns.saturating_sub(t)))
+    }
+
+    /// The lease holder if it changed since it was last reported (for the log).
+    pub fn lease_change(&mut self) -> Option<u64> {
+        (self.lease_holder != self.lease_reported).then(|| {
+            self.lease_reported = self.lease_holder;
+            self.lease_holder
+        })
+    }
+}
+
 /// The pre-allocated state of the cycle.
 #[derive(Debug, Clone)]
 pub struct Cycle {
@@ -245,21 +409,20 @@ pub struct Cycle {
     reference: Option<VisualReference>,
     targets: TargetIntake,
     features: Validator<StereoFeatures>,
-    joints: Validator<JointState>,
+    /// The joint-state intake (validation, limit checks, the newest state, the lease).
+    joint: JointIntake,
     /// The held frame's VCC features (VCC kinds only).
     held: Option<MarkerFeatures>,
     /// The held frame's corner pixels.
     held_obs: Option<StereoObservation>,
     /// The wait reason reported last.
-    wait_reported: Option<Reason>,
+    wait_reported: WaitReporter,
     /// Time the phases of [`Cycle::step`] (`loop.profile`).
     profile: bool,
     /// Validation and controller durations of the last step, ns (profiling on).
     phases: [u64; 2],
     held_seq: u64,
-    last_joint: Option<JointState>,
     since_features: u64,
-    since_joint: u64,
     supervisor: Supervisor,
     shaper: Shaper,
     /// The torque-mode hold (`safety.torque_hold = "torque"` with the torque controller).
@@ -268,18 +431,11 @@ pub struct Cycle {
     torque_active: bool,
     /// The last hold torque (resent while no new joint state arrives), N m.
     hold_tau: [f64; JOINTS],
-    joint_checks: JointStateChecks,
     dt: f64,
     cmd_seq: u64,
     conditioning: f64,
     /// This controller instance's session id (in every command; `crate::app` draws it).
     session: u64,
-    /// The lease holder the newest accepted joint state named (0 = none).
-    lease_holder: u64,
-    /// The holder reported last ([`Cycle::lease_change`]).
-    lease_reported: u64,
-    /// Since when (ns) the joint states have named another session as the holder.
-    lease_foreign_since: Option<u64>,
     /// The counters.
     pub counters: Counters,
     /// Age (now - capture) of the newest accepted features, ns.
@@ -353,26 +509,20 @@ impl Cycle {
             reference: goal.reference,
             targets,
             features: Validator::new(feature_rules),
-            joints: Validator::new(joint_rules),
+            joint: JointIntake::new(joint_rules, JointStateChecks::from_config(cfg)),
             held: None,
             held_obs: None,
-            wait_reported: None,
+            wait_reported: WaitReporter::default(),
             profile: cfg.loop_.profile,
             phases: [0; 2],
             held_seq: 0,
-            last_joint: None,
             since_features: u64::MAX,
-            since_joint: u64::MAX,
             supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
             shaper: Shaper::new(&cfg.limits, dt),
-            joint_checks: JointStateChecks::from_config(cfg),
             dt,
             cmd_seq: 0,
             conditioning: f64::NAN,
             session: 0,
-            lease_holder: 0,
-            lease_reported: 0,
-            lease_foreign_since: None,
             counters: Counters::default(),
             feature_age_ns: 0,
             feature_age_max_ns: 0,
@@ -394,23 +544,19 @@ impl Cycle {
     /// The lease holder the newest accepted joint state named (0 = none, or a driver without a
     /// lease).
     pub fn lease_holder(&self) -> u64 {
-        self.lease_holder
+        self.joint.lease_holder()
     }
 
     /// If the robot names another session as its lease holder: that session and for how long
     /// (ns, up to `now_ns`) it has done so without a break. While this is `Some` the cycle does
     /// not servo (it sends the ramp to standstill, which the robot refuses anyway).
     pub fn lease_foreign(&self, now_ns: u64) -> Option<(u64, u64)> {
-        self.lease_foreign_since
-            .map(|t| (self.lease_holder, now_ns.saturating_sub(t)))
+        self.joint.lease_foreign(now_ns)
     }
 
     /// The lease holder if it changed since it was last reported (for the log).
     pub fn lease_change(&mut self) -> Option<u64> {
-        (self.lease_holder != self.lease_reported).then(|| {
-            self.lease_reported = self.lease_holder;
-            self.lease_holder
-        })
+        self.joint.lease_change()
     }
 
     /// The state machine.
@@ -430,7 +576,7 @@ impl Cycle {
 
     /// Cycles since the last valid joint state (`u64::MAX` = none yet).
     pub fn cycles_since_joint(&self) -> u64 {
-        self.since_joint
+        self.joint.since()
     }
 
     /// The VCC features of the held frame (`None` before the first frame, or for the classical
@@ -446,7 +592,7 @@ impl Cycle {
 
     /// The newest accepted joint state.
     pub fn last_joint(&self) -> Option<&JointState> {
-        self.last_joint.as_ref()
+        self.joint.last()
     }
 
     /// `max(cond J, cond J_X)` of the last evaluation (NaN = none, infinity = singular).
@@ -470,7 +616,7 @@ impl Cycle {
     pub fn reset_fault(&mut self) -> Option<Transition> {
         let t = self.supervisor.reset_fault();
         if t.is_some() {
-            self.joint_checks.reset();
+            self.joint.reset_checks();
         }
         t
     }
@@ -483,7 +629,7 @@ impl Cycle {
         vcc_ipc::validate::ValidatorStats,
         vcc_ipc::validate::ValidatorStats,
     ) {
-        (self.features.stats(), self.joints.stats())
+        (self.features.stats(), self.joint.stats())
     }
 
     /// The target intake's counters.
@@ -562,29 +708,7 @@ impl Cycle {
         r: Option<Received<JointState>>,
         now_ns: u64,
     ) -> (Option<RejectCause>, Option<Reason>) {
-        let Some(r) = r else { return (None, None) };
-        match self.joints.accept(&r, now_ns) {
-            Ok(_) => {
-                let fault = self.joint_checks.check(&r.msg);
-                self.counters.joints_accepted += 1;
-                self.last_joint = Some(r.msg);
-                self.since_joint = 0;
-                let holder = r.msg.lease_session;
-                if holder != 0 && holder != self.session {
-                    self.lease_foreign_since.get_or_insert(now_ns);
-                } else {
-                    self.lease_foreign_since = None;
-                }
-                self.lease_holder = holder;
-                (None, fault)
-            }
-            Err(e) => {
-                let cause = RejectCause::of(&e);
-                self.counters.joints_rejected += 1;
-                self.counters.joint_rejects.add(cause);
-                (Some(cause), JointStateChecks::fault_of_rejection(&e))
-            }
-        }
+        self.joint.take(r, now_ns, self.session, &mut self.counters)
     }
 
     /// The request of the control law (Servoing) and the conditioning (every state).
@@ -592,7 +716,7 @@ impl Cycle {
         let Some(inputs) = held_inputs(
             self.held.as_ref(),
             self.held_obs.as_ref(),
-            self.last_joint.as_ref(),
+            self.joint.last(),
             self.reference.as_ref(),
             cycle as f64 * self.dt,
             self.dt,
@@ -625,7 +749,7 @@ impl Cycle {
         if let Some(inputs) = held_inputs(
             self.held.as_ref(),
             self.held_obs.as_ref(),
-            self.last_joint.as_ref(),
+            self.joint.last(),
             self.reference.as_ref(),
             cycle as f64 * self.dt,
             self.dt,
@@ -641,11 +765,7 @@ impl Cycle {
 
     /// `CLOCK_MONOTONIC` in ns when profiling, else 0 (no clock read).
     pub fn profile_clock(&self) -> u64 {
-        if self.profile {
-            vcc_ipc::clock::monotonic_ns()
-        } else {
-            0
-        }
+        profile_clock(self.profile)
     }
 
     /// Validation and controller durations of the last [`Cycle::step`], ns (profiling on).
@@ -657,13 +777,7 @@ impl Cycle {
     /// and once more with `None` when Waiting is left).
     pub fn wait_event(&mut self) -> Option<WaitEvent> {
         let now = self.supervisor.wait_reason();
-        (now != self.wait_reported).then(|| {
-            self.wait_reported = now;
-            WaitEvent {
-                reason: now,
-                conditioning: self.conditioning,
-            }
-        })
+        self.wait_reported.event(now, self.conditioning)
     }
 
     /// One cycle at `now_ns` with the newest samples taken this cycle (`None` = nothing new) and
@@ -678,7 +792,7 @@ impl Cycle {
         let cycle = self.counters.cycles;
         self.counters.cycles += 1;
         self.since_features = self.since_features.saturating_add(1);
-        self.since_joint = self.since_joint.saturating_add(1);
+        self.joint.tick();
         let t0 = self.profile_clock();
         let (features_new, features_rejected) = self.intake_features(features, now_ns);
         let (joint_rejected, joint_fault) = self.intake_joint(joint, now_ns);
@@ -693,7 +807,7 @@ impl Cycle {
         // Another controller holds the robot: the law's request is neither shaped nor sent (the
         // command is the ramp to standstill, which the robot refuses anyway).
         let shaped = request
-            .filter(|_| self.lease_foreign_since.is_none())
+            .filter(|_| !self.joint.lease_foreign_now())
             .map(|r| self.shaper.shape(&r));
         let non_finite = matches!(shaped, Some(Shaped::NonFinite(_)));
         if non_finite {
@@ -707,7 +821,7 @@ impl Cycle {
             features_rejected,
             cycles_since_features: self.since_features,
             joint_rejected,
-            cycles_since_joint: self.since_joint,
+            cycles_since_joint: self.joint.since(),
             conditioning: (!self.conditioning.is_nan()).then_some(self.conditioning),
             consecutive_overruns,
             joint_fault,
@@ -747,10 +861,10 @@ impl Cycle {
         if !self.torque_active {
             return ramp;
         }
-        let (Some(pi), Some(j)) = (self.hold_pi.as_mut(), self.last_joint.as_ref()) else {
+        let (Some(pi), Some(j)) = (self.hold_pi.as_mut(), self.joint.last()) else {
             return ramp;
         };
-        if self.since_joint != 0 {
+        if self.joint.since() != 0 {
             // No new joint state this cycle: keep the last torque (the integral must not run on
             // a stale speed).
             return Command::Torque(self.hold_tau);
@@ -782,7 +896,7 @@ impl Cycle {
     /// Leaving torque control: the ramp starts from the measured velocity, the torque-mode
     /// hold from a clear integral.
     fn leave_torque_control(&mut self) {
-        if let Some(j) = self.last_joint.as_ref() {
+        if let Some(j) = self.joint.last() {
             self.shaper.set_velocity(&first6(&j.qdot));
         }
         if let Some(pi) = self.hold_pi.as_mut() {
@@ -799,14 +913,14 @@ impl Cycle {
         now_ns: u64,
         joint: Option<Received<JointState>>,
     ) -> (JointCommand, bool) {
-        self.since_joint = self.since_joint.saturating_add(1);
+        self.joint.tick();
         let _ = self.intake_joint(joint, now_ns);
         let c = self.stop_command();
         let at_rest = self.shaper.at_rest()
             && (!matches!(c, Command::Torque(_))
                 || self
-                    .last_joint
-                    .as_ref()
+                    .joint
+                    .last()
                     .is_some_and(|j| j.qdot.iter().all(|v| v.abs() < 0.01)));
         let cycle = self.counters.cycles;
         (self.message(now_ns, cycle, &c), at_rest)
@@ -830,7 +944,7 @@ impl Cycle {
             seq: self.cmd_seq,
             session: self.session,
             cycle,
-            state_seq: self.last_joint.as_ref().map_or(0, |j| j.seq),
+            state_seq: self.joint.last().map_or(0, |j| j.seq),
             mode: mode as u32,
             joints: JOINTS as u32,
             values: joint_array(&values),
@@ -848,17 +962,11 @@ impl Cycle {
             } else {
                 0
             };
-        s.cycles = c.cycles;
-        s.features_accepted = c.features_accepted;
-        s.features_rejected = c.features_rejected;
-        s.joint_states_accepted = c.joints_accepted;
-        s.joint_states_rejected = c.joints_rejected;
-        s.commands_sent = c.commands_sent;
-        s.commands_failed = c.commands_failed;
+        c.fill_status(s);
         s.feature_age_last_ns = self.feature_age_ns;
         s.feature_age_max_ns = self.feature_age_max_ns;
         s.last_features_seq = self.features.last_seq().unwrap_or(0);
-        s.last_joint_state_seq = self.joints.last_seq().unwrap_or(0);
+        s.last_joint_state_seq = self.joint.last_seq().unwrap_or(0);
     }
 }
 

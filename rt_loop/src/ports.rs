@@ -39,6 +39,25 @@ pub struct Phases {
     pub end_ns: u64,
 }
 
+impl Phases {
+    /// The phases of a cycle from its clock reads (ns, `CLOCK_MONOTONIC`): the wake-up, the
+    /// samples taken, the step done and the command published, with the step's own
+    /// validation and controller durations `inner` (ns); the shaping is the rest of the step.
+    pub fn of(clocks: [u64; 4], inner: [u64; 2]) -> Self {
+        let [woke, t_recv, t_step, t_pub] = clocks;
+        Self {
+            receive: t_recv.saturating_sub(woke),
+            validation: inner[0],
+            controller: inner[1],
+            shaping: t_step
+                .saturating_sub(t_recv)
+                .saturating_sub(inner[0] + inner[1]),
+            publish: t_pub.saturating_sub(t_step),
+            end_ns: t_pub,
+        }
+    }
+}
+
 /// The newest sample of `sub`, counting older ones in `skipped` and errors in `errors`. A
 /// subscriber with a buffer of one sample holds only the newest (the services overflow safely:
 /// a new sample replaces the held one), so one `receive` takes it and the draining call that
@@ -159,19 +178,9 @@ impl CyclePorts {
         let t_step = cycle.profile_clock();
         self.publish(&out.command, &mut cycle.counters);
         let t_pub = cycle.profile_clock();
-        let phases = cycle.profiling().then(|| {
-            let inner = cycle.step_phases();
-            Phases {
-                receive: t_recv.saturating_sub(now_ns),
-                validation: inner[0],
-                controller: inner[1],
-                shaping: t_step
-                    .saturating_sub(t_recv)
-                    .saturating_sub(inner[0] + inner[1]),
-                publish: t_pub.saturating_sub(t_step),
-                end_ns: t_pub,
-            }
-        });
+        let phases = cycle
+            .profiling()
+            .then(|| Phases::of([now_ns, t_recv, t_step, t_pub], cycle.step_phases()));
         CycleEvents {
             transition: out.transition,
             target,

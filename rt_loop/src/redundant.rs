@@ -67,9 +67,11 @@ use vcc_rig::{RigDocument, resolve_rig_document};
 
 use crate::app::LoopCycle;
 use crate::config::{BaseMode, Config, ConfigError};
-use crate::cycle::{Counters, JointStateChecks, WaitEvent};
+use crate::cycle::{
+    Counters, JointIntake, JointStateChecks, WaitEvent, WaitReporter, profile_clock,
+};
 use crate::ports::{CycleEvents, CyclePorts, Phases};
-use crate::safety::{Observation, Reason, SafetyLimits, State, Supervisor, Transition};
+use crate::safety::{Observation, SafetyLimits, State, Supervisor, Transition};
 use crate::setup::{BaseSource, Setup};
 use crate::shaping::{Command, Shaped, Shaper};
 use crate::stats::LoopStats;
@@ -443,27 +445,20 @@ pub struct RedundantCycle {
     model: VccModel,
     reference: VisualReference,
     features: Validator<StereoFeatures>,
-    joints: Validator<JointState>,
+    /// The joint-state intake (the 6-joint loop's, for 7 joints): validation, the limit
+    /// checks, the newest state, the lease.
+    joint: JointIntake<JOINTS7>,
     supervisor: Supervisor,
-    joint_checks: JointStateChecks<JOINTS7>,
     held: Option<MarkerFeatures>,
     cond_jx: f64,
     conditioning: f64,
-    last_joint: Option<JointState>,
     since_features: u64,
-    since_joint: u64,
     /// The speed and acceleration limits, the ramp to standstill (the 6-joint loop's).
     shaper: Shaper<JOINTS7>,
     cmd_seq: u64,
     session: u64,
-    /// The lease holder the newest accepted joint state named (0 = none).
-    lease_holder: u64,
-    /// The holder reported last ([`RedundantCycle::lease_change`]).
-    lease_reported: u64,
-    /// Since when (ns) the joint states have named another session as the holder.
-    lease_foreign_since: Option<u64>,
     /// The wait reason reported last.
-    wait_reported: Option<Reason>,
+    wait_reported: WaitReporter,
     /// Time the phases (`loop.profile`).
     profile: bool,
     /// Validation and law durations of the last step, ns (profiling on).
@@ -486,23 +481,21 @@ impl RedundantCycle {
             model: setup.model,
             reference: setup.reference,
             features: Validator::new(cfg.feature_rules(&setup.rig.setup.rig)),
-            joints: Validator::new(setup.limits.joint_state_rules()),
-            supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
-            joint_checks: {
+            joint: {
                 let (sf, l) = (&cfg.safety, &setup.limits);
-                JointStateChecks::new(
+                let checks = JointStateChecks::new(
                     l.speed.map(|v| v * sf.overspeed_factor),
                     sf.joint_jump_margin,
                     l.acceleration.map(|a| a * sf.over_acceleration_factor),
                     l.effort.map(|t| t * sf.over_torque_factor),
-                )
+                );
+                JointIntake::new(l.joint_state_rules(), checks)
             },
+            supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
             held: None,
             cond_jx: f64::INFINITY,
             conditioning: f64::NAN,
-            last_joint: None,
             since_features: u64::MAX,
-            since_joint: u64::MAX,
             shaper: {
                 let l = &setup.limits;
                 let dt = cfg.period_ns() as f64 * 1e-9;
@@ -510,61 +503,13 @@ impl RedundantCycle {
             },
             cmd_seq: 0,
             session: 0,
-            lease_holder: 0,
-            lease_reported: 0,
-            lease_foreign_since: None,
-            wait_reported: None,
+            wait_reported: WaitReporter::default(),
             profile: cfg.loop_.profile,
             phases: [0; 2],
             feature_age_ns: [0; 2],
             last_command: JointCommand::default(),
             counters: Counters::default(),
         })
-    }
-
-    /// Sets the session id of the commands (the command lease).
-    pub fn set_session(&mut self, session: u64) {
-        self.session = session;
-    }
-
-    /// The session id of the commands.
-    pub fn session(&self) -> u64 {
-        self.session
-    }
-
-    /// If the robot names another session as its lease holder: that session and for how long
-    /// (ns, up to `now_ns`) it has done so without a break (as
-    /// [`crate::cycle::Cycle::lease_foreign`]; the cycle does not servo meanwhile).
-    pub fn lease_foreign(&self, now_ns: u64) -> Option<(u64, u64)> {
-        self.lease_foreign_since
-            .map(|t| (self.lease_holder, now_ns.saturating_sub(t)))
-    }
-
-    /// The lease holder if it changed since it was last reported (for the log).
-    pub fn lease_change(&mut self) -> Option<u64> {
-        (self.lease_holder != self.lease_reported).then(|| {
-            self.lease_reported = self.lease_holder;
-            self.lease_holder
-        })
-    }
-
-    /// The state machine.
-    pub fn supervisor(&self) -> &Supervisor {
-        &self.supervisor
-    }
-
-    /// The current state.
-    pub fn state(&self) -> State {
-        self.supervisor.state()
-    }
-
-    /// Clears a latched fault (SIGUSR1, as the 6-joint loop).
-    pub fn reset_fault(&mut self) -> Option<Transition> {
-        let t = self.supervisor.reset_fault();
-        if t.is_some() {
-            self.joint_checks.reset();
-        }
-        t
     }
 
     /// The last commanded velocity, rad/s.
@@ -579,7 +524,7 @@ impl RedundantCycle {
 
     /// The newest valid joint state.
     pub fn last_joint(&self) -> Option<&JointState> {
-        self.last_joint.as_ref()
+        self.joint.last()
     }
 
     /// The VCC features of the held frame (`None` before the first frame).
@@ -592,14 +537,9 @@ impl RedundantCycle {
         &self.reference
     }
 
-    /// Cycles since the last valid frame (`u64::MAX` = none yet).
-    pub fn cycles_since_features(&self) -> u64 {
-        self.since_features
-    }
-
     /// Cycles since the last valid joint state (`u64::MAX` = none yet).
     pub fn cycles_since_joint(&self) -> u64 {
-        self.since_joint
+        self.joint.since()
     }
 
     /// The law (its diagnostics).
@@ -607,42 +547,11 @@ impl RedundantCycle {
         &self.law
     }
 
-    /// `max(cond J, cond J_X)` of the last evaluation (NaN: not evaluated, infinity: the law
-    /// failed).
-    pub fn conditioning(&self) -> f64 {
-        self.conditioning
-    }
-
-    /// The stream counters of the feature and joint-state validators.
-    pub fn stream_stats(
-        &self,
-    ) -> (
-        vcc_ipc::validate::ValidatorStats,
-        vcc_ipc::validate::ValidatorStats,
-    ) {
-        (self.features.stats(), self.joints.stats())
-    }
-
     /// The wait reason if it changed since it was last reported (as
     /// [`crate::cycle::Cycle::wait_event`]).
     pub fn wait_event(&mut self) -> Option<WaitEvent> {
         let now = self.supervisor.wait_reason();
-        (now != self.wait_reported).then(|| {
-            self.wait_reported = now;
-            WaitEvent {
-                reason: now,
-                conditioning: self.conditioning,
-            }
-        })
-    }
-
-    /// `CLOCK_MONOTONIC` in ns when profiling, else 0 (no clock read).
-    fn profile_clock(&self) -> u64 {
-        if self.profile {
-            vcc_ipc::clock::monotonic_ns()
-        } else {
-            0
-        }
+        self.wait_reported.event(now, self.conditioning)
     }
 
     /// Fills the cycle's part of a [`ControllerStatus`] (as
@@ -651,16 +560,10 @@ impl RedundantCycle {
         let c = &self.counters;
         s.state = self.supervisor.state().wire() as u32;
         s.faults = self.supervisor.fault_bits();
-        s.cycles = c.cycles;
-        s.features_accepted = c.features_accepted;
-        s.features_rejected = c.features_rejected;
-        s.joint_states_accepted = c.joints_accepted;
-        s.joint_states_rejected = c.joints_rejected;
-        s.commands_sent = c.commands_sent;
-        s.commands_failed = c.commands_failed;
+        c.fill_status(s);
         [s.feature_age_last_ns, s.feature_age_max_ns] = self.feature_age_ns;
         s.last_features_seq = self.features.last_seq().unwrap_or(0);
-        s.last_joint_state_seq = self.joints.last_seq().unwrap_or(0);
+        s.last_joint_state_seq = self.joint.last_seq().unwrap_or(0);
     }
 
     /// The newest features: whether a new frame was accepted, and the rejection cause.
@@ -702,40 +605,9 @@ impl RedundantCycle {
         }
     }
 
-    /// The newest joint state: the rejection cause and the limit fault it latches, if any.
-    fn intake_joint(
-        &mut self,
-        r: Option<Received<JointState>>,
-        now_ns: u64,
-    ) -> (Option<RejectCause>, Option<Reason>) {
-        let Some(r) = r else { return (None, None) };
-        match self.joints.accept(&r, now_ns) {
-            Ok(_) => {
-                let fault = self.joint_checks.check(&r.msg);
-                self.last_joint = Some(r.msg);
-                self.since_joint = 0;
-                self.counters.joints_accepted += 1;
-                let holder = r.msg.lease_session;
-                if holder != 0 && holder != self.session {
-                    self.lease_foreign_since.get_or_insert(now_ns);
-                } else {
-                    self.lease_foreign_since = None;
-                }
-                self.lease_holder = holder;
-                (None, fault)
-            }
-            Err(e) => {
-                let cause = RejectCause::of(&e);
-                self.counters.joints_rejected += 1;
-                self.counters.joint_rejects.add(cause);
-                (Some(cause), JointStateChecks::fault_of_rejection(&e))
-            }
-        }
-    }
-
     /// The law's velocity at the held inputs (`None`: no inputs, or the law failed).
     fn evaluate(&mut self) -> Option<[f64; JOINTS7]> {
-        let (Some(f), Some(j)) = (self.held, self.last_joint) else {
+        let (Some(f), Some(j)) = (self.held, self.joint.last().copied()) else {
             self.conditioning = f64::NAN;
             return None;
         };
@@ -764,11 +636,13 @@ impl RedundantCycle {
     ) -> (JointCommand, Option<Transition>) {
         self.counters.cycles += 1;
         self.since_features = self.since_features.saturating_add(1);
-        self.since_joint = self.since_joint.saturating_add(1);
-        let t0 = self.profile_clock();
+        self.joint.tick();
+        let t0 = profile_clock(self.profile);
         let (features_new, features_rejected) = self.intake_features(features, now_ns);
-        let (joint_rejected, joint_fault) = self.intake_joint(joint, now_ns);
-        let t1 = self.profile_clock();
+        let (joint_rejected, joint_fault) =
+            self.joint
+                .take(joint, now_ns, self.session, &mut self.counters);
+        let t1 = profile_clock(self.profile);
         let want = self.evaluate();
         if self.profile {
             let t2 = vcc_ipc::clock::monotonic_ns();
@@ -780,13 +654,13 @@ impl RedundantCycle {
             self.counters.non_finite += 1;
         }
         // another controller holds the robot: the law's request is not sent
-        let want = want.filter(|_| !non_finite && self.lease_foreign_since.is_none());
+        let want = want.filter(|_| !non_finite && !self.joint.lease_foreign_now());
         let obs = Observation {
             features_new,
             features_rejected,
             cycles_since_features: self.since_features,
             joint_rejected,
-            cycles_since_joint: self.since_joint,
+            cycles_since_joint: self.joint.since(),
             conditioning: (!self.conditioning.is_nan()).then_some(self.conditioning),
             consecutive_overruns,
             joint_fault,
@@ -838,7 +712,7 @@ impl RedundantCycle {
             seq: self.cmd_seq,
             session: self.session,
             cycle: self.counters.cycles,
-            state_seq: self.last_joint.as_ref().map_or(0, |j| j.seq),
+            state_seq: self.joint.last().map_or(0, |j| j.seq),
             mode: mode as u32,
             joints: JOINTS7 as u32,
             values,
@@ -852,19 +726,25 @@ impl LoopCycle for RedundantCycle {
         "redundant kinematic (7 joints)"
     }
     fn set_session(&mut self, session: u64) {
-        RedundantCycle::set_session(self, session);
+        self.session = session;
     }
     fn session(&self) -> u64 {
-        RedundantCycle::session(self)
+        self.session
     }
     fn counters(&self) -> &Counters {
         &self.counters
     }
     fn supervisor(&self) -> &Supervisor {
-        RedundantCycle::supervisor(self)
+        &self.supervisor
     }
+    /// Clears a latched fault (SIGUSR1, as the 6-joint loop); the joint-state checks start
+    /// afresh.
     fn reset_fault(&mut self) -> Option<Transition> {
-        RedundantCycle::reset_fault(self)
+        let t = self.supervisor.reset_fault();
+        if t.is_some() {
+            self.joint.reset_checks();
+        }
+        t
     }
     fn cycles_since_features(&self) -> u64 {
         self.since_features
@@ -882,24 +762,14 @@ impl LoopCycle for RedundantCycle {
         _target_every: u64,
     ) -> CycleEvents {
         let p = ports.poll_some(&mut self.counters, false);
-        let t_recv = self.profile_clock();
+        let t_recv = profile_clock(self.profile);
         let (cmd, transition) = self.step(now_ns, p.features, p.joint, consecutive_overruns);
-        let t_step = self.profile_clock();
+        let t_step = profile_clock(self.profile);
         ports.publish(&cmd, &mut self.counters);
-        let t_pub = self.profile_clock();
-        let phases = self.profile.then(|| {
-            let inner = self.phases;
-            Phases {
-                receive: t_recv.saturating_sub(now_ns),
-                validation: inner[0],
-                controller: inner[1],
-                shaping: t_step
-                    .saturating_sub(t_recv)
-                    .saturating_sub(inner[0] + inner[1]),
-                publish: t_pub.saturating_sub(t_step),
-                end_ns: t_pub,
-            }
-        });
+        let t_pub = profile_clock(self.profile);
+        let phases = self
+            .profile
+            .then(|| Phases::of([now_ns, t_recv, t_step, t_pub], self.phases));
         CycleEvents {
             transition,
             target: None,
@@ -908,10 +778,11 @@ impl LoopCycle for RedundantCycle {
         }
     }
     fn lease_change(&mut self) -> Option<u64> {
-        RedundantCycle::lease_change(self)
+        self.joint.lease_change()
     }
+    /// As [`crate::cycle::Cycle::lease_foreign`]: the cycle does not servo meanwhile.
     fn lease_foreign(&self, now_ns: u64) -> Option<(u64, u64)> {
-        RedundantCycle::lease_foreign(self, now_ns)
+        self.joint.lease_foreign(now_ns)
     }
     fn build_status(
         &self,
@@ -926,8 +797,10 @@ impl LoopCycle for RedundantCycle {
         // the joint states keep the validator's stream and the lease current
         let joint = ports.poll_some(&mut self.counters, false).joint;
         let now_ns = vcc_ipc::clock::monotonic_ns();
-        self.since_joint = self.since_joint.saturating_add(1);
-        let _ = self.intake_joint(joint, now_ns);
+        self.joint.tick();
+        let _ = self
+            .joint
+            .take(joint, now_ns, self.session, &mut self.counters);
         let (cmd, at_rest) = self.ramp_command(now_ns);
         ports.publish(&cmd, &mut self.counters);
         at_rest
@@ -945,13 +818,14 @@ impl LoopCycle for RedundantCycle {
         vcc_ipc::validate::ValidatorStats,
         vcc_ipc::validate::ValidatorStats,
     ) {
-        RedundantCycle::stream_stats(self)
+        (self.features.stats(), self.joint.stats())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::safety::Reason;
     use vcc_ipc::ports::PublisherId;
 
     const PANDA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/panda.urdf");

@@ -11,6 +11,7 @@ use vcc_core::so3;
 use vcc_ipc::msgs::{ControllerState, ControllerStatus};
 use vcc_ipc::reject::{RejectCause, RejectCounts};
 
+use crate::app::LoopCycle;
 use crate::cycle::{Counters, Cycle};
 use crate::redundant::RedundantCycle;
 use crate::safety::{Reason, State, Supervisor, Transition};
@@ -29,6 +30,23 @@ struct Common<'a> {
     last_joint: Option<&'a JointState>,
     counters: &'a Counters,
     targets: &'a TargetCounters,
+}
+
+/// The visual error and `cond(J_X)` of a measurement of the held frame.
+fn set_measurement(s: &mut ControllerStatus, m: &vcc_core::control::VisualMeasurement) {
+    s.e = m.e.into();
+    s.e_lin_px = m.e.fixed_rows::<3>(0).norm();
+    s.e_ang_rad = m.e.fixed_rows::<3>(3).norm();
+    s.cond_jx = m.cond_jx;
+}
+
+/// No visual error, `cond(J_X)` or `cond(J)` (NaN) until a measurement fills them.
+fn clear_error(s: &mut ControllerStatus) {
+    s.e = [f64::NAN; 6];
+    s.e_lin_px = f64::NAN;
+    s.e_ang_rad = f64::NAN;
+    s.cond_jx = f64::NAN;
+    s.cond_j = f64::NAN;
 }
 
 /// The reference's features and orientation (NaN without a VCC reference).
@@ -129,11 +147,7 @@ impl StatusBuilder {
         s.controller = controller_code(ctrl.kind());
 
         // The visual error, cond(J_X) and cond(J) of the held frame.
-        s.e = [f64::NAN; 6];
-        s.e_lin_px = f64::NAN;
-        s.e_ang_rad = f64::NAN;
-        s.cond_jx = f64::NAN;
-        s.cond_j = f64::NAN;
+        clear_error(s);
         let q = cycle
             .last_joint()
             .map(|j| vcc_core::Vec6::from(vcc_ipc::msgs::first6(&j.q)));
@@ -145,10 +159,7 @@ impl StatusBuilder {
             }
             (_, Some(f), Some(r)) => {
                 if let Ok(m) = ctrl.chain().measure(f, r) {
-                    s.e = m.e.into();
-                    s.e_lin_px = m.e.fixed_rows::<3>(0).norm();
-                    s.e_ang_rad = m.e.fixed_rows::<3>(3).norm();
-                    s.cond_jx = m.cond_jx;
+                    set_measurement(s, &m);
                     if let Some(q) = q {
                         s.cond_j = ctrl
                             .chain()
@@ -206,18 +217,11 @@ impl StatusBuilder {
         );
         let s = &mut self.msg;
         s.controller = controller_code(vcc_core::control::ControllerKind::Kinematic);
-        s.e = [f64::NAN; 6];
-        s.e_lin_px = f64::NAN;
-        s.e_ang_rad = f64::NAN;
-        s.cond_jx = f64::NAN;
-        s.cond_j = f64::NAN;
+        clear_error(s);
         if let Some(f) = cycle.held_features()
             && let Ok(m) = cycle.law().measure(f, cycle.reference())
         {
-            s.e = m.e.into();
-            s.e_lin_px = m.e.fixed_rows::<3>(0).norm();
-            s.e_ang_rad = m.e.fixed_rows::<3>(3).norm();
-            s.cond_jx = m.cond_jx;
+            set_measurement(s, &m);
             s.cond_j = cycle.law().diagnostics().cond_j;
         }
         set_reference(s, Some(cycle.reference()));
