@@ -11,17 +11,19 @@
 //!   either the 6-joint [`Setup`] (unchanged: UR5, UR10e, any 6-joint file; every 6-joint
 //!   result stays bit-identical because that path is not touched) or a [`RedundantSetup`]
 //!   (7 joints): rig, base, start, goal, limits.
-//! * **Cycle**: the 6-joint [`crate::cycle::Cycle`] (registry controllers, shaper, supervisor)
-//!   stays as it is; the 7-joint arm has its own [`RedundantCycle`] around
-//!   [`vcc_core::control::redundant::RedundantLaw`]`<7>` (minimum norm + joint centring,
-//!   saturation in the null space, docs/method.md §7.2), with fixed-size arrays of 7 only: no
-//!   heap, no `dyn`, nothing allocated per cycle (`tests/no_alloc_rt.rs`). Its state machine is
-//!   the 6-joint loop's [`Supervisor`] (its observation is joint-count free: Waiting, Servoing,
-//!   Holding, Fault with the `[safety]` thresholds, stale/invalid inputs, `max(cond J, cond
-//!   J_X)` hysteresis, overruns, SIGUSR1 reset) with the joint-state faults of
-//!   [`JointStateChecks`]`<7>` (position limit, joint jump, overspeed, over-acceleration,
-//!   over-torque against the effective limits); its shaping is a speed clamp and an acceleration limit per joint, the ramp to
-//!   standstill at `limits.hold_deceleration`.
+//! * **Cycle**: the 6-joint [`crate::cycle::Cycle`] (registry controllers) and the 7-joint
+//!   [`RedundantCycle`] around [`vcc_core::control::redundant::RedundantLaw`]`<7>` (minimum
+//!   norm + joint centring, saturation in the null space, docs/method.md §7.2) are two types
+//!   over the same parts, generic over the joint count: the [`Supervisor`] (its observation is
+//!   joint-count free: Waiting, Servoing, Holding, Fault with the `[safety]` thresholds,
+//!   stale/invalid inputs, `max(cond J, cond J_X)` hysteresis, overruns, SIGUSR1 reset), the
+//!   joint-state intake [`crate::cycle::JointIntake`]`<7>` (validation, the faults of
+//!   [`JointStateChecks`]`<7>`: position limit, joint jump, overspeed, over-acceleration,
+//!   over-torque against the effective limits; the command lease), the shaper
+//!   [`crate::shaping::Shaper`]`<7>` (speed clamp, acceleration limit, the ramp to standstill
+//!   at `limits.hold_deceleration`, a hold at rest), the wait reporter and the status counts.
+//!   Fixed-size arrays only: no heap, no `dyn`, nothing allocated per cycle
+//!   (`tests/no_alloc_rt.rs`).
 //! * **Process**: `vcc rt` / `vcc-rt` dispatch on the set-up; both cycles run in the one
 //!   process driver [`crate::app::run`] through [`crate::app::LoopCycle`] (static dispatch):
 //!   absolute `clock_nanosleep` deadlines and the overrun policy, the status/log thread (every
@@ -38,13 +40,13 @@
 //!   for 6 joints. The goal is `[goal]` relative to the start pose (`robot.q_ref` is 6-joint and
 //!   not used).
 //!
-//! What remains for one shared code path (the next session): `shaping.rs` (the same clamp and
-//! acceleration limit, plus the torque clamp and the hold command at zero), `status.rs` (the
-//! `ControllerStatus` publisher: `vcc monitor`, the demo's `Running` wait) and `app.rs`
-//! (absolute `clock_nanosleep` deadlines, the log/status thread, the lease wait, the summary)
-//! over `[f64; MAX_JOINTS]` with an active count `n`, and `config.rs` arrays of 7; then the
-//! 7-joint `Controller` variant in the one [`crate::cycle::Cycle`] and this module's cycle goes.
-//! (`cycle.rs`'s `JointStateChecks<N>` already serves both.)
+//! What remains different: the feature intake (the 7-joint one keeps `cond(J_X)` of each
+//! frame for the law's conditioning, the 6-joint one the corner pixels the classical law
+//! needs), the command message (7 values), no Target service for 7 joints (it servos to the
+//! configuration's goal), no torque output, and `config.rs`'s `[limits]` arrays of 6 (joint 7
+//! takes the 6th entry). One `Cycle` over `[f64; MAX_JOINTS]` with an active count, or the
+//! 7-joint law as a registry `Controller` variant, would remove the second cycle type; the
+//! process code is already one.
 
 use std::path::{Path, PathBuf};
 
@@ -1015,5 +1017,43 @@ mod tests {
             tr.map(|t| (t.to, t.reason)),
             Some((State::Fault, Reason::JointJump))
         );
+    }
+
+    #[test]
+    fn a_robot_held_by_another_session_is_not_servoed_and_the_wait_is_timed() {
+        let c = cfg();
+        let s = resolve_redundant(&c, Path::new(".")).unwrap();
+        let mut cy = RedundantCycle::new(&c, &s).unwrap();
+        cy.set_session(0x1111);
+        let t0 = vcc_ipc::clock::monotonic_ns();
+        let ms = 1_000_000;
+        let q = Q_START_7;
+        let held = |k: u64, holder: u64| {
+            let mut j = joint(&q, k, t0 + k * ms);
+            j.msg.lease_session = holder;
+            j
+        };
+        for k in 0..200u64 {
+            let t = t0 + k * ms;
+            let f = (k % 33 == 0).then(|| features(&s, &s.start, k + 1, t));
+            let (cmd, _) = cy.step(t, f, Some(held(k + 1, 0x2222)), 0);
+            assert!(cmd.values.iter().all(|v| *v == 0.0), "cycle {k}: {cmd:?}");
+        }
+        assert_eq!(cy.counters.servo_cycles, 0);
+        let (holder, waited) = cy.lease_foreign(t0 + 200 * ms).unwrap();
+        assert_eq!(holder, 0x2222);
+        // named since the first state (at t0)
+        assert_eq!(waited, 200 * ms);
+        assert_eq!(cy.lease_change(), Some(0x2222));
+        assert_eq!(cy.lease_change(), None);
+        // the lease is ours: the law's command goes out
+        for k in 200..300u64 {
+            let t = t0 + k * ms;
+            let f = (k % 33 == 0).then(|| features(&s, &s.start, k + 1, t));
+            cy.step(t, f, Some(held(k + 1, 0x1111)), 0);
+        }
+        assert!(cy.lease_foreign(t0 + 300 * ms).is_none());
+        assert!(cy.counters.servo_cycles > 50, "{:?}", cy.counters);
+        assert!(cy.command().iter().any(|v| v.abs() > 1e-4));
     }
 }
