@@ -117,7 +117,11 @@ fn the_panda_demo_converges_with_joint_limits_respected() {
         "vcc demo --robot panda failed: {text}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // converged includes vcc-rt's ControllerStatus saying `running` (the 7-joint loop
+    // publishes it, as the 6-joint one)
     assert!(text.contains("converged at t ="), "{text}");
+    assert!(number_after(&text, "vcc-rt status:") > 10.0, "{text}");
+    assert!(text.contains("last state running"), "{text}");
     let initial = number_after(&text, "initial error: |e_lin| =");
     let final_px = number_after(&text, "final error: |e_lin| =");
     let final_deg = number_after(&text[text.find("final error").unwrap()..], "orientation");

@@ -157,6 +157,7 @@ pub(super) fn run(
     let joint_sub = Topic::<JointState>::open(&node, domain)?.subscriber(None)?;
     let status_sub = Topic::<ControllerStatus>::open(&node, domain)?.subscriber(None)?;
     let mut running = false;
+    let (mut statuses, mut last_state) = (0u64, "none");
     let pos = *s.arm.chain.position_limits();
     let speed = s.arm.chain.limits().speed;
     let mut lim = JointLimitReport {
@@ -209,6 +210,8 @@ pub(super) fn run(
         }
         while let Ok(Some(st)) = status_sub.receive() {
             running = st.msg.controller_state() == Some(ControllerState::Running);
+            statuses += 1;
+            last_state = st.msg.state_name();
         }
         let Ok(Some((mp, _))) = pose_sub.receive_latest() else {
             continue;
@@ -291,6 +294,10 @@ pub(super) fn run(
             .map(|x| format!("{x:.4}"))
             .collect::<Vec<_>>()
             .join(", ")
+    )?;
+    writeln!(
+        out,
+        "vcc-rt status: {statuses} ControllerStatus samples, last state {last_state}"
     )?;
     match &summary {
         // vcc-rt's summary (`vcc_rt::app::Summary`, the same for 6 and 7 joints)
