@@ -46,7 +46,8 @@ fn config(domain: &str, model: Option<&str>) -> Config {
     c.robot.model = model.map(str::to_owned);
     c.ipc.domain = domain.to_owned();
     c.loop_.realtime = vcc_rt::config::RealtimeMode::Off;
-    c.loop_.duration_s = 30.0;
+    // long enough for running -> fault -> reset -> running (about 1 s) on a loaded machine
+    c.loop_.duration_s = 4.0;
     c.loop_.status_every = 20;
     c
 }
@@ -81,7 +82,7 @@ fn drive(
     let mut frame = StereoFeatures::default();
     frame.set_observation(&obs);
     let mut states: Vec<String> = Vec::new();
-    let (mut seq, mut fseq) = (0u64, 0u64);
+    let (mut seq, mut fseq, mut last_frame_ns) = (0u64, 0u64, 0u64);
     // 0: until running, 1: bad joint states until fault, 2: good ones again, 3: reset sent
     let mut phase = 0;
     let mut servo_again = false;
@@ -105,7 +106,8 @@ fn drive(
             js.q[0] = q_bad;
         }
         let _ = j_pub.publish(&js);
-        if seq % 33 == 1 {
+        if now.saturating_sub(last_frame_ns) >= 33_000_000 {
+            last_frame_ns = now;
             fseq += 1;
             let mut f = frame;
             f.seq = fseq;
@@ -235,8 +237,7 @@ fn the_loop_thread_logs_nothing_for_six_and_seven_joints() {
     let pid = std::process::id();
 
     // 6 joints: the built-in UR5
-    let mut cfg = config(&format!("quiet6-{pid}"), None);
-    cfg.loop_.duration_s = 4.0;
+    let cfg = config(&format!("quiet6-{pid}"), None);
     let s = vcc_rt::setup::resolve(&cfg, Path::new(".")).unwrap();
     let (rig, marker, start) = (s.rig.setup, s.marker, s.start);
     let cycle = vcc_rt::cli::six_joint_cycle(&cfg, s).unwrap();
@@ -245,8 +246,7 @@ fn the_loop_thread_logs_nothing_for_six_and_seven_joints() {
 
     // 7 joints: the Franka Panda
     let panda = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/panda.urdf");
-    let mut cfg = config(&format!("quiet7-{pid}"), Some(panda));
-    cfg.loop_.duration_s = 4.0;
+    let cfg = config(&format!("quiet7-{pid}"), Some(panda));
     let s = vcc_rt::redundant::resolve_redundant(&cfg, Path::new(".")).unwrap();
     let cycle = vcc_rt::redundant::RedundantCycle::new(&cfg, &s).unwrap();
     let q = vcc_rt::redundant::Q_START_7;
