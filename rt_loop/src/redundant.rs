@@ -11,19 +11,27 @@
 //!   either the 6-joint [`Setup`] (unchanged: UR5, UR10e, any 6-joint file; every 6-joint
 //!   result stays bit-identical because that path is not touched) or a [`RedundantSetup`]
 //!   (7 joints): rig, base, start, goal, limits.
-//! * **Cycle**: the 6-joint [`crate::cycle::Cycle`] (registry controllers, shaper, supervisor)
-//!   stays as it is; the 7-joint arm has its own [`RedundantCycle`] around
-//!   [`vcc_core::control::redundant::RedundantLaw`]`<7>` (minimum norm + joint centring,
-//!   saturation in the null space, docs/method.md §7.2), with fixed-size arrays of 7 only: no
-//!   heap, no `dyn`, nothing allocated per cycle (`tests/no_alloc_rt.rs`). Its state machine is
-//!   the 6-joint loop's [`Supervisor`] (its observation is joint-count free: Waiting, Servoing,
-//!   Holding, Fault with the `[safety]` thresholds, stale/invalid inputs, `max(cond J, cond
-//!   J_X)` hysteresis, overruns, SIGUSR1 reset) with the joint-state faults of
-//!   [`JointStateChecks`]`<7>` (position limit, joint jump, overspeed, over-acceleration,
-//!   over-torque against the effective limits); its shaping is a speed clamp and an acceleration limit per joint, the ramp to
-//!   standstill at `limits.hold_deceleration`.
-//! * **Process**: `vcc rt` / `vcc-rt` dispatch on the set-up ([`run_process`] for 7 joints);
-//!   the ports are the same [`crate::ports::CyclePorts`].
+//! * **Cycle**: the 6-joint [`crate::cycle::Cycle`] (registry controllers) and the 7-joint
+//!   [`RedundantCycle`] around [`vcc_core::control::redundant::RedundantLaw`]`<7>` (minimum
+//!   norm + joint centring, saturation in the null space, docs/method.md §7.2) are two types
+//!   over the same parts, generic over the joint count: the [`Supervisor`] (its observation is
+//!   joint-count free: Waiting, Servoing, Holding, Fault with the `[safety]` thresholds,
+//!   stale/invalid inputs, `max(cond J, cond J_X)` hysteresis, overruns, SIGUSR1 reset), the
+//!   joint-state intake [`crate::cycle::JointIntake`]`<7>` (validation, the faults of
+//!   [`JointStateChecks`]`<7>`: position limit, joint jump, overspeed, over-acceleration,
+//!   over-torque against the effective limits; the command lease), the shaper
+//!   [`crate::shaping::Shaper`]`<7>` (speed clamp, acceleration limit, the ramp to standstill
+//!   at `limits.hold_deceleration`, a hold at rest), the wait reporter and the status counts.
+//!   Fixed-size arrays only: no heap, no `dyn`, nothing allocated per cycle
+//!   (`tests/no_alloc_rt.rs`).
+//! * **Process**: `vcc rt` / `vcc-rt` dispatch on the set-up; both cycles run in the one
+//!   process driver [`crate::app::run`] through [`crate::app::LoopCycle`] (static dispatch):
+//!   absolute `clock_nanosleep` deadlines and the overrun policy, the status/log thread (every
+//!   transition, wait reason, lease change and fault reset goes through its event queue:
+//!   nothing is formatted in the loop thread), the `ControllerStatus` publisher
+//!   ([`crate::status::StatusBuilder::build_redundant`]: `vcc monitor`, the demo's `Running`
+//!   wait), the lease wait (exit 73), `loop.profile`, the no-work baseline and the same
+//!   [`crate::app::Summary`]; the ports are the same [`crate::ports::CyclePorts`].
 //! * **Limits** ([`Limits7`]): position, velocity and effort from the model; the configuration's
 //!   `[limits]` arrays (6 entries, their defaults the UR5's) tighten them where they are tighter,
 //!   joint 7 taking the 6th entry; they never loosen the model's.
@@ -32,13 +40,13 @@
 //!   for 6 joints. The goal is `[goal]` relative to the start pose (`robot.q_ref` is 6-joint and
 //!   not used).
 //!
-//! What remains for one shared code path (the next session): `shaping.rs` (the same clamp and
-//! acceleration limit, plus the torque clamp and the hold command at zero), `status.rs` (the
-//! `ControllerStatus` publisher: `vcc monitor`, the demo's `Running` wait) and `app.rs`
-//! (absolute `clock_nanosleep` deadlines, the log/status thread, the lease wait, the summary)
-//! over `[f64; MAX_JOINTS]` with an active count `n`, and `config.rs` arrays of 7; then the
-//! 7-joint `Controller` variant in the one [`crate::cycle::Cycle`] and this module's cycle goes.
-//! (`cycle.rs`'s `JointStateChecks<N>` already serves both.)
+//! What remains different: the feature intake (the 7-joint one keeps `cond(J_X)` of each
+//! frame for the law's conditioning, the 6-joint one the corner pixels the classical law
+//! needs), the command message (7 values), no Target service for 7 joints (it servos to the
+//! configuration's goal), no torque output, and `config.rs`'s `[limits]` arrays of 6 (joint 7
+//! takes the 6th entry). One `Cycle` over `[f64; MAX_JOINTS]` with an active count, or the
+//! 7-joint law as a registry `Controller` variant, would remove the second cycle type; the
+//! process code is already one.
 
 use std::path::{Path, PathBuf};
 
@@ -52,16 +60,25 @@ use vcc_core::robot::placement::{facing_pose, workspace_centre};
 use vcc_core::so3::exp;
 use vcc_core::vcc::{MarkerFeatures, VccModel};
 use vcc_core::{Vec3, Vec6};
-use vcc_ipc::msgs::{CommandMode, JointCommand, JointState, MAX_JOINTS, StereoFeatures};
+use vcc_ipc::Received;
+use vcc_ipc::msgs::{
+    CommandMode, ControllerStatus, JointCommand, JointState, MAX_JOINTS, StereoFeatures,
+};
 use vcc_ipc::validate::{JointStateRules, Validator};
-use vcc_ipc::{Domain, Received, Topic};
 use vcc_rig::{RigDocument, resolve_rig_document};
 
+use crate::app::LoopCycle;
 use crate::config::{BaseMode, Config, ConfigError};
-use crate::cycle::{Counters, JointStateChecks};
-use crate::ports::CyclePorts;
-use crate::safety::{Observation, Reason, SafetyLimits, State, Supervisor, Transition};
+use crate::cycle::{
+    Counters, JointIntake, JointStateChecks, WaitEvent, WaitReporter, profile_clock,
+};
+use crate::ports::{CycleEvents, CyclePorts, Phases};
+use crate::safety::{Observation, SafetyLimits, State, Supervisor, Transition};
 use crate::setup::{BaseSource, Setup};
+use crate::shaping::{Command, Shaped, Shaper};
+use crate::stats::LoopStats;
+use crate::status::StatusBuilder;
+use crate::target::TargetCounters;
 use vcc_ipc::reject::RejectCause;
 
 /// Joints of the redundant arm.
@@ -416,49 +433,45 @@ impl RedundantSetup {
     }
 }
 
-/// Counters of the 7-joint cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Counters7 {
-    /// Cycles run.
-    pub cycles: u64,
-    /// Cycles in which the law's command was sent (Servoing).
-    pub servo_cycles: u64,
-    /// Cycles with a law error.
-    pub law_errors: u64,
-    /// Commands with a joint clamped to its speed or acceleration limit.
-    pub clamped: u64,
-}
-
 /// The real-time cycle of the 7-joint arm: validated features and joint state in, the redundant
 /// law's joint velocity (speed and acceleration limited) out, as a `vcc.JointCommand.v3` with
 /// `joints = 7`. The state machine is the 6-joint loop's [`Supervisor`] (Waiting, Servoing,
-/// Holding, Fault; `[safety]` thresholds): the law's command goes out only in Servoing, every
-/// other state ramps to standstill at `limits.hold_deceleration`. Allocation-free: everything is
-/// fixed-size.
+/// Holding, Fault; `[safety]` thresholds): the law's command goes out only in Servoing (and
+/// only while no other controller holds the robot's lease), every other state ramps to
+/// standstill at `limits.hold_deceleration`. It runs in the same process driver as the 6-joint
+/// [`crate::cycle::Cycle`] ([`crate::app::run`] through [`crate::app::LoopCycle`]).
+/// Allocation-free: everything is fixed-size.
 #[derive(Debug, Clone)]
 pub struct RedundantCycle {
     law: RedundantLaw<JOINTS7>,
     model: VccModel,
     reference: VisualReference,
-    limits: Limits7,
     features: Validator<StereoFeatures>,
-    joints: Validator<JointState>,
+    /// The joint-state intake (the 6-joint loop's, for 7 joints): validation, the limit
+    /// checks, the newest state, the lease.
+    joint: JointIntake<JOINTS7>,
     supervisor: Supervisor,
-    joint_checks: JointStateChecks<JOINTS7>,
     held: Option<MarkerFeatures>,
     cond_jx: f64,
     conditioning: f64,
-    last_joint: Option<JointState>,
     since_features: u64,
-    since_joint: u64,
-    dt: f64,
-    cmd: [f64; JOINTS7],
+    /// The speed and acceleration limits, the ramp to standstill (the 6-joint loop's).
+    shaper: Shaper<JOINTS7>,
     cmd_seq: u64,
     session: u64,
-    /// Receive counters (the ports count skips and errors here).
-    pub io: Counters,
-    /// The cycle's own counters.
-    pub counters: Counters7,
+    /// The wait reason reported last.
+    wait_reported: WaitReporter,
+    /// Time the phases (`loop.profile`).
+    profile: bool,
+    /// Validation and law durations of the last step, ns (profiling on).
+    phases: [u64; 2],
+    /// Age (now - capture) of the newest accepted features, ns, and the largest.
+    feature_age_ns: [u64; 2],
+    /// The last command message built (for the status).
+    last_command: JointCommand,
+    /// The counters (the 6-joint loop's: `controller_errors` counts law errors,
+    /// `commands_clamped` commands a speed or acceleration limit changed).
+    pub counters: Counters,
 }
 
 impl RedundantCycle {
@@ -469,71 +482,66 @@ impl RedundantCycle {
             law: setup.law(cfg)?,
             model: setup.model,
             reference: setup.reference,
-            limits: setup.limits,
             features: Validator::new(cfg.feature_rules(&setup.rig.setup.rig)),
-            joints: Validator::new(setup.limits.joint_state_rules()),
-            supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
-            joint_checks: {
+            joint: {
                 let (sf, l) = (&cfg.safety, &setup.limits);
-                JointStateChecks::new(
+                let checks = JointStateChecks::new(
                     l.speed.map(|v| v * sf.overspeed_factor),
                     sf.joint_jump_margin,
                     l.acceleration.map(|a| a * sf.over_acceleration_factor),
                     l.effort.map(|t| t * sf.over_torque_factor),
-                )
+                );
+                JointIntake::new(l.joint_state_rules(), checks)
             },
+            supervisor: Supervisor::new(SafetyLimits::from_config(cfg)),
             held: None,
             cond_jx: f64::INFINITY,
             conditioning: f64::NAN,
-            last_joint: None,
             since_features: u64::MAX,
-            since_joint: u64::MAX,
-            dt: 1.0 / f64::from(cfg.loop_.rate_hz),
-            cmd: [0.0; JOINTS7],
+            shaper: {
+                let l = &setup.limits;
+                let dt = cfg.period_ns() as f64 * 1e-9;
+                Shaper::with_limits(l.speed, l.acceleration, l.effort, l.hold_deceleration, dt)
+            },
             cmd_seq: 0,
             session: 0,
-            io: Counters::default(),
-            counters: Counters7::default(),
+            wait_reported: WaitReporter::default(),
+            profile: cfg.loop_.profile,
+            phases: [0; 2],
+            feature_age_ns: [0; 2],
+            last_command: JointCommand::default(),
+            counters: Counters::default(),
         })
     }
 
-    /// Sets the session id of the commands (the command lease).
-    pub fn set_session(&mut self, session: u64) {
-        self.session = session;
-    }
-
-    /// The session id of the commands.
-    pub fn session(&self) -> u64 {
-        self.session
-    }
-
-    /// The state machine.
-    pub fn supervisor(&self) -> &Supervisor {
-        &self.supervisor
-    }
-
-    /// The current state.
-    pub fn state(&self) -> State {
-        self.supervisor.state()
-    }
-
-    /// Clears a latched fault (SIGUSR1, as the 6-joint loop).
-    pub fn reset_fault(&mut self) -> Option<Transition> {
-        let t = self.supervisor.reset_fault();
-        if t.is_some() {
-            self.joint_checks.reset();
-        }
-        t
-    }
-
     /// The last commanded velocity, rad/s.
-    pub fn command(&self) -> &[f64; JOINTS7] {
-        &self.cmd
+    pub fn command(&self) -> [f64; JOINTS7] {
+        self.shaper.last_velocity()
+    }
+
+    /// The last command message built (published, or attempted).
+    pub fn last_command(&self) -> &JointCommand {
+        &self.last_command
     }
 
     /// The newest valid joint state.
     pub fn last_joint(&self) -> Option<&JointState> {
-        self.last_joint.as_ref()
+        self.joint.last()
+    }
+
+    /// The VCC features of the held frame (`None` before the first frame).
+    pub fn held_features(&self) -> Option<&MarkerFeatures> {
+        self.held.as_ref()
+    }
+
+    /// The visual reference (the configuration's goal).
+    pub fn reference(&self) -> &VisualReference {
+        &self.reference
+    }
+
+    /// Cycles since the last valid joint state (`u64::MAX` = none yet).
+    pub fn cycles_since_joint(&self) -> u64 {
+        self.joint.since()
     }
 
     /// The law (its diagnostics).
@@ -541,10 +549,23 @@ impl RedundantCycle {
         &self.law
     }
 
-    /// `max(cond J, cond J_X)` of the last evaluation (NaN: not evaluated, infinity: the law
-    /// failed).
-    pub fn conditioning(&self) -> f64 {
-        self.conditioning
+    /// The wait reason if it changed since it was last reported (as
+    /// [`crate::cycle::Cycle::wait_event`]).
+    pub fn wait_event(&mut self) -> Option<WaitEvent> {
+        let now = self.supervisor.wait_reason();
+        self.wait_reported.event(now, self.conditioning)
+    }
+
+    /// Fills the cycle's part of a [`ControllerStatus`] (as
+    /// [`crate::cycle::Cycle::fill_status`]).
+    pub fn fill_status(&self, s: &mut ControllerStatus) {
+        let c = &self.counters;
+        s.state = self.supervisor.state().wire() as u32;
+        s.faults = self.supervisor.fault_bits();
+        c.fill_status(s);
+        [s.feature_age_last_ns, s.feature_age_max_ns] = self.feature_age_ns;
+        s.last_features_seq = self.features.last_seq().unwrap_or(0);
+        s.last_joint_state_seq = self.joint.last_seq().unwrap_or(0);
     }
 
     /// The newest features: whether a new frame was accepted, and the rejection cause.
@@ -557,15 +578,16 @@ impl RedundantCycle {
         let ok = self
             .features
             .accept(&r, now_ns)
-            .and_then(|_| r.msg.to_observation())
+            .and_then(|a| Ok((a, r.msg.to_observation()?)))
             .map_err(|e| RejectCause::of(&e))
-            .and_then(|obs| {
+            .and_then(|(a, obs)| {
                 self.model
                     .marker_features(&obs)
+                    .map(|f| (a, f))
                     .map_err(|_| RejectCause::Unusable)
             });
         match ok {
-            Ok(f) => {
+            Ok((a, f)) => {
                 // J_X's conditioning changes with the frame only
                 self.cond_jx = self
                     .law
@@ -573,44 +595,21 @@ impl RedundantCycle {
                     .map_or(f64::INFINITY, |m| m.cond_jx);
                 self.held = Some(f);
                 self.since_features = 0;
-                self.io.features_accepted += 1;
+                self.feature_age_ns = [a.age_ns, self.feature_age_ns[1].max(a.age_ns)];
+                self.counters.features_accepted += 1;
                 (true, None)
             }
             Err(cause) => {
-                self.io.features_rejected += 1;
-                self.io.feature_rejects.add(cause);
+                self.counters.features_rejected += 1;
+                self.counters.feature_rejects.add(cause);
                 (false, Some(cause))
-            }
-        }
-    }
-
-    /// The newest joint state: the rejection cause and the limit fault it latches, if any.
-    fn intake_joint(
-        &mut self,
-        r: Option<Received<JointState>>,
-        now_ns: u64,
-    ) -> (Option<RejectCause>, Option<Reason>) {
-        let Some(r) = r else { return (None, None) };
-        match self.joints.accept(&r, now_ns) {
-            Ok(_) => {
-                let fault = self.joint_checks.check(&r.msg);
-                self.last_joint = Some(r.msg);
-                self.since_joint = 0;
-                self.io.joints_accepted += 1;
-                (None, fault)
-            }
-            Err(e) => {
-                let cause = RejectCause::of(&e);
-                self.io.joints_rejected += 1;
-                self.io.joint_rejects.add(cause);
-                (Some(cause), JointStateChecks::fault_of_rejection(&e))
             }
         }
     }
 
     /// The law's velocity at the held inputs (`None`: no inputs, or the law failed).
     fn evaluate(&mut self) -> Option<[f64; JOINTS7]> {
-        let (Some(f), Some(j)) = (self.held, self.last_joint) else {
+        let (Some(f), Some(j)) = (self.held, self.joint.last().copied()) else {
             self.conditioning = f64::NAN;
             return None;
         };
@@ -621,26 +620,11 @@ impl RedundantCycle {
                 Some(core::array::from_fn(|i| v[i]))
             }
             Err(_) => {
-                self.counters.law_errors += 1;
+                self.counters.controller_errors += 1;
                 self.conditioning = f64::INFINITY;
                 None
             }
         }
-    }
-
-    /// Moves the command towards `want`, each joint within its speed limit and by at most
-    /// `rate * dt`; true if a joint was clamped.
-    fn shape(&mut self, want: &[f64; JOINTS7], rate: &[f64; JOINTS7]) -> bool {
-        let mut clamped = false;
-        for j in 0..JOINTS7 {
-            let s = self.limits.speed[j];
-            let v = want[j].clamp(-s, s);
-            let dv = rate[j] * self.dt;
-            let out = v.clamp(self.cmd[j] - dv, self.cmd[j] + dv);
-            clamped |= out != want[j];
-            self.cmd[j] = out;
-        }
-        clamped
     }
 
     /// One cycle at `now_ns` with the newest samples (`None` = nothing new) and the current run
@@ -654,207 +638,196 @@ impl RedundantCycle {
     ) -> (JointCommand, Option<Transition>) {
         self.counters.cycles += 1;
         self.since_features = self.since_features.saturating_add(1);
-        self.since_joint = self.since_joint.saturating_add(1);
+        self.joint.tick();
+        let t0 = profile_clock(self.profile);
         let (features_new, features_rejected) = self.intake_features(features, now_ns);
-        let (joint_rejected, joint_fault) = self.intake_joint(joint, now_ns);
+        let (joint_rejected, joint_fault) =
+            self.joint
+                .take(joint, now_ns, self.session, &mut self.counters);
+        let t1 = profile_clock(self.profile);
         let want = self.evaluate();
+        if self.profile {
+            let t2 = vcc_ipc::clock::monotonic_ns();
+            self.phases = [t1.saturating_sub(t0), t2.saturating_sub(t1)];
+        }
         // never passed on: a non-finite velocity latches the fault (the law checks it already)
         let non_finite = want.is_some_and(|v| !v.iter().all(|x| x.is_finite()));
-        let want = want.filter(|_| !non_finite);
+        if non_finite {
+            self.counters.non_finite += 1;
+        }
+        // another controller holds the robot: the law's request is not sent
+        let want = want.filter(|_| !non_finite && !self.joint.lease_foreign_now());
         let obs = Observation {
             features_new,
             features_rejected,
             cycles_since_features: self.since_features,
             joint_rejected,
-            cycles_since_joint: self.since_joint,
+            cycles_since_joint: self.joint.since(),
             conditioning: (!self.conditioning.is_nan()).then_some(self.conditioning),
             consecutive_overruns,
             joint_fault,
             non_finite_output: non_finite,
         };
         let transition = self.supervisor.step(&obs);
-        match (self.supervisor.state(), want) {
+        let command = match (self.supervisor.state(), want) {
             (State::Servoing, Some(v)) => {
                 self.counters.servo_cycles += 1;
-                let acc = self.limits.acceleration;
-                if self.shape(&v, &acc) {
-                    self.counters.clamped += 1;
+                let shaped = self.shaper.shape(&Command::Velocity(v));
+                if matches!(shaped, Shaped::Ok { clamped: true, .. }) {
+                    self.counters.commands_clamped += 1;
                 }
+                shaped.command()
             }
-            _ => {
-                let dec = [self.limits.hold_deceleration; JOINTS7];
-                self.shape(&[0.0; JOINTS7], &dec);
-            }
-        }
-        (self.message(now_ns), transition)
+            _ => self.shaper.ramp_down(),
+        };
+        (self.message(now_ns, &command), transition)
     }
 
-    /// The next command of the ramp to standstill (shutdown) and whether it is at zero.
+    /// The next command of the ramp to standstill (shutdown) and whether it is at rest.
     pub fn ramp_command(&mut self, now_ns: u64) -> (JointCommand, bool) {
-        let dec = [self.limits.hold_deceleration; JOINTS7];
-        self.shape(&[0.0; JOINTS7], &dec);
-        let at_rest = self.cmd.iter().all(|v| *v == 0.0);
-        (self.message(now_ns), at_rest)
+        let c = self.shaper.ramp_down();
+        let at_rest = self.shaper.at_rest();
+        (self.message(now_ns, &c), at_rest)
     }
 
-    fn message(&mut self, now_ns: u64) -> JointCommand {
+    /// A hold command.
+    pub fn hold_command(&mut self, now_ns: u64) -> JointCommand {
+        self.message(now_ns, &Command::Hold)
+    }
+
+    fn message(&mut self, now_ns: u64, c: &Command<JOINTS7>) -> JointCommand {
         self.cmd_seq += 1;
         let mut values = [0.0; MAX_JOINTS];
-        values[..JOINTS7].copy_from_slice(&self.cmd);
-        JointCommand {
+        let mode = match c {
+            Command::Velocity(v) => {
+                values[..JOINTS7].copy_from_slice(v);
+                CommandMode::Velocity
+            }
+            Command::Torque(t) => {
+                values[..JOINTS7].copy_from_slice(t);
+                CommandMode::Torque
+            }
+            Command::Hold => CommandMode::Hold,
+        };
+        self.last_command = JointCommand {
             t_ns: now_ns,
             seq: self.cmd_seq,
             session: self.session,
             cycle: self.counters.cycles,
-            state_seq: self.last_joint.as_ref().map_or(0, |j| j.seq),
-            mode: CommandMode::Velocity as u32,
+            state_seq: self.joint.last().map_or(0, |j| j.seq),
+            mode: mode as u32,
             joints: JOINTS7 as u32,
             values,
-        }
+        };
+        self.last_command
     }
 }
 
-/// What [`run_process`] reports at exit.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Summary7 {
-    /// The cycle's counters.
-    pub counters: Counters7,
-    /// The receive counters.
-    pub io: Counters,
-    /// The state at the end.
-    pub state: State,
-    /// The latched fault, if any.
-    pub fault: Option<Reason>,
-    /// State transitions.
-    pub transitions: u64,
-    /// Cycles whose wake-up was a period or more late.
-    pub overruns: u64,
-    /// Compute time (wake-up to command published) p50 / p99 / max, ns.
-    pub compute_ns: [u64; 3],
-    /// Wake-up lateness p50 / p99 / max, ns.
-    pub lateness_ns: [u64; 3],
-    /// The real-time set-up's warnings (empty: SCHED_FIFO and the memory lock as configured).
-    pub rt_warnings: usize,
-}
-
-/// Runs the 7-joint loop at `loop.rate_hz` on `cfg.ipc.domain` until SIGINT/SIGTERM (or
-/// `loop.duration_s`), then ramps the command to zero and returns. The real-time set-up of
-/// `[loop]` (memory lock, SCHED_FIFO) as the 6-joint loop, warnings logged; the sleep to each
-/// deadline is iceoryx2's `Node::wait` (which also sees SIGINT/SIGTERM), one thread, no status
-/// publisher (see "What remains" in the module docs).
-pub fn run_process(cfg: &Config, mut cycle: RedundantCycle) -> Result<Summary7, vcc_ipc::IpcError> {
-    let rt = crate::app::rt_request(cfg).apply();
-    for w in &rt.warnings {
-        log::warn!("{w}");
+impl LoopCycle for RedundantCycle {
+    fn controller_name(&self, _cfg: &Config) -> &'static str {
+        "redundant kinematic (7 joints)"
     }
-    let domain = Domain::new(&cfg.ipc.domain)?;
-    cycle.set_session(vcc_ipc::lease::new_session_id());
-    let (node, _) = vcc_ipc::create_node(&domain, crate::app::NODE_NAME)?;
-    let f_t = Topic::<StereoFeatures>::open(&node, &domain)?;
-    let j_t = Topic::<JointState>::open(&node, &domain)?;
-    let c_t = Topic::<JointCommand>::open(&node, &domain)?;
-    let t_t = Topic::<vcc_ipc::msgs::Target>::open(&node, &domain)?;
-    let ports = CyclePorts {
-        features: f_t.subscriber(Some(1))?,
-        joints: j_t.subscriber(Some(1))?,
-        commands: c_t.publisher()?,
-        targets: t_t.subscriber(None)?,
-    };
-    ports.update_connections()?;
-    let period = std::time::Duration::from_nanos(cfg.period_ns());
-    let max_cycles = (cfg.loop_.duration_s * f64::from(cfg.loop_.rate_hz)).round() as u64;
-    log::info!(
-        "armed (7 joints, redundant kinematic law): {} Hz, domain `{}`, session {:#018x}",
-        cfg.loop_.rate_hz,
-        domain.name(),
-        cycle.session
-    );
-    let mut next = std::time::Instant::now() + period;
-    let mut overruns = 0u64;
-    let mut stats = crate::stats::LoopStats::new();
-    let period_ns = cfg.period_ns();
-    if let Err(e) = crate::os::install_fault_reset_signal() {
-        log::warn!("SIGUSR1 (fault reset) not available: {e}");
+    fn set_session(&mut self, session: u64) {
+        self.session = session;
     }
-    let wait = |next: std::time::Instant| -> Result<bool, vcc_ipc::IpcError> {
-        let d = next.saturating_duration_since(std::time::Instant::now());
-        match vcc_ipc::node::wait(&node, d) {
-            Ok(()) => Ok(true),
-            Err(vcc_ipc::IpcError::TerminationRequested(_)) => Ok(false),
-            Err(e) => Err(e),
+    fn session(&self) -> u64 {
+        self.session
+    }
+    fn counters(&self) -> &Counters {
+        &self.counters
+    }
+    fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+    /// Clears a latched fault (SIGUSR1, as the 6-joint loop); the joint-state checks start
+    /// afresh.
+    fn reset_fault(&mut self) -> Option<Transition> {
+        let t = self.supervisor.reset_fault();
+        if t.is_some() {
+            self.joint.reset_checks();
         }
-    };
-    loop {
-        if !wait(next)? {
-            break;
-        }
-        let now = std::time::Instant::now();
-        let late = now.saturating_duration_since(next).as_nanos() as u64;
-        stats.record_wakeup(late, period_ns);
-        if now >= next + period {
-            overruns += 1;
-            next = now;
-        }
-        next += period;
-        let t_ns = vcc_ipc::clock::monotonic_ns();
-        if crate::os::take_fault_reset_request() {
-            match cycle.reset_fault() {
-                Some(t) => log::info!("fault reset: {:?} -> {:?}", t.from, t.to),
-                None => log::info!("fault reset ignored in {:?}", cycle.state()),
-            }
-        }
-        let p = ports.poll_some(&mut cycle.io, false);
-        let (cmd, transition) = cycle.step(t_ns, p.features, p.joint, stats.consecutive);
-        ports.publish(&cmd, &mut cycle.io);
-        stats.record_compute(vcc_ipc::clock::monotonic_ns().saturating_sub(t_ns));
-        if let Some(t) = transition {
-            // (formats only on a transition; the 6-joint loop hands this to its status thread)
-            log::info!(
-                "cycle {}: {} -> {} ({:?}), conditioning {:.1}",
-                cycle.counters.cycles,
-                t.from.name(),
-                t.to.name(),
-                t.reason,
-                cycle.conditioning()
-            );
-        }
-        if max_cycles > 0 && cycle.counters.cycles >= max_cycles {
-            break;
+        t
+    }
+    fn cycles_since_features(&self) -> u64 {
+        self.since_features
+    }
+    fn conditioning(&self) -> f64 {
+        self.conditioning
+    }
+    /// Poll (no Target service: the 7-joint arm servos to the configuration's goal), step,
+    /// publish, with the phases as the 6-joint [`CyclePorts::run_cycle`] times them.
+    fn run_cycle(
+        &mut self,
+        ports: &CyclePorts,
+        now_ns: u64,
+        consecutive_overruns: u32,
+        _target_every: u64,
+    ) -> CycleEvents {
+        let p = ports.poll_some(&mut self.counters, false);
+        let t_recv = profile_clock(self.profile);
+        let (cmd, transition) = self.step(now_ns, p.features, p.joint, consecutive_overruns);
+        let t_step = profile_clock(self.profile);
+        ports.publish(&cmd, &mut self.counters);
+        let t_pub = profile_clock(self.profile);
+        let phases = self
+            .profile
+            .then(|| Phases::of([now_ns, t_recv, t_step, t_pub], self.phases));
+        CycleEvents {
+            transition,
+            target: None,
+            wait: self.wait_event(),
+            phases,
         }
     }
-    // the ramp to standstill (at most 10 s)
-    for _ in 0..(10 * cfg.loop_.rate_hz) {
-        let (cmd, rest) = cycle.ramp_command(vcc_ipc::clock::monotonic_ns());
-        ports.publish(&cmd, &mut cycle.io);
-        if rest {
-            break;
-        }
-        std::thread::sleep(period);
+    fn lease_change(&mut self) -> Option<u64> {
+        self.joint.lease_change()
     }
-    Ok(Summary7 {
-        counters: cycle.counters,
-        io: cycle.io,
-        state: cycle.state(),
-        fault: cycle.supervisor().fault(),
-        transitions: cycle.supervisor().total_transitions(),
-        overruns,
-        compute_ns: [
-            stats.compute.value_at_quantile(0.5),
-            stats.compute.value_at_quantile(0.99),
-            stats.compute.max(),
-        ],
-        lateness_ns: [
-            stats.lateness.value_at_quantile(0.5),
-            stats.lateness.value_at_quantile(0.99),
-            stats.lateness.max(),
-        ],
-        rt_warnings: rt.warnings.len(),
-    })
+    /// As [`crate::cycle::Cycle::lease_foreign`]: the cycle does not servo meanwhile.
+    fn lease_foreign(&self, now_ns: u64) -> Option<(u64, u64)> {
+        self.joint.lease_foreign(now_ns)
+    }
+    fn build_status(
+        &self,
+        builder: &mut StatusBuilder,
+        stats: &LoopStats,
+        now_ns: u64,
+    ) -> ControllerStatus {
+        builder.build_redundant(self, stats, now_ns)
+    }
+    fn begin_ramp(&mut self) {}
+    fn ramp_step(&mut self, ports: &CyclePorts) -> bool {
+        // the joint states keep the validator's stream and the lease current
+        let joint = ports.poll_some(&mut self.counters, false).joint;
+        let now_ns = vcc_ipc::clock::monotonic_ns();
+        self.joint.tick();
+        let _ = self
+            .joint
+            .take(joint, now_ns, self.session, &mut self.counters);
+        let (cmd, at_rest) = self.ramp_command(now_ns);
+        ports.publish(&cmd, &mut self.counters);
+        at_rest
+    }
+    fn publish_hold(&mut self, ports: &CyclePorts, now_ns: u64) {
+        let hold = self.hold_command(now_ns);
+        ports.publish(&hold, &mut self.counters);
+    }
+    fn target_counters(&self) -> TargetCounters {
+        TargetCounters::default()
+    }
+    fn stream_stats(
+        &self,
+    ) -> (
+        vcc_ipc::validate::ValidatorStats,
+        vcc_ipc::validate::ValidatorStats,
+    ) {
+        (self.features.stats(), self.joint.stats())
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::safety::Reason;
     use vcc_ipc::ports::PublisherId;
 
     const PANDA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/panda.urdf");
@@ -964,7 +937,8 @@ mod tests {
         let ms = 1_000_000;
         let (cmd, _) = cy.step(t0, None, None, 0);
         assert_eq!(cmd.joints, 7);
-        assert_eq!(cmd.mode, CommandMode::Velocity as u32);
+        // at standstill outside Servoing: a hold, as the 6-joint loop's shaper sends
+        assert_eq!(cmd.mode, CommandMode::Hold as u32);
         assert!(cmd.values.iter().all(|v| *v == 0.0));
         assert_eq!(cy.state(), State::Waiting);
         let q = Q_START_7;
@@ -1043,5 +1017,43 @@ mod tests {
             tr.map(|t| (t.to, t.reason)),
             Some((State::Fault, Reason::JointJump))
         );
+    }
+
+    #[test]
+    fn a_robot_held_by_another_session_is_not_servoed_and_the_wait_is_timed() {
+        let c = cfg();
+        let s = resolve_redundant(&c, Path::new(".")).unwrap();
+        let mut cy = RedundantCycle::new(&c, &s).unwrap();
+        cy.set_session(0x1111);
+        let t0 = vcc_ipc::clock::monotonic_ns();
+        let ms = 1_000_000;
+        let q = Q_START_7;
+        let held = |k: u64, holder: u64| {
+            let mut j = joint(&q, k, t0 + k * ms);
+            j.msg.lease_session = holder;
+            j
+        };
+        for k in 0..200u64 {
+            let t = t0 + k * ms;
+            let f = (k % 33 == 0).then(|| features(&s, &s.start, k + 1, t));
+            let (cmd, _) = cy.step(t, f, Some(held(k + 1, 0x2222)), 0);
+            assert!(cmd.values.iter().all(|v| *v == 0.0), "cycle {k}: {cmd:?}");
+        }
+        assert_eq!(cy.counters.servo_cycles, 0);
+        let (holder, waited) = cy.lease_foreign(t0 + 200 * ms).unwrap();
+        assert_eq!(holder, 0x2222);
+        // named since the first state (at t0)
+        assert_eq!(waited, 200 * ms);
+        assert_eq!(cy.lease_change(), Some(0x2222));
+        assert_eq!(cy.lease_change(), None);
+        // the lease is ours: the law's command goes out
+        for k in 200..300u64 {
+            let t = t0 + k * ms;
+            let f = (k % 33 == 0).then(|| features(&s, &s.start, k + 1, t));
+            cy.step(t, f, Some(held(k + 1, 0x1111)), 0);
+        }
+        assert!(cy.lease_foreign(t0 + 300 * ms).is_none());
+        assert!(cy.counters.servo_cycles > 50, "{:?}", cy.counters);
+        assert!(cy.command().iter().any(|v| v.abs() > 1e-4));
     }
 }
