@@ -7,7 +7,7 @@ mod ipc_support;
 
 use std::time::Duration;
 
-use ipc_support::{LONG, TestDomain, VCC, VccProcess, wait_for};
+use ipc_support::{LONG, TestDomain, VccProcess, seven_joint_demo_converges, wait_for};
 use vcc_ipc::Topic;
 use vcc_ipc::msgs::{CommandMode, JointCommand, JointState};
 use vcc_rt::redundant::Q_START_7;
@@ -87,54 +87,7 @@ fn sim_robot_publishes_seven_joints_and_follows_a_seven_joint_command() {
     assert!(robot.wait_exit(LONG).is_some_and(|s| s.success()));
 }
 
-/// `number` after `key` in `text` (the first one).
-fn number_after(text: &str, key: &str) -> f64 {
-    let i = text
-        .find(key)
-        .unwrap_or_else(|| panic!("`{key}` in {text}"))
-        + key.len();
-    let s: String = text[i..]
-        .trim_start()
-        .chars()
-        .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == '-')
-        .collect();
-    s.parse()
-        .unwrap_or_else(|_| panic!("number after `{key}` in {text}"))
-}
-
 #[test]
 fn the_panda_demo_converges_with_joint_limits_respected() {
-    let d = TestDomain::new("p7-demo");
-    let out = std::process::Command::new(VCC)
-        .args(["demo", "--domain", &d.name, "--timeout", "60", "--no-plot"])
-        .args(["--robot", PANDA])
-        .output()
-        .expect("run vcc demo");
-    let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    println!("{text}");
-    assert!(
-        out.status.success(),
-        "vcc demo --robot panda failed: {text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(text.contains("converged at t ="), "{text}");
-    let initial = number_after(&text, "initial error: |e_lin| =");
-    let final_px = number_after(&text, "final error: |e_lin| =");
-    let final_deg = number_after(&text[text.find("final error").unwrap()..], "orientation");
-    assert!(
-        initial > 10.0,
-        "the goal is away from the start: {initial} px"
-    );
-    assert!(final_px < 2.0, "{final_px} px");
-    assert!(final_deg < 1.0, "{final_deg} deg");
-    let states = number_after(&text, "joint limits:");
-    assert!(states > 500.0, "{states} joint states checked");
-    assert!(
-        text.contains(" 0 outside the position limits, 0 above the speed limits"),
-        "{text}"
-    );
-    assert!(number_after(&text, "closest to a position limit:") > 0.0);
-    // the loop servoed (vcc-rt's summary) without a law error
-    assert!(number_after(&text, "cycles,") > 500.0, "{text}");
-    assert!(text.contains(" servoing, 0 law errors"), "{text}");
+    seven_joint_demo_converges("p7-demo", &["--robot", PANDA]);
 }

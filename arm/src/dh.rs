@@ -21,17 +21,29 @@
 //! inertia = [ixx, ixy, ixz, iyy, iyz, izz]   # kg m^2 about the CoM, DH-frame axes
 //! damping = 0.0                  # optional
 //! friction = 0.0                 # optional
+//!
+//! [flange]                       # optional: a fixed last row, no joint
+//! d = 0.107                      # m
+//! a = 0.0                        # m
+//! alpha = 0.0                    # rad
+//! theta = 0.0                    # rad
 //! ```
+//!
+//! Any number of rows (the loader asks for the count it builds: 6 for [`crate::ArmModel`], 7 for
+//! `ArmModelN::<7>`, e.g. `robots/panda-dh.toml`).
 //!
 //! **Standard**: `T_{i-1,i} = Rz(theta_i + q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)` (prismatic:
 //! `Rz(theta_i) Tz(d_i + q_i) Tx(a_i) Rx(alpha_i)`), link i's mass properties in DH frame {i}.
 //! A table of revolute joints maps onto the core's DH fast path exactly ([`DhTable::to_chain`]).
 //! **Modified** (Craig): row i holds `(a_{i-1}, alpha_{i-1}, d_i, theta_i)` and
 //! `T_{i-1,i} = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i + q_i) Tz(d_i)`, link i's mass properties in
-//! the modified frame {i}; the flange is {6}.
+//! the modified frame {i}. The flange {n} is the last row's frame {n} or, with a `[flange]` row,
+//! that frame times the row's fixed transform in the table's convention (standard
+//! `Rz(theta) Tz(d) Tx(a) Rx(alpha)`, modified `Rx(alpha) Tx(a) Rz(theta) Tz(d)`), e.g.
+//! Franka's flange 0.107 m along z_7; its tip link is then named `flange` (else `link<n>`).
 
 use crate::error::{Error, Result};
-use crate::serial::{Body, Converted, Serial, SerialJoint};
+use crate::serial::{Body, Converted, ConvertedN, Serial, SerialJoint};
 use serde::Deserialize;
 use vcc_core::pose::Pose;
 use vcc_core::robot::{
@@ -102,6 +114,40 @@ pub struct DhTable {
     pub gravity: Option<[f64; 3]>,
     /// The rows, base to flange.
     pub joint: Vec<DhRow>,
+    /// An optional fixed last row from frame {n} to the flange (see the module docs).
+    #[serde(default)]
+    pub flange: Option<DhFlange>,
+}
+
+/// A fixed last row of a DH table (no joint): the flange in the last joint's frame {n}, in the
+/// table's convention (see the module docs). Every field defaults to 0.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DhFlange {
+    /// m.
+    #[serde(default)]
+    pub d: f64,
+    /// m.
+    #[serde(default)]
+    pub a: f64,
+    /// rad.
+    #[serde(default)]
+    pub alpha: f64,
+    /// rad.
+    #[serde(default)]
+    pub theta: f64,
+}
+
+impl DhFlange {
+    /// The row's transform `T_{n, flange}` in `convention` (see the module docs).
+    pub fn pose(&self, convention: Convention) -> Pose {
+        match convention {
+            Convention::Standard => pose(rz(self.theta), Vec3::new(0.0, 0.0, self.d))
+                .compose(&pose(rx(self.alpha), Vec3::new(self.a, 0.0, 0.0))),
+            Convention::Modified => pose(rx(self.alpha), Vec3::new(self.a, 0.0, 0.0))
+                .compose(&pose(rz(self.theta), Vec3::new(0.0, 0.0, self.d))),
+        }
+    }
 }
 
 fn inertia(i: &[f64; 6]) -> Mat3 {
@@ -215,26 +261,42 @@ impl DhTable {
             s.bodies.push(body);
             prev_f = offset_pose;
         }
-        s.tip_pose = prev_f;
+        s.tip_pose = match &self.flange {
+            Some(f) => {
+                s.tip = "flange".into();
+                prev_f.compose(&f.pose(self.convention))
+            }
+            None => prev_f,
+        };
         Ok(s)
     }
 
-    /// The core chain. A standard table of revolute joints goes through the core's DH path
-    /// ([`Chain::new`]) bit for bit; anything else through [`Serial::to_chain`].
+    /// The 6-joint core chain ([`DhTable::to_chain_n`] with `N = 6`).
     pub fn to_chain(&self) -> Result<Converted> {
+        self.to_chain_n::<JOINTS>()
+    }
+
+    /// The `N`-joint core chain ([`crate::Error::JointCount`] unless the table has `N` rows). A
+    /// standard table of revolute joints without a `[flange]` row goes through the core's DH
+    /// path ([`Chain::new`]) bit for bit; anything else through [`Serial::to_chain_n`].
+    pub fn to_chain_n<const N: usize>(&self) -> Result<ConvertedN<N>> {
         let all_revolute = self
             .joint
             .iter()
             .enumerate()
             .all(|(k, r)| kind(r, k).is_ok_and(|x| x == JointKind::Revolute));
-        if self.convention != Convention::Standard || !all_revolute || self.joint.len() != JOINTS {
-            return self.to_serial()?.to_chain();
+        if self.convention != Convention::Standard
+            || !all_revolute
+            || self.joint.len() != N
+            || self.flange.is_some()
+        {
+            return self.to_serial()?.to_chain_n::<N>();
         }
         // validate limits and friction the way Serial does (the errors name the joint)
         let serial = self.to_serial()?;
-        let via_serial = serial.to_chain()?;
-        let mut dh = [DhJoint::new(0.0, 0.0, 0.0, 0.0); JOINTS];
-        let mut links = [LinkInertia::point_mass(0.0, Vec3::zeros()); JOINTS];
+        let via_serial = serial.to_chain_n::<N>()?;
+        let mut dh = [DhJoint::new(0.0, 0.0, 0.0, 0.0); N];
+        let mut links = [LinkInertia::point_mass(0.0, Vec3::zeros()); N];
         for (k, r) in self.joint.iter().enumerate() {
             dh[k] = DhJoint::new(r.d, r.a, r.alpha, r.theta);
             links[k] = LinkInertia {
@@ -263,9 +325,9 @@ impl DhTable {
             source: e,
         })?;
         // the file's link frames are the DH frames, which are the core's
-        Ok(Converted {
+        Ok(ConvertedN {
             chain,
-            link_to_core: [Pose::IDENTITY; JOINTS],
+            link_to_core: [Pose::IDENTITY; N],
         })
     }
 }

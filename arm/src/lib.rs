@@ -106,16 +106,17 @@ impl<const N: usize> ArmModelN<N> {
     }
 }
 
-impl ArmModel {
-    /// Reads a DH table in TOML ([`dh`]).
+impl<const N: usize> ArmModelN<N> {
+    /// Reads a DH table in TOML ([`dh`]) of `N` rows ([`Error::JointCount`] otherwise).
     pub fn from_dh_str(text: &str) -> Result<Self> {
         let t = dh::DhTable::from_toml(text)?;
         let s = t.to_serial()?;
-        let c = t.to_chain()?;
+        let c = t.to_chain_n::<N>()?;
         Ok(Self::assemble(&t.name, &s, c))
     }
 
-    /// Reads `path`: `.urdf` (or `.xml`) as URDF, `.toml` as a DH table.
+    /// Reads `path`: `.toml` as a DH table ([`ArmModelN::from_dh_str`], `tip` unused), anything
+    /// else as URDF ([`ArmModelN::from_urdf_str`]).
     pub fn load(path: &Path, tip: Option<&str>) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
             path: path.display().to_string(),

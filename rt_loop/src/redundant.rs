@@ -284,19 +284,11 @@ pub fn resolve_redundant(cfg: &Config, config_dir: &Path) -> Result<RedundantSet
     let path = model_path(cfg, config_dir).ok_or_else(|| {
         setup_error(
             "robot.model",
-            "the built-in UR5 has 6 joints; a 7-joint arm needs a URDF",
+            "the built-in UR5 has 6 joints; a 7-joint arm needs a URDF or a DH table",
         )
     })?;
-    if path.extension().and_then(|e| e.to_str()) == Some("toml") {
-        return Err(setup_error(
-            "robot.model",
-            format!(
-                "{}: a 7-joint DH table is not supported yet (7 joints: URDF only)",
-                path.display()
-            ),
-        ));
-    }
-    let arm = ArmModelN::<JOINTS7>::load_urdf(&path, cfg.robot.tip.as_deref())
+    // a URDF or a DH table in TOML (vcc_arm::ArmModelN::load, e.g. robots/panda-dh.toml)
+    let arm = ArmModelN::<JOINTS7>::load(&path, cfg.robot.tip.as_deref())
         .map_err(|e| setup_error("robot.model", e))?;
     let spec = crate::setup::rig_spec(config_dir, &cfg.rig.0);
     let rig = resolve_rig_document(&spec).map_err(|e| setup_error("rig", e))?;

@@ -17,7 +17,6 @@ pub mod rig;
 pub mod scenario;
 pub mod sim_camera;
 pub mod sim_robot;
-pub mod sim_robot7;
 pub mod target;
 pub mod ur5;
 

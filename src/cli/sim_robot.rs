@@ -6,15 +6,17 @@ use std::io::Write;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
+use vcc_core::control::MarkerMount;
 use vcc_core::pose::Pose;
+use vcc_core::robot::{Chain, JointVec};
 use vcc_core::{Vec3, Vec6};
 use vcc_ipc::Message;
 use vcc_ipc::clock::monotonic_ns;
 use vcc_ipc::lease::{CommandLease, LeaseConfig, LeaseEnd};
-use vcc_ipc::msgs::{CommandMode, JOINTS, JointCommand, JointState, MarkerPose, first6};
+use vcc_ipc::msgs::{CommandMode, JOINTS, JointCommand, JointState, MarkerPose};
 use vcc_ipc::validate::{JointCommandRules, Validator};
+use vcc_rt::redundant::{JOINTS7, RedundantSetup};
 use vcc_sim::ur5::{PlantParams, Q_START, Ur5Plant, VelocityLoop, VelocityServo};
-use vcc_sim::ur5_scenario::Ur5Scene;
 
 use super::ipc_common::{self, DomainArg, Ticker, deadline, ipc, period_of};
 use super::{Failure, SetupArg};
@@ -171,19 +173,15 @@ fn dh_as_urdf(path: &str, name: &str) -> Result<String, Failure> {
 fn mujoco_args(
     args: &SimRobotArgs,
     domain: &str,
-    setup: &vcc_rt::setup::Setup,
-    scene: &Ur5Scene,
+    arm: &Arm<'_, JOINTS>,
 ) -> Result<Vec<String>, Failure> {
-    let generated = setup
-        .arm_spec
-        .as_ref()
-        .is_some_and(|p| p.ends_with(".toml"));
-    let urdf = match &setup.arm_spec {
+    let generated = arm.spec.is_some_and(|p| p.ends_with(".toml"));
+    let urdf = match arm.spec {
         None => UR5_URDF.to_owned(),
-        Some(p) if generated => dh_as_urdf(p, &setup.arm.name)?,
-        Some(p) => p.clone(),
+        Some(p) if generated => dh_as_urdf(p, arm.name)?,
+        Some(p) => p.to_owned(),
     };
-    let chain = setup.chain.chain();
+    let chain = &arm.nominal;
     let params = PlantParams::default();
     let pay = &params.payload;
     let g = chain.base().r.transpose() * chain.gravity_vector();
@@ -192,7 +190,7 @@ fn mujoco_args(
         "--urdf".into(),
         urdf,
         "--tip".into(),
-        setup.arm.tip_link.clone(),
+        arm.tip_link.to_owned(),
         "--domain".into(),
         domain.to_owned(),
         "--rate".into(),
@@ -210,13 +208,13 @@ fn mujoco_args(
         "--duration".into(),
         format!("{}", args.duration),
         "--q0".into(),
-        list(scene.q0.iter().copied()),
+        list(arm.q0.iter().copied()),
         "--base".into(),
-        pose_arg(&scene.base.r, &scene.base.t),
+        pose_arg(&arm.base.r, &arm.base.t),
         "--mount".into(),
-        pose_arg(&scene.mount.rot_fo, &scene.mount.r_fo),
+        pose_arg(&arm.mount.rot_fo, &arm.mount.r_fo),
         "--armature".into(),
-        list(setup.arm.armature.iter().copied()),
+        list(arm.armature.iter().copied()),
         "--speed".into(),
         list(chain.limits().speed.iter().copied()),
         "--gravity".into(),
@@ -295,49 +293,269 @@ impl SimRobotArgs {
     }
 }
 
-/// Runs `vcc sim-robot` (a 7-joint model: [`super::sim_robot7::run`]).
+/// What the process loop takes from a set-up of `N` joints: the scene, the nominal model and the
+/// command rules.
+pub(super) struct Arm<'a, const N: usize> {
+    /// The rig's name.
+    rig: &'a str,
+    /// The set-up's line on the base ([`vcc_rt::setup::Setup::base_summary`]).
+    summary: String,
+    /// The base pose `T_0b` (frame 0).
+    base: Pose,
+    /// The marker's start pose (frame 0).
+    start: Pose,
+    /// The marker on the flange.
+    mount: MarkerMount,
+    /// The start configuration, rad.
+    q0: JointVec<N>,
+    /// The arm model the configuration names (the built-in UR5 by default).
+    nominal: Chain<N>,
+    /// Reflected rotor inertia per joint, kg m^2.
+    armature: JointVec<N>,
+    /// The model's name and tip link, and its file (`None`: the built-in UR5).
+    name: &'a str,
+    tip_link: &'a str,
+    spec: Option<&'a str>,
+    /// How commands are validated.
+    rules: JointCommandRules,
+}
+
+/// A plant of `N` joints behind the process loop of [`serve`].
+trait JointPlant<const N: usize> {
+    /// One tick of `dt` s under `mode` with the commanded `values` (N m or rad/s, the lease
+    /// holder's last valid command; zeros in hold); returns the torque applied, N m.
+    fn tick(
+        &mut self,
+        mode: CommandMode,
+        values: &JointVec<N>,
+        dt: f64,
+    ) -> Result<JointVec<N>, Failure>;
+    /// Joint positions, rad.
+    fn q(&self) -> &JointVec<N>;
+    /// Joint velocities, rad/s.
+    fn qdot(&self) -> &JointVec<N>;
+    /// Why a valid command of `mode` is refused (`None`: taken).
+    fn refuses(&self, _mode: CommandMode) -> Option<&'static str> {
+        None
+    }
+}
+
+/// The 6-joint rigid-body plant (`vcc_sim::ur5`): torques clamped to the model's limits,
+/// velocity and hold through the joint-velocity loop.
+struct RigidPlant {
+    plant: Ur5Plant,
+    servo: VelocityServo,
+    torque_limit: Vec6,
+    speed_limit: Vec6,
+}
+
+impl JointPlant<JOINTS> for RigidPlant {
+    fn tick(&mut self, mode: CommandMode, values: &Vec6, dt: f64) -> Result<Vec6, Failure> {
+        Ok(match mode {
+            CommandMode::Torque => {
+                let tau = values.zip_map(&self.torque_limit, |t, l| t.clamp(-l, l));
+                self.plant
+                    .step(&tau, dt)
+                    .map_err(|e| core_err("plant step", e))?;
+                tau
+            }
+            CommandMode::Velocity => {
+                let v = values.zip_map(&self.speed_limit, |v, l| v.clamp(-l, l));
+                self.servo
+                    .apply(&mut self.plant, &v, dt)
+                    .map_err(|e| core_err("velocity loop", e))?
+            }
+            CommandMode::Hold => self
+                .servo
+                .apply(&mut self.plant, &Vec6::zeros(), dt)
+                .map_err(|e| core_err("hold loop", e))?,
+        })
+    }
+    fn q(&self) -> &Vec6 {
+        &self.plant.q
+    }
+    fn qdot(&self) -> &Vec6 {
+        &self.plant.qdot
+    }
+}
+
+/// The kinematic plant of any joint count (the 7-joint arm's, as
+/// `vcc_sim::redundant_scenario`'s): the joints follow the commanded velocity exactly
+/// ([`kinematic_step`]); hold is zero velocity; torque commands are refused (no dynamics).
+struct KinematicPlant<const N: usize> {
+    q: JointVec<N>,
+    qdot: JointVec<N>,
+    speed: JointVec<N>,
+    q_min: JointVec<N>,
+    q_max: JointVec<N>,
+}
+
+impl<const N: usize> KinematicPlant<N> {
+    fn new(chain: &Chain<N>, q0: JointVec<N>) -> Self {
+        let pos = chain.position_limits();
+        Self {
+            q: q0,
+            qdot: JointVec::<N>::zeros(),
+            speed: chain.limits().speed,
+            q_min: pos.min,
+            q_max: pos.max,
+        }
+    }
+}
+
+/// One tick of the kinematic plant: `q += clamp(v, +-speed) dt` within `[q_min, q_max]` (a
+/// non-finite `v_i` moves nothing); returns the velocity the joints actually had (0 at a
+/// position limit they push against), rad/s.
+pub fn kinematic_step<const N: usize>(
+    q: &mut JointVec<N>,
+    v: &JointVec<N>,
+    speed: &JointVec<N>,
+    q_min: &JointVec<N>,
+    q_max: &JointVec<N>,
+    dt: f64,
+) -> JointVec<N> {
+    let mut qdot = JointVec::<N>::zeros();
+    for j in 0..N {
+        let vj = if v[j].is_finite() {
+            v[j].clamp(-speed[j], speed[j])
+        } else {
+            0.0
+        };
+        let next = (q[j] + vj * dt).clamp(q_min[j], q_max[j]);
+        qdot[j] = (next - q[j]) / dt;
+        q[j] = next;
+    }
+    qdot
+}
+
+impl<const N: usize> JointPlant<N> for KinematicPlant<N> {
+    fn tick(
+        &mut self,
+        mode: CommandMode,
+        values: &JointVec<N>,
+        dt: f64,
+    ) -> Result<JointVec<N>, Failure> {
+        let v = match mode {
+            CommandMode::Velocity => *values,
+            CommandMode::Hold | CommandMode::Torque => JointVec::<N>::zeros(),
+        };
+        self.qdot = kinematic_step(&mut self.q, &v, &self.speed, &self.q_min, &self.q_max, dt);
+        Ok(JointVec::<N>::zeros())
+    }
+    fn q(&self) -> &JointVec<N> {
+        &self.q
+    }
+    fn qdot(&self) -> &JointVec<N> {
+        &self.qdot
+    }
+    fn refuses(&self, mode: CommandMode) -> Option<&'static str> {
+        (mode == CommandMode::Torque).then_some("the plant is kinematic")
+    }
+}
+
+/// The 7-joint set-up as the process loop takes it (the model's speed and effort limits in the
+/// command rules).
+fn arm7(setup: &RedundantSetup) -> Arm<'_, JOINTS7> {
+    let chain = &setup.arm.chain;
+    Arm {
+        rig: &setup.rig.name,
+        summary: setup.base_summary(),
+        base: setup.base,
+        start: setup.start,
+        mount: setup.mount,
+        q0: setup.q_start,
+        nominal: *chain,
+        armature: setup.arm.armature,
+        name: &setup.arm.name,
+        tip_link: &setup.arm.tip_link,
+        spec: Some(&setup.arm_spec),
+        rules: JointCommandRules::UR5
+            .with_limits(chain.limits().torque.into(), chain.limits().speed.into()),
+    }
+}
+
+/// The process loop's domain and timing (--domain, --rate, --command-timeout-ms,
+/// --lease-timeout-ms), checked before any plant is built.
+struct Timing {
+    domain: vcc_ipc::Domain,
+    period: Duration,
+    timeout_ns: u64,
+    lease: CommandLease,
+}
+
+impl SimRobotArgs {
+    fn loop_timing(&self) -> Result<Timing, Failure> {
+        let domain = self.domain.resolve()?;
+        let period = period_of(self.rate, "--rate")?;
+        let (timeout_ns, lease) = self.timing()?;
+        Ok(Timing {
+            domain,
+            period,
+            timeout_ns,
+            lease,
+        })
+    }
+}
+
+/// Runs `vcc sim-robot` for the configuration's arm: 6 joints on the rigid-body plant
+/// ([`RigidPlant`]) or MuJoCo, 7 joints on the kinematic plant ([`KinematicPlant`]), both
+/// through [`serve`].
 pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let (_, any) = args.setup.resolve_any()?;
     let setup = match any {
         vcc_rt::redundant::AnySetup::Six(s) => *s,
-        vcc_rt::redundant::AnySetup::Seven(s) => return super::sim_robot7::run(args, &s, out),
+        vcc_rt::redundant::AnySetup::Seven(s) => {
+            if args.backend != BackendArg::Builtin {
+                return Err(Failure::usage(anyhow::anyhow!(
+                    "--backend mujoco: not available for a 7-joint arm yet (the built-in \
+                     kinematic plant only)"
+                )));
+            }
+            let timing = args.loop_timing()?;
+            let arm = arm7(&s);
+            let mut plant = KinematicPlant::new(&arm.nominal, arm.q0);
+            let note = format!(", 7-joint kinematic plant ({})", arm.name);
+            return serve(args, timing, &arm, &mut plant, &note, out);
+        }
     };
-    let domain = args.domain.resolve()?;
-    let doc = &setup.rig;
-    let period = period_of(args.rate, "--rate")?;
-    let (timeout_ns, mut lease) = args.timing()?;
-    let dt = period.as_secs_f64();
-
-    let scene = Ur5Scene {
-        truth: doc.setup,
-        estimated: doc.setup,
-        mount: setup.mount,
-        start: setup.start,
-        base: setup.base,
-        q0: Vec6::from(Q_START),
-    };
+    let timing = args.loop_timing()?;
     // the arm model of the configuration (`robot.model`, `--robot`; default the built-in UR5)
-    let nominal = *setup.chain.chain();
-    let armature = setup.arm.armature;
+    let arm = Arm {
+        rig: &setup.rig.name,
+        summary: setup.base_summary(),
+        base: setup.base,
+        start: setup.start,
+        mount: setup.mount,
+        q0: Vec6::from(Q_START),
+        nominal: *setup.chain.chain(),
+        armature: setup.arm.armature,
+        name: &setup.arm.name,
+        tip_link: &setup.arm.tip_link,
+        spec: setup.arm_spec.as_deref(),
+        rules: JointCommandRules::UR5,
+    };
     let params = PlantParams {
-        armature,
+        armature: arm.armature,
         ..PlantParams::default()
     };
     let truth = params
-        .true_chain(&nominal)
+        .true_chain(&arm.nominal)
         .map_err(|e| core_err("plant", e))?;
-    let mut plant = Ur5Plant::new(truth, params.armature, params.substeps, scene.q0)
+    let plant = Ur5Plant::new(truth, params.armature, params.substeps, arm.q0)
         .map_err(|e| core_err("plant", e))?;
     let mode = match args.velocity_loop {
         LoopArg::Pi => VelocityLoop::default(),
         LoopArg::Ideal => VelocityLoop::Ideal,
     };
-    let mut servo = VelocityServo::new(nominal, armature, mode);
-    let torque_limit = nominal.limits().torque;
-    let speed_limit = nominal.limits().speed;
-    let t_fo = Pose::new(scene.mount.rot_fo, scene.mount.r_fo).map_err(|e| core_err("mount", e))?;
+    let mut plant = RigidPlant {
+        plant,
+        servo: VelocityServo::new(arm.nominal, arm.armature, mode),
+        torque_limit: arm.nominal.limits().torque,
+        speed_limit: arm.nominal.limits().speed,
+    };
     if args.backend == BackendArg::Mujoco {
-        let argv = mujoco_args(args, &args.domain.domain, &setup, &scene)?;
+        Pose::new(arm.mount.rot_fo, arm.mount.r_fo).map_err(|e| core_err("mount", e))?;
+        let argv = mujoco_args(args, &args.domain.domain, &arm)?;
         let python = args
             .python
             .clone()
@@ -347,11 +565,35 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             "sim-robot: backend mujoco: {} {}\nsim-robot: {}",
             python.display(),
             argv.join(" "),
-            setup.base_summary()
+            arm.summary
         )?;
         out.flush()?;
         return Err(exec_mujoco(&python, &argv));
     }
+    serve(args, timing, &arm, &mut plant, "", out)
+}
+
+/// The process loop of `vcc sim-robot` for any joint count: the command lease, validation
+/// (`arm.rules`), the command timeout, one plant tick per period, `JointState` (`joints = N`)
+/// and the true `MarkerPose` (the nominal model's flange times the mount, on the base)
+/// published every tick, a status line every second. `note` follows the rig's name in the
+/// first line (the plant, when it is not the rigid-body one).
+fn serve<const N: usize>(
+    args: &SimRobotArgs,
+    timing: Timing,
+    arm: &Arm<'_, N>,
+    plant: &mut impl JointPlant<N>,
+    note: &str,
+    out: &mut dyn Write,
+) -> Result<(), Failure> {
+    let Timing {
+        domain,
+        period,
+        timeout_ns,
+        mut lease,
+    } = timing;
+    let dt = period.as_secs_f64();
+    let t_fo = Pose::new(arm.mount.rot_fo, arm.mount.r_fo).map_err(|e| core_err("mount", e))?;
 
     let node = ipc_common::start_node(&domain, NODE_NAME)?;
     let state_topic = ipc_common::open::<JointState>(&node, &domain)?;
@@ -360,13 +602,14 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let state_pub = state_topic.publisher().map_err(ipc)?;
     let pose_pub = pose_topic.publisher().map_err(ipc)?;
     let cmd_sub = cmd_topic.subscriber(None).map_err(ipc)?;
-    let mut validator = Validator::<JointCommand>::new(JointCommandRules::UR5);
+    let mut validator = Validator::<JointCommand>::new(arm.rules);
 
     let mut active = CommandMode::Hold;
-    let mut values = Vec6::zeros();
+    let mut values = JointVec::<N>::zeros();
     let mut last_cmd_ns = 0u64;
     let mut last_cmd_seq = 0u64;
     let mut timeouts = 0u64;
+    let mut refused = 0u64;
     let mut rejected_shown = 0u64;
     let mut seq = 0u64;
     let end = deadline(args.duration);
@@ -374,17 +617,17 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let mut next_status = Duration::from_secs(1);
     writeln!(
         out,
-        "sim-robot: {} Hz, rig `{}`, publishing {} and {}, commands on {}\n\
+        "sim-robot: {} Hz, rig `{}`{note}, publishing {} and {}, commands on {}\n\
          sim-robot: {}\n\
          sim-robot: base at {:?} m, marker start at {:?} m",
         args.rate,
-        doc.name,
+        arm.rig,
         domain.service_name_string(JointState::SERVICE),
         domain.service_name_string(MarkerPose::SERVICE),
         domain.service_name_string(JointCommand::SERVICE),
-        setup.base_summary(),
-        scene.base.t.as_slice(),
-        scene.start.t.as_slice(),
+        arm.summary,
+        arm.base.t.as_slice(),
+        arm.start.t.as_slice(),
     )?;
     out.flush()?;
 
@@ -409,16 +652,28 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             let checked = lease
                 .admit(r.msg.session, r.origin, now)
                 .and_then(|()| validator.accept(&r, now));
-            match checked {
-                Ok(_) => {
+            let mode = r.msg.command_mode().unwrap_or(CommandMode::Hold);
+            match checked.map(|_| plant.refuses(mode)) {
+                Ok(Some(why)) => {
+                    refused += 1;
+                    if rejected_shown < 10 {
+                        eprintln!(
+                            "sim-robot: refused {} command seq {}: {why}",
+                            mode.name(),
+                            r.msg.seq
+                        );
+                        rejected_shown += 1;
+                    }
+                }
+                Ok(None) => {
                     if let Some(h) = lease.commit(r.msg.session, r.origin, now) {
                         eprintln!(
                             "sim-robot: lease granted to session {:#018x} (publisher {:#x})",
                             h.session, h.origin.0
                         );
                     }
-                    active = r.msg.command_mode().unwrap_or(CommandMode::Hold);
-                    values = Vec6::from(first6(&r.msg.values));
+                    active = mode;
+                    values = JointVec::<N>::from_fn(|j, _| r.msg.values[j]);
                     last_cmd_ns = now;
                     last_cmd_seq = r.msg.seq;
                 }
@@ -435,24 +690,11 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             active = CommandMode::Hold;
             timeouts += 1;
         }
-        let tau = match active {
-            CommandMode::Torque => {
-                let tau = values.zip_map(&torque_limit, |t, l| t.clamp(-l, l));
-                plant
-                    .step(&tau, dt)
-                    .map_err(|e| core_err("plant step", e))?;
-                tau
-            }
-            CommandMode::Velocity => {
-                let v = values.zip_map(&speed_limit, |v, l| v.clamp(-l, l));
-                servo
-                    .apply(&mut plant, &v, dt)
-                    .map_err(|e| core_err("velocity loop", e))?
-            }
-            CommandMode::Hold => servo
-                .apply(&mut plant, &Vec6::zeros(), dt)
-                .map_err(|e| core_err("hold loop", e))?,
+        let command = match active {
+            CommandMode::Hold => JointVec::<N>::zeros(),
+            _ => values,
         };
+        let tau = plant.tick(active, &command, dt)?;
         seq += 1;
         let t_ns = monotonic_ns();
         let mut js = JointState {
@@ -461,19 +703,20 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             last_command_seq: last_cmd_seq,
             lease_session: lease.session(),
             mode: active as u32,
-            joints: JOINTS as u32,
+            joints: N as u32,
             ..JointState::default()
         };
-        for j in 0..JOINTS {
-            js.q[j] = plant.q[j];
-            js.qdot[j] = plant.qdot[j];
+        for j in 0..N {
+            js.q[j] = plant.q()[j];
+            js.qdot[j] = plant.qdot()[j];
             js.tau[j] = tau[j];
         }
         state_pub.publish(&js).map_err(ipc)?;
-        let flange = nominal
-            .flange(&plant.q)
+        let flange = arm
+            .nominal
+            .flange(plant.q())
             .map_err(|e| core_err("kinematics", e))?;
-        let marker = scene.base.compose(&flange).compose(&t_fo);
+        let marker = arm.base.compose(&flange).compose(&t_fo);
         let p: Vec3 = marker.t;
         let mp = MarkerPose {
             t_ns,
@@ -489,12 +732,12 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
             writeln!(
                 out,
                 "sim-robot: t={:.0} s seq={} mode={} q=[{}] commands={} rejected={} timeouts={} \
-                 missed_ticks={} lease={:#018x} lease_denied={}",
+                 missed_ticks={} lease={:#018x} lease_denied={}{}",
                 ticker.elapsed().as_secs_f64(),
                 seq,
                 active.name(),
                 plant
-                    .q
+                    .q()
                     .iter()
                     .map(|x| format!("{x:.3}"))
                     .collect::<Vec<_>>()
@@ -504,7 +747,8 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
                 timeouts,
                 ticker.missed,
                 lease.session(),
-                lease.stats().denied()
+                lease.stats().denied(),
+                refused_note(refused, " refused=")
             )?;
             out.flush()?;
         }
@@ -516,10 +760,11 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let l = lease.stats();
     writeln!(
         out,
-        "sim-robot: stopped after {seq} ticks; commands accepted {} rejected {}; {timeouts} \
+        "sim-robot: stopped after {seq} ticks; commands accepted {} rejected {}{}; {timeouts} \
          command timeouts; {} missed ticks",
         s.accepted,
         s.rejected + l.denied(),
+        refused_note(refused, " refused by the plant "),
         ticker.missed
     )?;
     writeln!(
@@ -537,4 +782,58 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
         l.banned
     )?;
     Ok(())
+}
+
+/// `label` and the count of commands the plant refused, or nothing when it refused none (the
+/// rigid-body plant refuses none: its lines stay as they were).
+fn refused_note(refused: u64, label: &str) -> String {
+    if refused == 0 {
+        String::new()
+    } else {
+        format!("{label}{refused}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_kinematic_plant_integrates_clamps_speed_and_stops_at_the_limits() {
+        type Q = JointVec<7>;
+        let speed = Q::repeat(1.0);
+        let q_min = Q::repeat(-1.0);
+        let q_max = Q::repeat(1.0);
+        let mut q = Q::from([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.9995]);
+        let v = Q::from([0.5, -2.0, 0.0, f64::NAN, 0.0, 0.0, 1.0]);
+        let qdot = kinematic_step(&mut q, &v, &speed, &q_min, &q_max, 1e-3);
+        assert_eq!(q[0], 0.5e-3);
+        assert_eq!(q[1], -1e-3); // clamped to the speed limit
+        assert_eq!(q[3], 0.0); // not finite: no motion
+        assert_eq!(q[6], 1.0); // stopped at the limit
+        assert!((qdot[6] - 0.5).abs() < 1e-9, "{}", qdot[6]);
+        assert!((qdot[1] + 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_kinematic_plant_holds_and_refuses_torque() {
+        let chain = vcc_arm::ArmModelN::<7>::load(
+            std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/panda.urdf")),
+            None,
+        )
+        .unwrap()
+        .chain;
+        let q0 = JointVec::<7>::from(vcc_rt::redundant::Q_START_7);
+        let mut p = KinematicPlant::new(&chain, q0);
+        assert!(p.refuses(CommandMode::Torque).is_some());
+        assert!(p.refuses(CommandMode::Velocity).is_none());
+        let v = JointVec::<7>::repeat(0.1);
+        let tau = p.tick(CommandMode::Torque, &v, 1e-3).unwrap();
+        assert_eq!((*p.q(), tau), (q0, JointVec::<7>::zeros()));
+        p.tick(CommandMode::Velocity, &v, 1e-3).unwrap();
+        assert!((p.q() - q0 - v * 1e-3).abs().max() < 1e-15);
+        assert!((p.qdot() - v).abs().max() < 1e-9);
+        p.tick(CommandMode::Hold, &v, 1e-3).unwrap();
+        assert_eq!(*p.qdot(), JointVec::<7>::zeros());
+    }
 }

@@ -226,3 +226,60 @@ pub fn venv_python() -> String {
         .expect("setup_venv.sh prints the python path")
         .to_owned()
 }
+
+/// The number after `key` in `text` (the first one; panics naming the key when there is none).
+pub fn number_after_key(text: &str, key: &str) -> f64 {
+    let i = text
+        .find(key)
+        .unwrap_or_else(|| panic!("`{key}` in {text}"))
+        + key.len();
+    let s: String = text[i..]
+        .trim_start()
+        .chars()
+        .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == '-')
+        .collect();
+    s.parse()
+        .unwrap_or_else(|_| panic!("number after `{key}` in {text}"))
+}
+
+/// Runs `vcc demo --no-plot --timeout 60` on a 7-joint arm with `args` (at least `--robot
+/// FILE`) in a domain of its own and checks the regulation task: it converged from more than
+/// 10 px away to under 2 px and 1 deg, more than 500 joint states inside the model's position
+/// and speed limits (0 violations), the loop servoing without a law error. Returns the demo's
+/// standard output.
+pub fn seven_joint_demo_converges(tag: &str, args: &[&str]) -> String {
+    let d = TestDomain::new(tag);
+    let out = Command::new(VCC)
+        .args(["demo", "--domain", &d.name, "--timeout", "60", "--no-plot"])
+        .args(args)
+        .output()
+        .expect("run vcc demo");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    println!("{text}");
+    assert!(
+        out.status.success(),
+        "vcc demo {args:?} failed: {text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("converged at t ="), "{text}");
+    let initial = number_after_key(&text, "initial error: |e_lin| =");
+    let final_px = number_after_key(&text, "final error: |e_lin| =");
+    let final_deg = number_after_key(&text[text.find("final error").unwrap()..], "orientation");
+    assert!(
+        initial > 10.0,
+        "the goal is away from the start: {initial} px"
+    );
+    assert!(final_px < 2.0, "{final_px} px");
+    assert!(final_deg < 1.0, "{final_deg} deg");
+    let states = number_after_key(&text, "joint limits:");
+    assert!(states > 500.0, "{states} joint states checked");
+    assert!(
+        text.contains(" 0 outside the position limits, 0 above the speed limits"),
+        "{text}"
+    );
+    assert!(number_after_key(&text, "closest to a position limit:") > 0.0);
+    // the loop servoed (vcc-rt's summary) without a law error
+    assert!(number_after_key(&text, "cycles,") > 500.0, "{text}");
+    assert!(text.contains(" servoing, 0 law errors"), "{text}");
+    text
+}
