@@ -21,7 +21,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use ipc_support::{PY_DIR, TestDomain, VCC, VccProcess, venv_python, wait_for};
-use vcc_core::{Mat6, Vec6};
+use vcc_core::robot::{JointMat, JointVec};
 use vcc_ipc::Topic;
 use vcc_ipc::clock::monotonic_ns;
 use vcc_ipc::msgs::{CommandMode, JointCommand, JointState, MAX_JOINTS};
@@ -43,15 +43,23 @@ const REL_TOL: f64 = 1e-9;
 fn compare_dynamics(file: &str) {
     let path = format!("{ROBOTS}/{file}");
     let arm = vcc_arm::ArmModel::load(std::path::Path::new(&path), None).expect("load URDF");
-    compare_model_dynamics(file, &arm, &path);
+    compare_model_dynamics(file, &arm, &path, &QS);
 }
+
+/// The Franka Panda's joint angles for the comparisons, rad (inside its ranges).
+const QS7: [[f64; 7]; 4] = [
+    [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
+    [0.3, 0.4, -0.5, -1.2, 0.7, 2.0, -1.1],
+    [-1.9, 1.2, 2.1, -0.4, -2.5, 0.3, 2.6],
+    [2.5, -1.5, -2.7, -2.9, 1.4, 3.5, 0.1],
+];
 
 /// A DH table as `vcc sim-robot --backend mujoco` gives it to MuJoCo: its serial form written as
 /// URDF (vcc_arm::export) into a file of the test's own; compared with the project's model of the
 /// table (`ArmModel::from_dh_str`: for a standard all-revolute table the core's DH path, not the
 /// serial form the URDF is written from).
-fn compare_dh_dynamics(label: &str, text: &str) {
-    let arm = vcc_arm::ArmModel::from_dh_str(text).expect("load DH table");
+fn compare_dh_dynamics<const N: usize>(label: &str, text: &str, qs: &[[f64; N]]) {
+    let arm = vcc_arm::ArmModelN::<N>::from_dh_str(text).expect("load DH table");
     let serial = vcc_arm::dh::DhTable::from_toml(text)
         .and_then(|t| t.to_serial())
         .expect("serial form");
@@ -60,11 +68,18 @@ fn compare_dh_dynamics(label: &str, text: &str) {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(format!("{label}.urdf"));
     std::fs::write(&path, vcc_arm::export::to_urdf(&arm.name, &serial)).unwrap();
-    compare_model_dynamics(label, &arm, &path.display().to_string());
+    compare_model_dynamics(label, &arm, &path.display().to_string(), qs);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-fn compare_model_dynamics(file: &str, arm: &vcc_arm::ArmModel, path: &str) {
+/// MuJoCo's `--print-dynamics` of the `N`-joint arm at `qs` (`--joints=N` unless 6) against the
+/// project's model `arm`.
+fn compare_model_dynamics<const N: usize>(
+    file: &str,
+    arm: &vcc_arm::ArmModelN<N>,
+    path: &str,
+    qs: &[[f64; N]],
+) {
     let python = venv_python();
     let list = |v: &[f64]| {
         v.iter()
@@ -82,8 +97,11 @@ fn compare_model_dynamics(file: &str, arm: &vcc_arm::ArmModel, path: &str) {
             list((arm.chain.base().r.transpose() * arm.chain.gravity_vector()).as_slice())
         ))
         .arg("--print-dynamics");
-    for q in QS {
-        cmd.arg(format!("--q={}", list(&q)));
+    if N != 6 {
+        cmd.arg(format!("--joints={N}"));
+    }
+    for q in qs {
+        cmd.arg(format!("--q={}", list(q)));
     }
     let out = cmd.output().expect("run mujoco_plant.py");
     assert!(
@@ -93,15 +111,16 @@ fn compare_model_dynamics(file: &str, arm: &vcc_arm::ArmModel, path: &str) {
     );
     let rows: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     let rows = rows.as_array().expect("a list");
-    assert_eq!(rows.len(), QS.len());
+    assert_eq!(rows.len(), qs.len());
     let num = |v: &serde_json::Value| v.as_f64().expect("a number");
-    for (q, row) in QS.iter().zip(rows) {
-        let q = Vec6::from(*q);
-        let m_ref = arm.chain.mass_matrix(&q).unwrap() + Mat6::from_diagonal(&arm.armature);
+    for (q, row) in qs.iter().zip(rows) {
+        let q = JointVec::<N>::from(*q);
+        let m_ref =
+            arm.chain.mass_matrix(&q).unwrap() + JointMat::<N>::from_diagonal(&arm.armature);
         let g_ref = arm.chain.gravity(&q).unwrap();
         let f_ref = arm.chain.flange(&q).unwrap();
-        let m = Mat6::from_fn(|i, k| num(&row["mass_matrix"][i][k]));
-        let g = Vec6::from_fn(|i, _| num(&row["gravity"][i]));
+        let m = JointMat::<N>::from_fn(|i, k| num(&row["mass_matrix"][i][k]));
+        let g = JointVec::<N>::from_fn(|i, _| num(&row["gravity"][i]));
         let dm = (m - m_ref).abs().max() / m_ref.abs().max();
         let dg = (g - g_ref).abs().max() / g_ref.abs().max().max(1.0);
         let dp = (0..3)
@@ -141,6 +160,21 @@ fn mujoco_dynamics_of_the_ur5_dh_table_match_the_model() {
     compare_dh_dynamics(
         "ur5_dh",
         &std::fs::read_to_string(format!("{ROBOTS}/ur5_dh.toml")).unwrap(),
+        &QS,
+    );
+}
+
+/// The 7-joint Franka Panda on MuJoCo (`--joints=7`): its URDF and its modified-DH table
+/// (robots/panda-dh.toml, through the URDF export) have MuJoCo's dynamics of the project's model.
+#[test]
+fn mujoco_dynamics_of_the_panda_urdf_and_dh_table_match_the_model() {
+    let path = format!("{ROBOTS}/panda.urdf");
+    let arm = vcc_arm::ArmModelN::<7>::load(std::path::Path::new(&path), None).unwrap();
+    compare_model_dynamics("panda.urdf", &arm, &path, &QS7);
+    compare_dh_dynamics(
+        "panda_dh",
+        &std::fs::read_to_string(format!("{ROBOTS}/panda-dh.toml")).unwrap(),
+        &QS7,
     );
 }
 
@@ -229,7 +263,7 @@ inertia = [0.0001, 0.0, 0.0, 0.0001, 0.0, 0.00015]
 
 #[test]
 fn mujoco_dynamics_of_a_modified_dh_table_with_a_prismatic_joint_match_the_model() {
-    compare_dh_dynamics("modified_dh", MODIFIED_DH);
+    compare_dh_dynamics("modified_dh", MODIFIED_DH, &QS);
 }
 
 fn latest_state(sub: &vcc_ipc::Subscriber<JointState>) -> Option<JointState> {
@@ -624,5 +658,31 @@ fn smc_tracks_the_moving_target_on_the_mujoco_plant() {
     assert!(
         rms < 0.75 * still && rms < 40.0,
         "tracking RMS {rms} px against {still} px for a motionless arm: {text}"
+    );
+}
+
+/// The 7-joint Franka Panda regulates on the MuJoCo plant (`vcc demo --robot robots/panda.urdf
+/// --plant mujoco`: the redundant kinematic law's velocity commands through the driver's
+/// joint-velocity PI on MuJoCo's dynamics, with the built-in plant's mass, payload and friction
+/// mismatch): converged under 2 px / 1 deg with every joint state inside the model's position and
+/// speed limits ([`ipc_support::seven_joint_demo_converges`]), on MuJoCo (its log says so).
+#[test]
+fn the_panda_regulates_on_the_mujoco_plant_with_joint_limits_respected() {
+    let _one = ONE_DEMO.lock().unwrap_or_else(|e| e.into_inner());
+    let python = venv_python();
+    let panda = format!("{ROBOTS}/panda.urdf");
+    let text = ipc_support::seven_joint_demo_converges(
+        "mj-panda",
+        &["--robot", &panda, "--plant", "mujoco", "--python", &python],
+    );
+    let log = text
+        .lines()
+        .find_map(|l| l.split("logs in ").nth(1))
+        .expect("the demo names its logs");
+    let robot = std::fs::read_to_string(std::path::Path::new(log).join("sim-robot.log"))
+        .unwrap_or_default();
+    assert!(
+        robot.contains("MuJoCo") && robot.contains("--joints=7"),
+        "{robot}"
     );
 }

@@ -24,6 +24,10 @@ its frame), adds what URDF has no element for and runs the plant at ``--rate`` (
   (MarkerPose: the marker pose in frame 0 = ``--base`` * MuJoCo's pose of the tip body *
   ``--mount``, for ``vcc sim-camera``).
 
+The arm has ``--joints`` moving joints from the root to the tip (6, or 7 for the Franka Panda:
+``JointState.v3`` / ``JointCommand.v3`` carry ``joints`` and arrays of ``MAX_JOINTS = 7``); every
+per-joint list below has that many numbers.
+
 The model: the URDF's inertials, joint axes, limits (``range``; the effort limits become the
 motors' ``ctrlrange``) and ``<dynamics damping friction>`` (MuJoCo ``damping`` and
 ``frictionloss``); ``--armature`` (kg m^2, URDF has none) on each joint; ``--gravity`` (m/s^2, base
@@ -103,7 +107,8 @@ def load_spec(mujoco, urdf_path: str):
 
 def build(mujoco, args, true_arm: bool):
     """The compiled model (nominal, or the true arm with the mismatch), the tip body's id and the
-    effort limits (N m) of the joints on the path from the root to the tip (exactly six)."""
+    effort limits (N m) of the joints on the path from the root to the tip (exactly
+    ``--joints``: 6, or 7 for the Franka Panda)."""
     spec = load_spec(mujoco, args.urdf)
     spec.option.timestep = 1.0 / (args.rate * args.substeps)
     spec.option.gravity = args.gravity
@@ -118,10 +123,10 @@ def build(mujoco, args, true_arm: bool):
         b = b.parent
     chain.reverse()
     joints = [j for body in chain for j in body.joints]
-    if len(joints) != vcc_msgs.JOINTS:
+    if len(joints) != args.joints:
         sys.exit(
             f"mujoco_plant: {args.urdf}: {len(joints)} moving joints from the root to "
-            f"{args.tip}, this plant takes {vcc_msgs.JOINTS}"
+            f"{args.tip}, --joints says {args.joints}"
         )
     effort = []
     for i, j in enumerate(joints):
@@ -160,7 +165,7 @@ def build(mujoco, args, true_arm: bool):
         sys.exit(f"mujoco_plant: {args.urdf}: MuJoCo cannot compile it: {e}")
     jids = [model.joint(j.name).id for j in joints]
     dofs = [int(model.jnt_dofadr[i]) for i in jids]
-    if dofs != list(range(vcc_msgs.JOINTS)) or model.nv != vcc_msgs.JOINTS:
+    if dofs != list(range(args.joints)) or model.nv != args.joints:
         sys.exit(f"mujoco_plant: {args.urdf}: the arm's joints are not the model's only dofs")
     return model, model.body(args.tip).id, effort
 
@@ -192,7 +197,7 @@ class VelocityPi:
 
         self.nominal = nominal
         self.limit = np.asarray(limit)
-        self.integral = np.zeros(vcc_msgs.JOINTS)
+        self.integral = np.zeros(len(limit))
 
     def torque(self, q, qdot, cmd, dt):
         import numpy as np
@@ -396,19 +401,22 @@ def main() -> int:
     ap.add_argument("--velocity-loop", choices=["pi", "ideal"], default="pi")
     ap.add_argument("--duration", type=float, default=0.0, help="s (0 = until SIGINT/SIGTERM)")
     ap.add_argument("--quiet", action="store_true")
-    ap.add_argument("--q0", default="0,0,0,0,0,0", help="start joint angles, rad")
+    ap.add_argument("--joints", type=int, default=vcc_msgs.JOINTS,
+                    help="moving joints from the root to the tip: 6, or up to MAX_JOINTS = 7 "
+                         "(the per-joint lists below have this many numbers; default zeros)")
+    ap.add_argument("--q0", default=None, help="start joint angles, rad")
     ap.add_argument("--base", default="0,0,0,1,0,0,0,1,0,0,0,1",
                     help="T_0b: position (m) then rotation rows (12 numbers)")
     ap.add_argument("--mount", default="0,0,0.05,1,0,0,0,-1,0,0,0,-1",
                     help="T_fo, tip to marker: position (m) then rotation rows (12 numbers)")
-    ap.add_argument("--armature", default="0,0,0,0,0,0", help="kg m^2 per joint")
+    ap.add_argument("--armature", default=None, help="kg m^2 per joint")
     ap.add_argument("--speed", default=None, help="speed limits, rad/s (default pi)")
     ap.add_argument("--gravity", default="0,0,-9.81", help="m/s^2 in the base frame")
     ap.add_argument("--mass-scale", type=float, default=1.0, help="true arm: factor on inertias")
     ap.add_argument("--payload", default="0,0,0,0,0,0,0",
                     help="true arm: mass kg, CoM in the tip frame m, diagonal inertia kg m^2")
-    ap.add_argument("--viscous", default="0,0,0,0,0,0", help="true arm: added damping, N m s")
-    ap.add_argument("--coulomb", default="0,0,0,0,0,0", help="true arm: added frictionloss, N m")
+    ap.add_argument("--viscous", default=None, help="true arm: added damping, N m s")
+    ap.add_argument("--coulomb", default=None, help="true arm: added frictionloss, N m")
     ap.add_argument("--priority", type=int, default=60,
                     help="SCHED_FIFO priority of the plant like a robot controller's (0 = none; "
                          "a refusal is a warning)")
@@ -418,19 +426,22 @@ def main() -> int:
     ap.add_argument("--print-dynamics", action="store_true")
     ap.add_argument("--q", action="append", default=[], help="with --print-dynamics: a q, rad")
     args = ap.parse_args()
-    n = vcc_msgs.JOINTS
+    n = args.joints
+    if not 1 <= n <= vcc_msgs.MAX_JOINTS:
+        sys.exit(f"mujoco_plant: --joints must be 1..{vcc_msgs.MAX_JOINTS}, got {n}")
+    zeros = ",".join(["0"] * n)
     if not (args.rate > 0 and math.isfinite(args.rate)) or args.substeps < 1:
         sys.exit("mujoco_plant: --rate must be > 0 and --substeps >= 1")
     if not args.command_timeout_ms > 0 or not args.lease_timeout_ms >= args.command_timeout_ms:
         sys.exit("mujoco_plant: need --command-timeout-ms > 0 and --lease-timeout-ms >= it")
-    args.q0 = floats(args.q0, n, "--q0")
+    args.q0 = floats(args.q0 or zeros, n, "--q0")
     args.base = floats(args.base, 12, "--base")
     args.mount = floats(args.mount, 12, "--mount")
-    args.armature = floats(args.armature, n, "--armature")
+    args.armature = floats(args.armature or zeros, n, "--armature")
     args.gravity = floats(args.gravity, 3, "--gravity")
     args.payload = floats(args.payload, 7, "--payload")
-    args.viscous = floats(args.viscous, n, "--viscous")
-    args.coulomb = floats(args.coulomb, n, "--coulomb")
+    args.viscous = floats(args.viscous or zeros, n, "--viscous")
+    args.coulomb = floats(args.coulomb or zeros, n, "--coulomb")
     args.speed = floats(args.speed, n, "--speed") if args.speed else [math.pi] * n
     args.q = [floats(q, n, "--q") for q in args.q]
     if any(a < 0 for a in args.armature) or not args.mass_scale > 0:

@@ -59,7 +59,14 @@ of ipc_bridge/python/setup_venv.sh): MuJoCo compiles the arm's URDF (robot.model
 built-in UR5 as robots/ur5.urdf; a DH table in TOML is first written as a URDF of the same links, inertials and joints to $TMPDIR/vcc-mujoco-<pid>-<name>.urdf, frames in arm/src/export.rs, deleted once compiled), with the model's armature, the URDF's damping, friction and \
 effort limits (motor ctrlrange) and the same mismatch as the built-in plant (links 20 % heavier, \
 the 1 kg payload, viscous and dry friction as MuJoCo damping and frictionloss); the same \
-services, lease, validation, modes and command timeout; SCHED_FIFO 60 when allowed.";
+services, lease, validation, modes and command timeout; SCHED_FIFO 60 when allowed.
+
+A 7-joint model (e.g. --robot robots/panda.urdf or robots/panda-dh.toml) starts at \
+vcc_rt::redundant::Q_START_7 on the base vcc-rt resolves for it and publishes JointState with \
+joints = 7. Built-in backend: a kinematic plant (qdot = the velocity command clamped to the \
+model's speed limits, q stopped at its position limits; hold = zero velocity; torque commands \
+refused and counted, tau = 0). --backend mujoco: the MuJoCo plant above with 7 joints (the \
+built-in mismatch's friction of joint 6 also on joint 7).";
 
 /// How velocity commands reach the joints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -169,11 +176,12 @@ fn dh_as_urdf(path: &str, name: &str) -> Result<String, Failure> {
 }
 
 /// The arguments of the MuJoCo plant for this set-up (the model's URDF and tip, the base, the
-/// mount, Q_START, the armature, the limits and the built-in plant's mismatch).
-fn mujoco_args(
+/// mount, the start configuration, the armature, the limits and the built-in plant's mismatch,
+/// its friction extended to `N` joints by [`per_joint`]; `--joints=N` unless `N` is 6).
+fn mujoco_args<const N: usize>(
     args: &SimRobotArgs,
     domain: &str,
-    arm: &Arm<'_, JOINTS>,
+    arm: &Arm<'_, N>,
 ) -> Result<Vec<String>, Failure> {
     let generated = arm.spec.is_some_and(|p| p.ends_with(".toml"));
     let urdf = match arm.spec {
@@ -232,13 +240,16 @@ fn mujoco_args(
             pay.inertia_com[(2, 2)],
         ]),
         "--viscous".into(),
-        list(params.friction.viscous.iter().copied()),
+        list(per_joint::<N>(&params.friction.viscous)),
         "--coulomb".into(),
-        list(params.friction.coulomb.iter().copied()),
+        list(per_joint::<N>(&params.friction.coulomb)),
     ];
     // `--flag=value`: argparse would take a value starting with `-` for an option
     let mut argv = vec![v[0].clone()];
     argv.extend(v[1..].chunks(2).map(|p| p.join("=")));
+    if N != JOINTS {
+        argv.push(format!("--joints={N}"));
+    }
     if args.quiet {
         argv.push("--quiet".into());
     }
@@ -247,6 +258,12 @@ fn mujoco_args(
         argv.push("--remove-urdf".into());
     }
     Ok(argv)
+}
+
+/// The built-in plant's 6 per-joint values for `N` joints: joint `j` takes entry `min(j, 5)` (a
+/// 7th joint the wrist's, as `vcc_rt::redundant::Limits7` extends the 6-joint `[limits]`).
+fn per_joint<const N: usize>(v: &Vec6) -> impl Iterator<Item = f64> + '_ {
+    (0..N).map(|j| v[j.min(JOINTS - 1)])
 }
 
 /// Replaces this process with the MuJoCo plant (returns only on failure).
@@ -498,21 +515,18 @@ impl SimRobotArgs {
 }
 
 /// Runs `vcc sim-robot` for the configuration's arm: 6 joints on the rigid-body plant
-/// ([`RigidPlant`]) or MuJoCo, 7 joints on the kinematic plant ([`KinematicPlant`]), both
-/// through [`serve`].
+/// ([`RigidPlant`]), 7 joints on the kinematic plant ([`KinematicPlant`]), both through
+/// [`serve`]; or either on MuJoCo ([`run_mujoco`]).
 pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
     let (_, any) = args.setup.resolve_any()?;
     let setup = match any {
         vcc_rt::redundant::AnySetup::Six(s) => *s,
         vcc_rt::redundant::AnySetup::Seven(s) => {
-            if args.backend != BackendArg::Builtin {
-                return Err(Failure::usage(anyhow::anyhow!(
-                    "--backend mujoco: not available for a 7-joint arm yet (the built-in \
-                     kinematic plant only)"
-                )));
-            }
             let timing = args.loop_timing()?;
             let arm = arm7(&s);
+            if args.backend == BackendArg::Mujoco {
+                return run_mujoco(args, &arm, out);
+            }
             let mut plant = KinematicPlant::new(&arm.nominal, arm.q0);
             let note = format!(", 7-joint kinematic plant ({})", arm.name);
             return serve(args, timing, &arm, &mut plant, &note, out);
@@ -554,23 +568,32 @@ pub fn run(args: &SimRobotArgs, out: &mut dyn Write) -> Result<(), Failure> {
         speed_limit: arm.nominal.limits().speed,
     };
     if args.backend == BackendArg::Mujoco {
-        Pose::new(arm.mount.rot_fo, arm.mount.r_fo).map_err(|e| core_err("mount", e))?;
-        let argv = mujoco_args(args, &args.domain.domain, &arm)?;
-        let python = args
-            .python
-            .clone()
-            .unwrap_or_else(vcc_servo::demo::default_python);
-        writeln!(
-            out,
-            "sim-robot: backend mujoco: {} {}\nsim-robot: {}",
-            python.display(),
-            argv.join(" "),
-            arm.summary
-        )?;
-        out.flush()?;
-        return Err(exec_mujoco(&python, &argv));
+        return run_mujoco(args, &arm, out);
     }
     serve(args, timing, &arm, &mut plant, "", out)
+}
+
+/// Replaces this process with the MuJoCo plant of `arm` (returns only on failure).
+fn run_mujoco<const N: usize>(
+    args: &SimRobotArgs,
+    arm: &Arm<'_, N>,
+    out: &mut dyn Write,
+) -> Result<(), Failure> {
+    Pose::new(arm.mount.rot_fo, arm.mount.r_fo).map_err(|e| core_err("mount", e))?;
+    let argv = mujoco_args(args, &args.domain.domain, arm)?;
+    let python = args
+        .python
+        .clone()
+        .unwrap_or_else(vcc_servo::demo::default_python);
+    writeln!(
+        out,
+        "sim-robot: backend mujoco: {} {}\nsim-robot: {}",
+        python.display(),
+        argv.join(" "),
+        arm.summary
+    )?;
+    out.flush()?;
+    Err(exec_mujoco(&python, &argv))
 }
 
 /// The process loop of `vcc sim-robot` for any joint count: the command lease, validation

@@ -7,7 +7,7 @@
 //! loop publishes no controller status yet, so the rule does not also wait for `Running`).
 //! Joint limits: every joint state is checked against the model's position and speed limits;
 //! the summary reports the violations (expected 0) and the smallest distance to a position
-//! limit. Only `--perception sim`, `--plant builtin`, no `--track` (see the module
+//! limit. Only `--perception sim` (`--plant builtin` or `mujoco`), no `--track` (see the module
 //! [`vcc_rt::redundant`] for what remains).
 
 use std::io::Write;
@@ -53,10 +53,9 @@ pub(super) fn run(
     domain: &Domain,
 ) -> Result<DemoOutcome, DemoError> {
     let usage = |what: &str, e: &dyn std::fmt::Display| DemoError::Usage(format!("{what}: {e}"));
-    if args.perception != Perception::Sim || args.plant != Plant::Builtin || args.track {
+    if args.perception != Perception::Sim || args.track {
         return Err(DemoError::Usage(
-            "a 7-joint arm runs with --perception sim and --plant builtin only, without --track \
-             (not built yet)"
+            "a 7-joint arm runs with --perception sim only, without --track (not built yet)"
                 .to_owned(),
         ));
     }
@@ -107,6 +106,18 @@ pub(super) fn run(
         None => (vcc.clone(), &["rt"]),
     };
     let drop_p = args.drop.to_string();
+    let python = args
+        .python
+        .clone()
+        .unwrap_or_else(super::default_python)
+        .display()
+        .to_string();
+    let mujoco = ["--backend", "mujoco", "--python", python.as_str()];
+    let backend: &[&str] = if args.plant == Plant::Mujoco {
+        &mujoco
+    } else {
+        &[]
+    };
     let mut robot = Proc::spawn(
         "sim-robot",
         &vcc,
@@ -117,7 +128,10 @@ pub(super) fn run(
             "--config",
             &config_str,
             "--quiet",
-        ],
+        ]
+        .into_iter()
+        .chain(backend.iter().copied())
+        .collect::<Vec<_>>(),
         &tmp.join("sim-robot.log"),
     )?;
     let mut camera = Proc::spawn(
