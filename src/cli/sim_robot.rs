@@ -1,6 +1,11 @@
-//! `vcc sim-robot`: the simulated UR5 as a process. Runs the plant of `vcc_sim::ur5` at a fixed
-//! rate (default 1 kHz), takes [`JointCommand`]s, publishes [`JointState`] and, on the
-//! simulation-only service, the true [`MarkerPose`] of the marker on its flange.
+//! `vcc sim-robot`: the simulated arm as a process. Runs a plant at a fixed rate (default 1 kHz),
+//! takes [`JointCommand`]s, publishes [`JointState`] and, on the simulation-only service, the
+//! true [`MarkerPose`] of the marker on its flange.
+//!
+//! One process loop ([`serve`]) for any joint count `N` (6 or 7: the wire carries `joints` and
+//! arrays of `MAX_JOINTS`), over a [`JointPlant`]: the 6-joint rigid-body plant of
+//! `vcc_sim::ur5` ([`RigidPlant`]) or the kinematic plant ([`KinematicPlant`], the 7-joint arm's);
+//! or either arm on MuJoCo ([`run_mujoco`]).
 
 use std::io::Write;
 use std::time::Duration;
@@ -308,11 +313,24 @@ impl SimRobotArgs {
         });
         Ok((timeout_ns, lease))
     }
+
+    /// The process loop's domain and timing ([`Timing`]); errors as [`SimRobotArgs::timing`].
+    fn loop_timing(&self) -> Result<Timing, Failure> {
+        let domain = self.domain.resolve()?;
+        let period = period_of(self.rate, "--rate")?;
+        let (timeout_ns, lease) = self.timing()?;
+        Ok(Timing {
+            domain,
+            period,
+            timeout_ns,
+            lease,
+        })
+    }
 }
 
 /// What the process loop takes from a set-up of `N` joints: the scene, the nominal model and the
 /// command rules.
-pub(super) struct Arm<'a, const N: usize> {
+struct Arm<'a, const N: usize> {
     /// The rig's name.
     rig: &'a str,
     /// The set-up's line on the base ([`vcc_rt::setup::Setup::base_summary`]).
@@ -498,20 +516,6 @@ struct Timing {
     period: Duration,
     timeout_ns: u64,
     lease: CommandLease,
-}
-
-impl SimRobotArgs {
-    fn loop_timing(&self) -> Result<Timing, Failure> {
-        let domain = self.domain.resolve()?;
-        let period = period_of(self.rate, "--rate")?;
-        let (timeout_ns, lease) = self.timing()?;
-        Ok(Timing {
-            domain,
-            period,
-            timeout_ns,
-            lease,
-        })
-    }
 }
 
 /// Runs `vcc sim-robot` for the configuration's arm: 6 joints on the rigid-body plant
