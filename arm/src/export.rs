@@ -12,9 +12,10 @@
 //! components). Rotations are written as URDF `rpy` (`R = Rz(y) Ry(p) Rx(r)`, rad); numbers in
 //! Rust's shortest round-trip form, so the only loss is the rpy round trip (~1e-16).
 //!
-//! A moving link that has the tip's name (a DH table's last link, `link<n>`, is also its tip) is
-//! written as `<name>_joint` so the tip link keeps the name the model reports
-//! ([`crate::ArmModelN::tip_link`]).
+//! A moving link that has the tip's name (a DH table's last link, `link<n>`, is also its tip
+//! unless the table has a `[flange]` row, whose tip is `flange`) is written as `<name>_joint` so
+//! the tip link keeps the name the model reports ([`crate::ArmModelN::tip_link`]). Any joint
+//! count: a 7-row table (`robots/panda-dh.toml`) is written the same way.
 
 use crate::serial::{Body, Serial};
 use std::fmt::Write as _;
