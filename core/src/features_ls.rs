@@ -87,6 +87,25 @@ pub struct SwitchConfig {
     pub stall_ratio: f64,
     /// See [`SwitchConfig::stall_floor`], frames (>= 1).
     pub stall_frames: u16,
+    /// The noise-aware progress test (docs/method.md §6.1 LS-6b): the test counts a frame as
+    /// stalled only while `d` also exceeds `stall_noise` times the noise level of `d`, estimated
+    /// from the second differences of the unfiltered triangulated error (a smooth motion has
+    /// nearly none, i.i.d. pixel noise gives `6 sigma^2`). `0` = the plain test of session 12
+    /// (finite, >= 0).
+    pub stall_noise: f64,
+    /// The progress test looks at a peak-hold envelope of `d` rather than `d` itself (LS-6b):
+    /// `env = max(d, stall_decay env)` per frame in the near mode, so that an oscillation whose
+    /// `d` passes near zero every half period does not reset the test; `0` = `d` itself, in
+    /// [0, 1). A converging near mode still halves `env` every `ln 2 / -ln stall_decay` frames.
+    pub stall_decay: f64,
+    /// The near-mode pose filter (LS-6b): per frame the previous filtered pose is moved by the
+    /// twist the law commanded at the previous frame, applied for `frame_period`, and corrected
+    /// by `near_gain` times the residual to the warm fit. `1` = no filter (the fit itself), in
+    /// (0, 1].
+    pub near_gain: f64,
+    /// The period between the law's frames, during which the commanded twist is applied, s
+    /// (> 0; the Monte Carlo protocol: 10 ms). Used by the near-mode filter only.
+    pub frame_period: f64,
 }
 
 /// Configuration of a least-squares VCC law.
@@ -157,9 +176,13 @@ impl LsqPreset {
                 floor: 0.05,
                 ratio: 2.0,
                 persist: 50,
-                stall_floor: 0.3,
+                stall_floor: 0.02,
                 stall_ratio: 0.5,
                 stall_frames: 40,
+                stall_noise: 3.0,
+                stall_decay: 0.97,
+                near_gain: 0.1,
+                frame_period: 0.01,
             }),
             _ => None,
         };
@@ -446,6 +469,17 @@ struct SwitchState {
     mark: f64,
     /// The progress test: frames since the last progress mark.
     stalled: u16,
+    /// The last two unfiltered triangulated errors (newest first), for the noise estimate.
+    e_prev: [Option<Vec6>; 2],
+    /// The low-pass filtered squared second differences of the triangulated error, position
+    /// and angle channels, each over its radius squared (LS-6b).
+    dd2: [f64; 2],
+    /// The filtered near-mode pose `(R, p_o)` (LS-6b), while in the near mode.
+    filt: Option<(Mat3, Vec3)>,
+    /// The twist returned by the last step (zero after an error: the caller applies zero).
+    last: Option<Twist>,
+    /// The peak-hold envelope of `d` of the progress test (LS-6b).
+    env: f64,
 }
 
 impl LsqLaw {
@@ -491,6 +525,14 @@ impl LsqLaw {
                 && w.stall_ratio > 0.0
                 && w.stall_ratio < 1.0
                 && w.stall_frames >= 1
+                && w.stall_noise.is_finite()
+                && w.stall_noise >= 0.0
+                && w.stall_decay >= 0.0
+                && w.stall_decay < 1.0
+                && w.near_gain > 0.0
+                && w.near_gain <= 1.0
+                && w.frame_period.is_finite()
+                && w.frame_period > 0.0
                 && cfg.filter.is_none()
                 && cfg.centre == CentreSource::AllRays;
             if !ok {
@@ -590,14 +632,33 @@ impl LsqLaw {
         let d_p = Vec3::new(ebar.x, ebar.y, ebar.z).norm() / sw.r_pos;
         let d_w = Vec3::new(ebar.w, ebar.a, ebar.b).norm() / sw.r_ang;
         let d = d_p.max(d_w);
+        // LS-6b: the noise level of d from the second differences of the raw error
+        if let [Some(e1), Some(e2)] = self.sw.e_prev {
+            let dd = e - e1 * 2.0 + e2;
+            let q = [
+                Vec3::new(dd.x, dd.y, dd.z).norm_squared() / (sw.r_pos * sw.r_pos),
+                Vec3::new(dd.w, dd.a, dd.b).norm_squared() / (sw.r_ang * sw.r_ang),
+            ];
+            for (m, qi) in self.sw.dd2.iter_mut().zip(q) {
+                *m += (qi - *m) * sw.smoothing;
+            }
+        }
+        self.sw.e_prev = [Some(e), self.sw.e_prev[0]];
+        let [m_p, m_w] = self.sw.dd2;
+        let d_noise = libm::sqrt(m_p.max(m_w) / 6.0 * sw.smoothing / (2.0 - sw.smoothing));
+        finite(&Vec3::new(m_p, m_w, d_noise))?;
+        let stall_floor = sw.stall_floor.max(sw.stall_noise * d_noise);
         if self.sw.near {
-            if d < sw.stall_ratio * self.sw.mark || d <= sw.stall_floor {
-                self.sw.mark = d;
+            let env = d.max(self.sw.env * sw.stall_decay);
+            self.sw.env = env;
+            if env < sw.stall_ratio * self.sw.mark || env <= stall_floor {
+                self.sw.mark = env;
                 self.sw.stalled = 0;
             } else {
                 self.sw.stalled = self.sw.stalled.saturating_add(1);
             }
         } else {
+            self.sw.env = d;
             self.sw.mark = d;
             self.sw.stalled = 0;
         }
@@ -627,6 +688,22 @@ impl LsqLaw {
                 None => self.measure(obs)?,
             };
             self.sw.warm = Some((r_s, p_o));
+            // LS-6b: the filtered pose, predicted with the previous command
+            let (r_f, p_f) = match (self.sw.filt.filter(|_| self.sw.near), self.sw.last) {
+                (Some((r0, p0)), Some(u)) if sw.near_gain < 1.0 => {
+                    let t = sw.frame_period;
+                    let p_pred = p0 + u.v * t;
+                    let r_pred = orthonormalize(&(exp(&(u.w * t)) * r0));
+                    let res_r = log(&(r_s * r_pred.transpose()))?;
+                    let p_f = p_pred + (p_o - p_pred) * sw.near_gain;
+                    let r_f = orthonormalize(&(exp(&(res_r * sw.near_gain)) * r_pred));
+                    finite(&p_f)?;
+                    finite(&r_f)?;
+                    (r_f, p_f)
+                }
+                _ => (r_s, p_o),
+            };
+            self.sw.filt = Some((r_f, p_f));
             self.sw.near = true;
             // the consistency test: the fit's own distance to its goal
             let dl_p = (p_o - self.p_d).norm() / sw.r_pos;
@@ -637,11 +714,12 @@ impl LsqLaw {
             } else {
                 self.sw.inconsistent = 0;
             }
-            let t = self.control(&r_s, &p_o)?;
+            let t = self.control(&r_f, &p_f)?;
             Ok(t)
         } else {
             self.sw.near = false;
             self.sw.warm = None;
+            self.sw.filt = None;
             self.control_far(&r_k, &p_k, &xs_k)
         }
     }
@@ -693,7 +771,10 @@ impl LsqLaw {
     /// the previous one).
     pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
         if let Some(sw) = self.cfg.switch {
-            return self.step_switch(sw, obs);
+            let t = self.step_switch(sw, obs);
+            // the caller applies zero on an error
+            self.sw.last = Some(*t.as_ref().unwrap_or(&Twist::ZERO));
+            return t;
         }
         let (r_m, p_m) = self.measure(obs)?;
         let (r, p) = match (self.cfg.filter, self.state) {

@@ -303,7 +303,12 @@ fn the_switch_uses_the_triangulated_law_far_and_the_fit_near_and_latches() {
     let tilt = exp(&Vec3::new(0.0, 0.3f64.to_radians(), 0.0)) * r_goal;
     let near = observe(&s, &(goal + Vec3::new(0.002, 0.0, 0.0)), &tilt).unwrap();
 
-    let mut hyb = LsqLaw::new(m, LsqPreset::Hybrid.config(5.0), &desired).unwrap();
+    // the near-mode filter (LS-6b) off: the twist is that of the fit itself
+    let mut cfg = LsqPreset::Hybrid.config(5.0);
+    if let Some(w) = cfg.switch.as_mut() {
+        w.near_gain = 1.0;
+    }
+    let mut hyb = LsqLaw::new(m, cfg, &desired).unwrap();
     let mut kabsch = LsqLaw::new(m, LsqPreset::Kabsch.config(5.0), &desired).unwrap();
     let t_h = hyb.step(&far).unwrap();
     let t_k = kabsch.step(&far).unwrap();
@@ -359,6 +364,53 @@ fn the_switch_uses_the_triangulated_law_far_and_the_fit_near_and_latches() {
     assert!(hyb.near_mode());
 }
 
+/// LS-6b: the near-mode filter predicts with the law's own command, so on a motion that follows
+/// the command (the kinematic plant, no noise) it has no lag: the filtered preset commands the
+/// twist of the unfiltered one at every frame. On a marker that does not move the prediction is
+/// wrong and the filter lags the fit (it is active).
+#[test]
+fn the_near_mode_filter_has_no_lag_on_the_commanded_motion() {
+    let s = rig_o().unwrap();
+    let m = VccModel::from_setup(&s).unwrap();
+    let r_goal = facing(&s, &Vec3::new(0.1, 0.2, 0.0));
+    let goal = Vec3::new(0.02, -0.01, 0.03);
+    let desired = observe(&s, &goal, &r_goal).unwrap();
+    let filtered = LsqPreset::Hybrid.config(5.0);
+    let mut raw = filtered;
+    if let Some(w) = raw.switch.as_mut() {
+        w.near_gain = 1.0;
+    }
+    assert!(filtered.switch.unwrap().near_gain < 1.0);
+    let dt = filtered.switch.unwrap().frame_period;
+    let mut lf = LsqLaw::new(m, filtered, &desired).unwrap();
+    let mut lr = LsqLaw::new(m, raw, &desired).unwrap();
+    let mut p = goal + Vec3::new(0.004, -0.003, 0.002);
+    let mut r = exp(&Vec3::new(0.0, 0.02, 0.03)) * r_goal;
+    let start = (p, r);
+    for k in 0..100 {
+        let o = observe(&s, &p, &r).unwrap();
+        let (tf, tr) = (lf.step(&o).unwrap(), lr.step(&o).unwrap());
+        assert!(lf.near_mode() && lr.near_mode());
+        let diff = (tf.to_vec6() - tr.to_vec6()).norm();
+        assert!(
+            diff <= 1e-7 * tr.to_vec6().norm() + 1e-12,
+            "frame {k}: {tf:?} {tr:?}"
+        );
+        p += tf.v * dt;
+        r = exp(&(tf.w * dt)) * r;
+    }
+    // a marker that stays put: the prediction (the commanded motion) is wrong every frame
+    lf.reset();
+    lr.reset();
+    let o = observe(&s, &start.0, &start.1).unwrap();
+    let mut worst: f64 = 0.0;
+    for _ in 0..5 {
+        let (tf, tr) = (lf.step(&o).unwrap(), lr.step(&o).unwrap());
+        worst = worst.max((tf.to_vec6() - tr.to_vec6()).norm() / tr.to_vec6().norm());
+    }
+    assert!(worst > 1e-3, "the filter is not active: {worst}");
+}
+
 /// The switch's settings are checked.
 #[test]
 fn switch_settings_are_checked() {
@@ -398,6 +450,30 @@ fn switch_settings_are_checked() {
         },
         vcc_core::features_ls::SwitchConfig {
             stall_frames: 0,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            stall_noise: -1.0,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            stall_decay: 1.0,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            near_gain: 0.0,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            near_gain: 1.5,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            frame_period: 0.0,
+            ..sw
+        },
+        vcc_core::features_ls::SwitchConfig {
+            frame_period: f64::INFINITY,
             ..sw
         },
     ];
