@@ -80,8 +80,10 @@ pub struct SwitchConfig {
     /// pixel fit's pose and the true pose are coupled (a rotation about the marker centre moves
     /// the fitted centre), and on some poses the near-mode loop is an undamped oscillation
     /// (docs/method.md §6.1 LS-6); the far law has no such coupling. A converging near mode
-    /// halves `d` every `ln 2 / lambda` (0.14 s at 5 1/s), and under pixel noise `d` settles
-    /// below `stall_floor`, so neither trips the test.
+    /// halves `d` every `ln 2 / lambda` (0.14 s at 5 1/s), so it does not trip the test; pixel
+    /// noise does not either, because a frame counts only while `d` also exceeds the noise level
+    /// of [`SwitchConfig::stall_noise`] (the preset's floor is 0.02; session 12 had 0.3 without
+    /// the noise term, which left oscillations below 0.3 unconverged and fired on 1 px noise).
     pub stall_floor: f64,
     /// See [`SwitchConfig::stall_floor`], in (0, 1).
     pub stall_ratio: f64,
@@ -140,7 +142,9 @@ pub enum LsqPreset {
     LsqFiltered,
     /// The switching law (LS-6): [`LsqPreset::Kabsch`]'s features while the filtered
     /// triangulated error exceeds 20 mm or 8 deg (left at 1.5 times that), else the pixel-space
-    /// fit (six cold Gauss-Newton steps on entering, then two per frame from the previous pose).
+    /// fit (six cold Gauss-Newton steps on entering, then two per frame from the previous pose),
+    /// low-pass filtered with gain 0.1 per frame around the motion the law commanded (LS-6b,
+    /// frame period 10 ms), with the noise-aware progress test.
     Hybrid,
 }
 
