@@ -606,6 +606,22 @@ impl LsqLaw {
         self.sw = SwitchState::default();
     }
 
+    /// LS-6b: sets the period between frames during which the law's twist is applied (s), for
+    /// a loop whose frame period is not the preset's 10 ms (the near-mode filter predicts the
+    /// pose with it; a wrong period costs accuracy: docs/method.md §6.1 LS-6b).
+    ///
+    /// Errors: [`Error::InvalidParameter`] without a switch or for a period that is not finite
+    /// and positive.
+    pub fn set_frame_period(&mut self, period: f64) -> Result<()> {
+        match self.cfg.switch.as_mut() {
+            Some(w) if period.is_finite() && period > 0.0 => {
+                w.frame_period = period;
+                Ok(())
+            }
+            _ => Err(Error::InvalidParameter),
+        }
+    }
+
     /// LS-6: whether the last step used the near (pixel-space fit) mode; always `false` without
     /// a switch.
     pub fn near_mode(&self) -> bool {

@@ -486,6 +486,13 @@ fn switch_settings_are_checked() {
             "{b:?}"
         );
     }
+    let mut law = LsqLaw::new(m, base, &obs).unwrap();
+    assert_eq!(law.set_frame_period(0.0), Err(Error::InvalidParameter));
+    assert_eq!(law.set_frame_period(f64::NAN), Err(Error::InvalidParameter));
+    assert_eq!(law.set_frame_period(1.0 / 30.0), Ok(()));
+    assert_eq!(law.config().switch.unwrap().frame_period, 1.0 / 30.0);
+    let mut plain = LsqLaw::new(m, LsqPreset::Lsq.config(5.0), &obs).unwrap();
+    assert_eq!(plain.set_frame_period(0.01), Err(Error::InvalidParameter));
     let mut cfg = base;
     cfg.centre = vcc_core::features_ls::CentreSource::Diagonals;
     assert_eq!(

@@ -4,6 +4,8 @@
 //! (`1000 + pair`). Prints the converged count (within 1 mm / 0.5 deg from some step to T), the
 //! p95 final errors and the first failing pairs.
 //!
+//! `DT` (s, the control and frame period; T = 6 s) and `FP` (`frame_period`, s).
+//!
 //! `RIG=parallel CALIB=1 NOISE=0 NG=0.1 SF=0.02 cargo test --release -p vcc-sim --test hyb_sweep
 //! -- --ignored --nocapture`; environment: `RIG` (o, a, tripod, parallel), `CALIB` (1: perturbed
 //! rig `pair % 20`), `NOISE` (px), `N` (pairs), and the switch settings `NG` (`near_gain`), `SN`
@@ -39,6 +41,8 @@ fn hyb_sweep() {
     let calib = env("CALIB", 1.0) > 0.5;
     let sigma = env("NOISE", 0.0);
     let n = env("N", 1000.0) as usize;
+    let dt = env("DT", 0.01);
+    let steps = (6.0 / dt).round() as usize;
     let res: Vec<(usize, bool, f64, f64)> = (0..n)
         .into_par_iter()
         .map(|i| {
@@ -58,13 +62,14 @@ fn hyb_sweep() {
             sw.stall_floor = env("SF", sw.stall_floor);
             sw.stall_frames = env("FR", sw.stall_frames as f64) as u16;
             sw.stall_decay = env("SD", sw.stall_decay);
+            sw.frame_period = env("FP", sw.frame_period);
             lc.switch = Some(sw);
             let mut law = LsqLaw::new(VccModel::from_setup(&est).unwrap(), lc, &desired).unwrap();
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + i as u64);
             let nd = rand_distr::Normal::new(0.0, sigma.max(1e-300)).unwrap();
             let mut since: Option<usize> = None;
             let (mut pe, mut ae) = (0.0, 0.0);
-            for k in 0..=600 {
+            for k in 0..=steps {
                 let Ok(mut obs) = StereoObservation::project(&truth.rig, &marker, &pose.p, &pose.r)
                 else {
                     return (i, false, f64::NAN, f64::NAN);
@@ -83,8 +88,8 @@ fn hyb_sweep() {
                 } else {
                     since = None;
                 }
-                pose.p += tw.v * 0.01;
-                pose.r = orthonormalize(&(exp(&(tw.w * 0.01)) * pose.r));
+                pose.p += tw.v * dt;
+                pose.r = orthonormalize(&(exp(&(tw.w * dt)) * pose.r));
             }
             (i, since.is_some(), pe * 1e3, ae)
         })
