@@ -482,6 +482,23 @@ impl Law {
         }
     }
 
+    /// Sets the period between the law's frames, s: the sampling period of the observations the
+    /// caller steps the law with, during which each returned twist is applied. Only laws whose
+    /// step models that period use it: today `vcc_lsq_hyb`, whose near-mode filter predicts the
+    /// pose with the twist it commanded over one period (docs/method.md §6.1 LS-6b; preset
+    /// default 10 ms, the Monte Carlo protocol's). The other laws ignore it and are unchanged.
+    ///
+    /// Errors: [`Error::InvalidParameter`] for a period that is not finite and positive.
+    pub fn set_frame_period(&mut self, period: f64) -> Result<()> {
+        if !(period.is_finite() && period > 0.0) {
+            return Err(Error::InvalidParameter);
+        }
+        match self {
+            Law::Lsq(l) if l.config().switch.is_some() => l.set_frame_period(period),
+            Law::Classical(_) | Law::Vcc(_) | Law::Lsq(_) => Ok(()),
+        }
+    }
+
     /// Condition number of the matrix inverted at the last successful step (`L_hat` or `J_X`).
     pub fn last_cond(&self) -> f64 {
         match self {

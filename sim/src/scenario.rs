@@ -182,6 +182,9 @@ pub fn run(
     let est_model = VccModel::from_setup(estimated)?;
     let desired = StereoObservation::project(&truth.rig, &marker, &goal.p, &goal.r)?;
     let mut law = method.build(estimated, cfg.lambda, &desired)?;
+    // The law is stepped once per `dt` and its twist applied for `dt`: that is its frame period
+    // (used by `vcc_lsq_hyb`'s near-mode filter; a no-op for the other laws).
+    law.set_frame_period(cfg.dt)?;
     let observer = if cfg.record_samples {
         let df = est_model.marker_features(&desired)?;
         let frame = vcc_core::orientation::FrameKind::Tri;
