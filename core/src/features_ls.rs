@@ -106,7 +106,9 @@ pub struct SwitchConfig {
     /// (0, 1].
     pub near_gain: f64,
     /// The period between the law's frames, during which the commanded twist is applied, s
-    /// (> 0; the Monte Carlo protocol: 10 ms). Used by the near-mode filter only.
+    /// (> 0; the preset: 10 ms, the Monte Carlo protocol's; the kinematic simulator sets its
+    /// step through [`Law::set_frame_period`](crate::servo::Law::set_frame_period)). Used by
+    /// the near-mode filter only.
     pub frame_period: f64,
 }
 

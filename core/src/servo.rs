@@ -467,12 +467,12 @@ impl Law {
     /// | `vcc_tri_eulerT` | 3,295 |
     /// | `vcc_tri_log` | 2,413 |
     /// | `vcc_kabsch_log` | 10,635 |
-    /// | `vcc_lsq_log` | 24,125 |
+    /// | `vcc_lsq_log` | 24,101 |
     /// | `vcc_lsq_filt` | 25,410 |
-    /// | `vcc_lsq_hyb` | 10,933 |
+    /// | `vcc_lsq_hyb` | 11,077 |
     ///
     /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
-    /// under callgrind, commit 1d4d940, rustc 1.95.0, valgrind-3.19.0.
+    /// under callgrind, commit 98d8a4a, rustc 1.95.0, valgrind-3.19.0.
     /// <!-- step-counts:end -->
     pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
         match self {

@@ -68,7 +68,7 @@ pub struct MonteCarloArgs {
     /// built-in value; for other rigs the rotation facing both cameras at the box centre).
     #[arg(long, value_name = "PHI,THETA,PSI", allow_hyphen_values = true)]
     facing: Option<String>,
-    /// Control period, s.
+    /// Control period, s (also the frame period the laws are told: vcc_lsq_hyb's filter).
     #[arg(long, default_value_t = 0.01)]
     dt: f64,
     /// Duration of each run, s.

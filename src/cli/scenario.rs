@@ -48,7 +48,8 @@ pub struct PaperArgs {
     /// vcc_paper_T, vcc_log, vcc_undist_log, vcc_tri_eulerT, vcc_tri_log, or `all`.
     #[arg(long, default_value = "vcc_tri_log", value_parser = parse_methods)]
     method: MethodList,
-    /// Control period and integration step, s.
+    /// Control period and integration step, s (also the frame period the laws are told:
+    /// vcc_lsq_hyb's filter).
     #[arg(long, default_value_t = 1e-3, value_parser = positive)]
     dt: f64,
     /// Duration, s.

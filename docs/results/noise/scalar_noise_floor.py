@@ -8,12 +8,14 @@ on a measurement m_k = x_k + n_k with i.i.d. unit noise; y is the estimate the l
   ab       alpha-beta predictor, alpha 0.5, beta 0.1 (LS-5, vcc_lsq_filt)
   command  y = y^- + a (m - y^-), y^- = y + u_{k-1} (predicted with the law's own command, LS-6b)
 Prints the stationary deviation of x (units of the noise deviation).
-Usage: python3 docs/results/noise/scalar_noise_floor.py
+Usage: python3 docs/results/noise/scalar_noise_floor.py [G]   (G = lambda T, default 0.05;
+       0.025 is the 5 ms frame period, 0.1 the 20 ms one)
 """
 import math
 import random
+import sys
 
-G = 0.05
+G = float(sys.argv[1]) if len(sys.argv) > 1 else 0.05
 N = 200_000
 
 
