@@ -467,18 +467,35 @@ impl Law {
     /// | `vcc_tri_eulerT` | 3,295 |
     /// | `vcc_tri_log` | 2,413 |
     /// | `vcc_kabsch_log` | 10,635 |
-    /// | `vcc_lsq_log` | 24,125 |
+    /// | `vcc_lsq_log` | 24,101 |
     /// | `vcc_lsq_filt` | 25,410 |
-    /// | `vcc_lsq_hyb` | 10,933 |
+    /// | `vcc_lsq_hyb` | 11,077 |
     ///
     /// Measured by `bash scripts/step-counts.sh`: 2000 steps of the `vcc bench worst-case` inputs
-    /// under callgrind, commit 1d4d940, rustc 1.95.0, valgrind-3.19.0.
+    /// under callgrind, commit 98d8a4a, rustc 1.95.0, valgrind-3.19.0.
     /// <!-- step-counts:end -->
     pub fn step(&mut self, obs: &StereoObservation) -> Result<Twist> {
         match self {
             Law::Classical(l) => l.step(obs),
             Law::Vcc(l) => l.step(obs),
             Law::Lsq(l) => l.step(obs),
+        }
+    }
+
+    /// Sets the period between the law's frames, s: the sampling period of the observations the
+    /// caller steps the law with, during which each returned twist is applied. Only laws whose
+    /// step models that period use it: today `vcc_lsq_hyb`, whose near-mode filter predicts the
+    /// pose with the twist it commanded over one period (docs/method.md §6.1 LS-6b; preset
+    /// default 10 ms, the Monte Carlo protocol's). The other laws ignore it and are unchanged.
+    ///
+    /// Errors: [`Error::InvalidParameter`] for a period that is not finite and positive.
+    pub fn set_frame_period(&mut self, period: f64) -> Result<()> {
+        if !(period.is_finite() && period > 0.0) {
+            return Err(Error::InvalidParameter);
+        }
+        match self {
+            Law::Lsq(l) if l.config().switch.is_some() => l.set_frame_period(period),
+            Law::Classical(_) | Law::Vcc(_) | Law::Lsq(_) => Ok(()),
         }
     }
 
