@@ -836,4 +836,5 @@ fn cfg_torque_limits() -> [f64; 6] {
         .unwrap()
         .limits
         .torque
+        .six()
 }

@@ -41,13 +41,13 @@
 //! [goal]                    # relative to the marker pose at q_ref, in its axes
 //! offset_m = [-0.08, -0.06, 0.05]
 //! rotvec_deg = [...]
-//! [limits]
-//! velocity = [...]          # rad/s per joint
-//! acceleration = [...]      # rad/s^2 per joint
-//! torque = [...]            # N m per joint
+//! [limits]                  # one entry per joint of the arm (6 or 7), tightening the model's
+//! velocity = [...]          # rad/s per joint (default 1)
+//! acceleration = [...]      # rad/s^2 per joint (default 4)
+//! torque = [...]            # N m per joint (default the UR5's; a 7-joint arm: the model's)
 //! hold_deceleration = 2.0   # rad/s^2, the ramp to standstill
-//! position_min = [...]      # rad per joint, default the UR5's -2 pi
-//! position_max = [...]      # rad per joint, default the UR5's 2 pi
+//! position_min = [...]      # rad per joint (default the UR5's -2 pi; a 7-joint arm: the model's)
+//! position_max = [...]      # rad per joint (default the UR5's 2 pi; a 7-joint arm: the model's)
 //! [marker]                  # the flange marker (vcc_arm::mount::MarkerConfig)
 //! side_m = 0.15             # full side length, m
 //! aruco_id = 0              # its ArUco id (DICT_4X4_50)
@@ -99,6 +99,16 @@ pub enum ConfigError {
         /// The value found, as text.
         got: String,
     },
+    /// A per-joint `[limits]` array whose entry count is not the arm's joint count
+    /// ([`LimitsConfig::check_joints`]).
+    JointCount {
+        /// Dotted key, e.g. `limits.velocity`.
+        field: &'static str,
+        /// Its entries in the file.
+        entries: usize,
+        /// The joints of the arm (`robot.model`).
+        joints: usize,
+    },
     /// The values are valid but cannot be set up ([`crate::setup::resolve`]): the rig file
     /// cannot be read, the explicit base is not a pose, the goal is not in view of the model.
     Setup {
@@ -127,6 +137,15 @@ impl fmt::Display for ConfigError {
                 allowed,
                 got,
             } => write!(f, "{field}: must be {allowed}, got {got}"),
+            Self::JointCount {
+                field,
+                entries,
+                joints,
+            } => write!(
+                f,
+                "{field}: {entries} entries, but the arm (robot.model) has {joints} joints: give \
+                 one entry per joint, or leave the key out for the arm's default"
+            ),
             Self::Setup { field, error } => write!(f, "{field}: {error}"),
             Self::NoPlacement { rig, report } => write!(
                 f,
@@ -373,77 +392,250 @@ impl Default for GoalConfig {
     }
 }
 
-/// `[limits]`: applied to every command.
+/// Joints of the largest arm vcc-rt takes (a `[limits]` array has 6 or 7 entries).
+pub const MAX_JOINTS: usize = vcc_ipc::msgs::MAX_JOINTS;
+
+/// A per-joint `[limits]` array: one entry per joint of the arm, 6 or 7 entries (entry `j` for
+/// joint `j + 1`). A key not in the file holds its built-in default ([`LimitsConfig::default`],
+/// 6 entries, the UR5's), which applies to a 6-joint arm only: on a 7-joint arm an absent key
+/// is the arm-independent default per joint (`velocity` 1 rad/s, `acceleration` 4 rad/s^2) or
+/// the model's own limit (`torque`, `position_min`, `position_max`), see
+/// [`crate::redundant::Limits7`]. An array from the file must have as many entries as the arm
+/// has joints ([`LimitsConfig::check_joints`]). Indexing (`v[j]`) panics beyond [`Self::len`],
+/// like an array's; [`Self::as_slice`] and [`Self::six`] do not. Setting an entry (`v[j] = x`)
+/// makes the values count as given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointValues {
+    /// The entries; those beyond `len` are 0 and unused.
+    values: [f64; MAX_JOINTS],
+    /// Entries in use: 6 or 7.
+    len: usize,
+    /// From the configuration file (or [`Self::given`]) rather than the built-in default.
+    given: bool,
+}
+
+impl JointValues {
+    /// A built-in default of 6 entries (`is_given() == false`).
+    pub const fn default6(values: [f64; JOINTS]) -> Self {
+        let mut all = [0.0; MAX_JOINTS];
+        let mut j = 0;
+        while j < JOINTS {
+            all[j] = values[j];
+            j += 1;
+        }
+        Self {
+            values: all,
+            len: JOINTS,
+            given: false,
+        }
+    }
+
+    /// Values as a configuration file gives them (`is_given() == true`). Errors
+    /// ([`ConfigError::Invalid`] naming `field`): not 6 or 7 entries.
+    pub fn given(field: &str, values: &[f64]) -> Result<Self, ConfigError> {
+        Self::from_slice(values)
+            .ok_or_else(|| invalid(field, "an array of 6 or 7 entries (one per joint)", values))
+    }
+
+    fn from_slice(values: &[f64]) -> Option<Self> {
+        let len = values.len();
+        let mut all = [0.0; MAX_JOINTS];
+        all.get_mut(..len)?.copy_from_slice(values);
+        (len >= JOINTS).then_some(Self {
+            values: all,
+            len,
+            given: true,
+        })
+    }
+
+    /// The number of entries (6 or 7).
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Never empty (6 or 7 entries); for clippy's `len_without_is_empty`.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Whether the values come from the configuration file (not the built-in default).
+    pub fn is_given(&self) -> bool {
+        self.given
+    }
+
+    /// The entries.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.values[..self.len]
+    }
+
+    /// The first 6 entries: the values of a 6-joint arm (whose set-up checked that the file
+    /// gave 6, [`LimitsConfig::check_within_model`]).
+    pub fn six(&self) -> [f64; JOINTS] {
+        core::array::from_fn(|j| self.values[j])
+    }
+}
+
+impl core::ops::Index<usize> for JointValues {
+    type Output = f64;
+
+    /// Entry `j`; panics for `j >= len()` like an array.
+    fn index(&self, j: usize) -> &f64 {
+        &self.as_slice()[j]
+    }
+}
+
+impl core::ops::IndexMut<usize> for JointValues {
+    /// Entry `j`, to set it: the values count as given from then on ([`JointValues::is_given`],
+    /// as if the file had them); panics for `j >= len()` like an array.
+    fn index_mut(&mut self, j: usize) -> &mut f64 {
+        self.given = true;
+        &mut self.values[..self.len][j]
+    }
+}
+
+impl<'de> Deserialize<'de> for JointValues {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        Self::from_slice(&v).ok_or_else(|| {
+            serde::de::Error::invalid_length(
+                v.len(),
+                &"an array of 6 or 7 entries (one per joint of the arm)",
+            )
+        })
+    }
+}
+
+/// `[limits]`: applied to every command. Each per-joint array has one entry per joint of the
+/// arm (6 or 7, [`JointValues`]): entry `j` limits joint `j + 1`. The built-in defaults are the
+/// UR5's 6 entries and apply as such to every 6-joint arm (checked against its model); on a
+/// 7-joint arm a key left out means 1 rad/s (`velocity`) and 4 rad/s^2 (`acceleration`) per joint
+/// and the model's own torque and position limits ([`crate::redundant::Limits7`]), and a key
+/// given with 6 entries is an error ([`ConfigError::JointCount`]): which joint a 6-entry array
+/// would leave out is not for vcc-rt to guess.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LimitsConfig {
-    /// Joint speed limits, rad/s, in (0, 2 pi].
-    pub velocity: [f64; JOINTS],
-    /// Joint acceleration limits, rad/s^2, in (0, 100].
-    pub acceleration: [f64; JOINTS],
-    /// Joint torque limits, N m, in (0, 1000].
-    pub torque: [f64; JOINTS],
+    /// Joint speed limits, rad/s, each in (0, 2 pi] (default 1 per joint).
+    pub velocity: JointValues,
+    /// Joint acceleration limits, rad/s^2, each in (0, 100] (default 4 per joint).
+    pub acceleration: JointValues,
+    /// Joint torque limits, N m, each in (0, 1000] (default the UR5's `[150, 150, 150, 28, 28,
+    /// 28]` on a 6-joint arm, the model's effort limits on a 7-joint arm).
+    pub torque: JointValues,
     /// Deceleration of the ramp to standstill (Holding, Fault, shutdown), rad/s^2, in (0, 100].
     pub hold_deceleration: f64,
-    /// Lower joint position limits, rad, each in `[-2 pi, 2 pi]` (the UR5's joint range,
-    /// [`vcc_core::robot::ur5::POSITION_MIN`], the default). A measured joint state beyond
-    /// them is rejected (`out_of_range`) and latches the fault `position_limit`.
-    pub position_min: [f64; JOINTS],
+    /// Lower joint position limits, rad, each in `[-2 pi, 2 pi]` (default on a 6-joint arm the
+    /// UR5's joint range, [`vcc_core::robot::ur5::POSITION_MIN`]; on a 7-joint arm the
+    /// model's). A measured joint state beyond them is rejected (`out_of_range`) and latches
+    /// the fault `position_limit`.
+    pub position_min: JointValues,
     /// Upper joint position limits, rad, each in `(position_min, 2 pi]` (default
-    /// [`vcc_core::robot::ur5::POSITION_MAX`]).
-    pub position_max: [f64; JOINTS],
+    /// [`vcc_core::robot::ur5::POSITION_MAX`] on a 6-joint arm, the model's on a 7-joint arm).
+    pub position_max: JointValues,
 }
 
 impl Default for LimitsConfig {
     fn default() -> Self {
         Self {
-            velocity: [1.0; JOINTS],
-            acceleration: [4.0; JOINTS],
-            torque: [150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
+            velocity: JointValues::default6([Self::DEFAULT_VELOCITY; JOINTS]),
+            acceleration: JointValues::default6([Self::DEFAULT_ACCELERATION; JOINTS]),
+            torque: JointValues::default6([150.0, 150.0, 150.0, 28.0, 28.0, 28.0]),
             hold_deceleration: 2.0,
-            position_min: vcc_core::robot::ur5::POSITION_MIN,
-            position_max: vcc_core::robot::ur5::POSITION_MAX,
+            position_min: JointValues::default6(vcc_core::robot::ur5::POSITION_MIN),
+            position_max: JointValues::default6(vcc_core::robot::ur5::POSITION_MAX),
         }
     }
 }
 
 impl LimitsConfig {
-    /// Checks that these limits only tighten the arm model's own (`chain`'s speed and torque
-    /// limits and joint ranges): a configuration may tighten the model's limits, never loosen
-    /// them. [`ConfigError::Invalid`] names the first entry beyond the model's, e.g.
+    /// The default speed limit of every joint, rad/s (also of a 7-joint arm's, below the
+    /// model's where that is lower).
+    pub const DEFAULT_VELOCITY: f64 = 1.0;
+    /// The default acceleration limit of every joint, rad/s^2 (the model has none).
+    pub const DEFAULT_ACCELERATION: f64 = 4.0;
+
+    /// The per-joint arrays with their dotted keys.
+    pub fn arrays(&self) -> [(&'static str, &JointValues); 5] {
+        [
+            ("limits.velocity", &self.velocity),
+            ("limits.acceleration", &self.acceleration),
+            ("limits.torque", &self.torque),
+            ("limits.position_min", &self.position_min),
+            ("limits.position_max", &self.position_max),
+        ]
+    }
+
+    /// Checks that every array the file gave has one entry per joint of an arm of `joints`
+    /// joints (the built-in 6-entry defaults are not checked: they apply to 6-joint arms only).
+    /// Errors: [`ConfigError::JointCount`] naming the first array that does not.
+    pub fn check_joints(&self, joints: usize) -> Result<(), ConfigError> {
+        for (field, v) in self.arrays() {
+            if v.is_given() && v.len() != joints {
+                return Err(ConfigError::JointCount {
+                    field,
+                    entries: v.len(),
+                    joints,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks that these limits fit the arm model `chain` of `N` joints and only tighten its
+    /// own (speed and torque limits and joint ranges): a configuration may tighten the model's
+    /// limits, never loosen them. Every array given in the file must have `N` entries
+    /// ([`Self::check_joints`]); on a 6-joint arm the defaults are checked as well (they apply
+    /// to it), on a 7-joint arm only the arrays given (the others are the model's,
+    /// [`crate::redundant::Limits7`]). Errors: [`ConfigError::JointCount`], or
+    /// [`ConfigError::Invalid`] naming the first entry beyond the model's, e.g.
     /// `limits.torque[3]`. The defaults pass for the built-in UR5.
-    pub fn check_within_model(&self, chain: &vcc_core::robot::Chain) -> Result<(), ConfigError> {
+    pub fn check_within_model<const N: usize>(
+        &self,
+        chain: &vcc_core::robot::Chain<N>,
+    ) -> Result<(), ConfigError> {
+        self.check_joints(N)?;
         let (speed, torque) = (chain.limits().speed, chain.limits().torque);
         let range = chain.position_limits();
-        for j in 0..JOINTS {
-            check_range(
-                &format!("limits.velocity[{j}]"),
-                self.velocity[j],
-                0.0,
-                speed[j],
-                true,
-            )?;
-            check_range(
-                &format!("limits.torque[{j}]"),
-                self.torque[j],
-                0.0,
-                torque[j],
-                true,
-            )?;
-            check_range(
-                &format!("limits.position_min[{j}]"),
-                self.position_min[j],
-                range.min[j],
-                range.max[j],
-                false,
-            )?;
-            check_range(
-                &format!("limits.position_max[{j}]"),
-                self.position_max[j],
-                range.min[j],
-                range.max[j],
-                false,
-            )?;
+        // an array applies to this arm if it has one entry per joint (given, or the 6-joint
+        // default on a 6-joint arm)
+        let applies = |v: &JointValues| v.len() == N;
+        for j in 0..N {
+            if applies(&self.velocity) {
+                check_range(
+                    &format!("limits.velocity[{j}]"),
+                    self.velocity[j],
+                    0.0,
+                    speed[j],
+                    true,
+                )?;
+            }
+            if applies(&self.torque) {
+                check_range(
+                    &format!("limits.torque[{j}]"),
+                    self.torque[j],
+                    0.0,
+                    torque[j],
+                    true,
+                )?;
+            }
+            if applies(&self.position_min) {
+                check_range(
+                    &format!("limits.position_min[{j}]"),
+                    self.position_min[j],
+                    range.min[j],
+                    range.max[j],
+                    false,
+                )?;
+            }
+            if applies(&self.position_max) {
+                check_range(
+                    &format!("limits.position_max[{j}]"),
+                    self.position_max[j],
+                    range.min[j],
+                    range.max[j],
+                    false,
+                )?;
+            }
         }
         Ok(())
     }
@@ -682,7 +874,10 @@ impl Config {
     /// The validation rules of the joint states: the UR5's plausibility limits with the joint
     /// positions limited to `[limits.position_min, limits.position_max]`.
     pub fn joint_state_rules(&self) -> JointStateRules {
-        JointStateRules::UR5.with_positions(self.limits.position_min, self.limits.position_max)
+        JointStateRules::UR5.with_positions(
+            self.limits.position_min.six(),
+            self.limits.position_max.six(),
+        )
     }
 
     /// Checks every value; the first violation is returned.
@@ -771,13 +966,19 @@ impl Config {
         let m = &self.limits;
         check_each(
             "limits.velocity",
-            &m.velocity,
+            m.velocity.as_slice(),
             0.0,
             2.0 * std::f64::consts::PI,
             true,
         )?;
-        check_each("limits.acceleration", &m.acceleration, 0.0, 100.0, true)?;
-        check_each("limits.torque", &m.torque, 0.0, 1000.0, true)?;
+        check_each(
+            "limits.acceleration",
+            m.acceleration.as_slice(),
+            0.0,
+            100.0,
+            true,
+        )?;
+        check_each("limits.torque", m.torque.as_slice(), 0.0, 1000.0, true)?;
         check_range(
             "limits.hold_deceleration",
             m.hold_deceleration,
@@ -785,28 +986,25 @@ impl Config {
             100.0,
             true,
         )?;
-        let (arm_min, arm_max) = (
-            vcc_core::robot::ur5::POSITION_MIN,
-            vcc_core::robot::ur5::POSITION_MAX,
-        );
-        for j in 0..JOINTS {
-            check_range(
-                &format!("limits.position_min[{j}]"),
-                m.position_min[j],
-                arm_min[j],
-                arm_max[j],
-                false,
-            )?;
+        // +-2 pi for every joint (the UR5's range); the model's own range is checked at set-up
+        let (arm_min, arm_max) = (-2.0 * std::f64::consts::PI, 2.0 * std::f64::consts::PI);
+        let (q_min, q_max) = (m.position_min.as_slice(), m.position_max.as_slice());
+        for j in 0..q_min.len().max(q_max.len()) {
+            if let Some(v) = q_min.get(j) {
+                let field = format!("limits.position_min[{j}]");
+                check_range(&field, *v, arm_min, arm_max, false)?;
+            }
+            let Some(hi) = q_max.get(j) else { continue };
             let field = format!("limits.position_max[{j}]");
-            check_range(&field, m.position_max[j], arm_min[j], arm_max[j], false)?;
-            if !(m.position_max[j] > m.position_min[j]) {
+            check_range(&field, *hi, arm_min, arm_max, false)?;
+            // the ordering where both arrays have entry j (a 7-entry array beside the 6-entry
+            // default is an error at set-up, LimitsConfig::check_joints)
+            let Some(lo) = q_min.get(j) else { continue };
+            if !(hi > lo) {
                 return Err(invalid(
                     field,
-                    format!(
-                        "in (limits.position_min[{j}] = {}, {}]",
-                        m.position_min[j], arm_max[j]
-                    ),
-                    m.position_max[j],
+                    format!("in (limits.position_min[{j}] = {lo}, {arm_max}]"),
+                    hi,
                 ));
             }
         }
@@ -926,6 +1124,65 @@ mod tests {
         let text = include_str!("../../configs/rt-demo.toml");
         let c = Config::from_toml(text).unwrap();
         assert_eq!(c.loop_.rate_hz, 1000);
+        // its [limits] arrays are the defaults (left out, so that it serves 6 and 7 joints)
+        assert_eq!(c.limits, LimitsConfig::default());
+    }
+
+    #[test]
+    fn a_limits_array_takes_6_or_7_entries_and_each_is_checked() {
+        let c = Config::from_toml(
+            "[limits]\nvelocity = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5]\n\
+             position_min = [-1.0, -1.0, -1.0, -1.0, -1.0, -1.0, -0.5]\n\
+             position_max = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5]\n",
+        )
+        .unwrap();
+        let v = c.limits.velocity;
+        assert_eq!((v.len(), v.is_given(), v[6]), (7, true, 0.5));
+        assert_eq!(v.six(), [1.0; JOINTS]);
+        assert_eq!(c.limits.position_max.as_slice()[6], 0.5);
+        // the defaults: 6 entries, not given
+        let d = LimitsConfig::default();
+        assert!(
+            d.arrays()
+                .iter()
+                .all(|(_, a)| a.len() == 6 && !a.is_given())
+        );
+        assert_eq!(d.torque.six(), [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]);
+        // the 7th entry is range-checked like the others
+        for (text, want) in [
+            (
+                "[limits]\nvelocity = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 7.0]\n",
+                "limits.velocity[6]: must be in (0, 6.283185307179586], got 7.0",
+            ),
+            (
+                "[limits]\ntorque = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0]\n",
+                "limits.torque[6]: must be in (0, 1000], got 0.0",
+            ),
+            (
+                "[limits]\nposition_min = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5]\n\
+                 position_max = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5]\n",
+                "limits.position_max[6]: must be in (limits.position_min[6] = 0.5, ",
+            ),
+        ] {
+            let e = Config::from_toml(text).unwrap_err().to_string();
+            assert!(e.starts_with(want), "{text:?}: {e}");
+        }
+        // on the 6-joint UR5 a 7-entry array is an error naming the key and both counts
+        let ur5 = vcc_core::robot::Chain::ur5();
+        let e = c.limits.check_within_model(&ur5).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "limits.velocity: 7 entries, but the arm (robot.model) has 6 joints: give one \
+             entry per joint, or leave the key out for the arm's default"
+        );
+        // setting an entry makes the array the user's
+        let mut l = LimitsConfig::default();
+        l.acceleration[2] = 3.0;
+        assert!(l.acceleration.is_given() && !l.velocity.is_given());
+        assert_eq!(
+            l.check_joints(7).unwrap_err().to_string().split(':').next(),
+            Some("limits.acceleration")
+        );
     }
 
     #[test]

@@ -76,8 +76,8 @@ pub fn goal_pose(cfg: &Config, chain: &VisualChain) -> Result<Pose, vcc_core::Er
 pub fn gains(cfg: &Config) -> ControllerGains {
     ControllerGains {
         k_p: Vec6::from(cfg.controller.k_p),
-        speed_limit: Vec6::from(cfg.limits.velocity),
-        torque_limit: Vec6::from(cfg.limits.torque),
+        speed_limit: Vec6::from(cfg.limits.velocity.six()),
+        torque_limit: Vec6::from(cfg.limits.torque.six()),
         kappa: cfg.controller.kappa,
         adaptation: cfg.controller.adaptation,
     }

@@ -171,10 +171,10 @@ impl JointStateChecks {
         let s = &cfg.safety;
         let l = &cfg.limits;
         Self::new(
-            l.velocity.map(|v| v * s.overspeed_factor),
+            l.velocity.six().map(|v| v * s.overspeed_factor),
             s.joint_jump_margin,
-            l.acceleration.map(|a| a * s.over_acceleration_factor),
-            l.torque.map(|t| t * s.over_torque_factor),
+            l.acceleration.six().map(|a| a * s.over_acceleration_factor),
+            l.torque.six().map(|t| t * s.over_torque_factor),
         )
     }
 
@@ -496,7 +496,7 @@ impl Cycle {
                     s.config().armature,
                     cfg.safety.hold_bandwidth,
                 )
-                .and_then(|p| p.with_torque_limit(Vec6::from(cfg.limits.torque)))
+                .and_then(|p| p.with_torque_limit(Vec6::from(cfg.limits.torque.six())))
                 .ok()
             }
             _ => None,

@@ -33,8 +33,13 @@
 //!   wait), the lease wait (exit 73), `loop.profile`, the no-work baseline and the same
 //!   [`crate::app::Summary`]; the ports are the same [`crate::ports::CyclePorts`].
 //! * **Limits** ([`Limits7`]): position, velocity and effort from the model; the configuration's
-//!   `[limits]` arrays (6 entries, their defaults the UR5's) tighten them where they are tighter,
-//!   joint 7 taking the 6th entry; they never loosen the model's.
+//!   `[limits]` arrays have 7 entries for a 7-joint arm (entry `j` limits joint `j + 1`, so
+//!   joint 7 alone can be tightened) and only tighten the model's: an entry looser than the
+//!   model's, or an array of 6 entries, is a configuration error naming the key (exit 64). A
+//!   key left out is the model's limit (torque, position: the built-in defaults are the UR5's
+//!   and are not applied to another arm) or the per-joint default (1 rad/s, 4 rad/s^2). The
+//!   effective limits feed the law's saturation, the shaper and the joint-state checks
+//!   (overspeed, over-acceleration, over-torque, position) alike.
 //! * **Base** (`robot.base = "auto"`): the marker faces both cameras at the rig's workspace
 //!   centre and the base is placed so that the arm is at [`Q_START_7`] there; `"explicit"` as
 //!   for 6 joints. The goal is `[goal]` relative to the start pose (`robot.q_ref` is 6-joint and
@@ -43,8 +48,7 @@
 //! What remains different: the feature intake (the 7-joint one keeps `cond(J_X)` of each
 //! frame for the law's conditioning, the 6-joint one the corner pixels the classical law
 //! needs), the command message (7 values), no Target service for 7 joints (it servos to the
-//! configuration's goal), no torque output, and `config.rs`'s `[limits]` arrays of 6 (joint 7
-//! takes the 6th entry). One `Cycle` over `[f64; MAX_JOINTS]` with an active count, or the
+//! configuration's goal) and no torque output. One `Cycle` over `[f64; MAX_JOINTS]` with an active count, or the
 //! 7-joint law as a registry `Controller` variant, would remove the second cycle type; the
 //! process code is already one.
 
@@ -68,7 +72,7 @@ use vcc_ipc::validate::{JointStateRules, Validator};
 use vcc_rig::{RigDocument, resolve_rig_document};
 
 use crate::app::LoopCycle;
-use crate::config::{BaseMode, Config, ConfigError};
+use crate::config::{BaseMode, Config, ConfigError, JointValues, LimitsConfig};
 use crate::cycle::{
     Counters, JointIntake, JointStateChecks, WaitEvent, WaitReporter, profile_clock,
 };
@@ -213,9 +217,14 @@ impl Scene {
     }
 }
 
-/// The effective joint limits of the 7-joint arm: the model's, tightened by `[limits]` (each
-/// array's entry `j` for joint `j`, joint 7 taking entry 6; an entry looser than the model's is
-/// the model's).
+/// The effective joint limits of the 7-joint arm: the model's, tightened by `[limits]`. An
+/// array given in the configuration has 7 entries (entry `j` limits joint `j + 1`; 6 entries are
+/// an error, [`ConfigError::JointCount`]) and may only tighten the model's (a looser entry is
+/// [`ConfigError::Invalid`] naming it, as for 6 joints). A key left out is the model's own limit
+/// (`torque`, `position_min`, `position_max`: the built-in defaults are the UR5's and do not
+/// apply to another arm) or the arm-independent default of every joint
+/// ([`crate::config::LimitsConfig::DEFAULT_VELOCITY`], below the model's where that is lower,
+/// and [`crate::config::LimitsConfig::DEFAULT_ACCELERATION`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits7 {
     /// Lower position limits, rad.
@@ -233,20 +242,45 @@ pub struct Limits7 {
 }
 
 impl Limits7 {
-    /// The limits of `arm` tightened by `cfg` (see the type).
-    pub fn of(cfg: &Config, arm: &vcc_core::robot::Chain<JOINTS7>) -> Self {
+    /// The limits of `arm` tightened by `cfg` (see the type). Errors:
+    /// [`ConfigError::JointCount`] (an array of 6 entries), [`ConfigError::Invalid`] (an entry
+    /// looser than the model's, or a position range left empty: `limits.position_max[j]`).
+    pub fn of(cfg: &Config, arm: &vcc_core::robot::Chain<JOINTS7>) -> Result<Self, ConfigError> {
         let l = &cfg.limits;
+        l.check_within_model(arm)?;
         let pos = arm.position_limits();
         let lim = arm.limits();
-        let k = |j: usize| j.min(5);
-        Self {
-            q_min: core::array::from_fn(|j| pos.min[j].max(l.position_min[k(j)])),
-            q_max: core::array::from_fn(|j| pos.max[j].min(l.position_max[k(j)])),
-            speed: core::array::from_fn(|j| lim.speed[j].min(l.velocity[k(j)])),
-            effort: core::array::from_fn(|j| lim.torque[j].min(l.torque[k(j)])),
-            acceleration: core::array::from_fn(|j| l.acceleration[k(j)]),
+        // a given array (7 entries, within the model's) or the default for this arm
+        let pick = |v: &JointValues, j: usize, default: f64| {
+            if v.len() == JOINTS7 { v[j] } else { default }
+        };
+        let limits = Self {
+            q_min: core::array::from_fn(|j| pick(&l.position_min, j, pos.min[j])),
+            q_max: core::array::from_fn(|j| pick(&l.position_max, j, pos.max[j])),
+            speed: core::array::from_fn(|j| {
+                pick(
+                    &l.velocity,
+                    j,
+                    lim.speed[j].min(LimitsConfig::DEFAULT_VELOCITY),
+                )
+            }),
+            effort: core::array::from_fn(|j| pick(&l.torque, j, lim.torque[j])),
+            acceleration: core::array::from_fn(|j| {
+                pick(&l.acceleration, j, LimitsConfig::DEFAULT_ACCELERATION)
+            }),
             hold_deceleration: l.hold_deceleration,
+        };
+        for j in 0..JOINTS7 {
+            let (lo, hi) = (limits.q_min[j], limits.q_max[j]);
+            if !(hi > lo) {
+                return Err(ConfigError::Invalid {
+                    field: format!("limits.position_max[{j}]"),
+                    allowed: format!("in (the lower position limit {lo}, {}]", pos.max[j]),
+                    got: format!("{hi:?}"),
+                });
+            }
         }
+        Ok(limits)
     }
 
     /// The joint-state validation rules of these limits: positions within `[q_min, q_max]`,
@@ -362,7 +396,7 @@ pub fn resolve_redundant(cfg: &Config, config_dir: &Path) -> Result<RedundantSet
             })
         })
         .map_err(|e| setup_error("goal", format!("not valid for the VCC model: {e}")))?;
-    let limits = Limits7::of(cfg, &arm.chain);
+    let limits = Limits7::of(cfg, &arm.chain)?;
     Ok(RedundantSetup {
         rig_spec: spec,
         rig,
@@ -895,29 +929,202 @@ mod tests {
         assert!(s.reference.xs.iter().all(|x| x.is_finite()));
     }
 
+    /// The Panda configuration with `limits` as the `[limits]` table's text.
+    fn cfg_limits(limits: &str) -> Result<Config, ConfigError> {
+        let mut c = Config::from_toml(&format!("rig = \"o\"\n[limits]\n{limits}"))?;
+        c.robot.model = Some(PANDA.to_owned());
+        Ok(c)
+    }
+
     #[test]
     fn limits_are_the_models_tightened_by_the_configuration() {
-        let mut c = cfg();
-        let s = resolve_redundant(&c, Path::new(".")).unwrap();
+        let s = resolve_redundant(&cfg(), Path::new(".")).unwrap();
         let arm = &s.arm.chain;
+        let (lim, pos) = (arm.limits(), arm.position_limits());
         for j in 0..JOINTS7 {
-            assert!(s.limits.speed[j] <= arm.limits().speed[j]);
-            assert!(s.limits.effort[j] <= arm.limits().torque[j]);
-            // the default configuration's UR5 ranges (+-2 pi) are looser: the model's stay
-            assert_eq!(s.limits.q_min[j], arm.position_limits().min[j]);
-            assert_eq!(s.limits.q_max[j], arm.position_limits().max[j]);
+            // no [limits] arrays: the model's position and effort limits (the UR5 defaults,
+            // +-2 pi and 150/28 N m, are not applied to the Panda), 1 rad/s and 4 rad/s^2
+            assert_eq!(s.limits.q_min[j], pos.min[j]);
+            assert_eq!(s.limits.q_max[j], pos.max[j]);
+            assert_eq!(s.limits.effort[j], lim.torque[j]);
+            assert_eq!(s.limits.speed[j], lim.speed[j].min(1.0));
+            assert_eq!(s.limits.acceleration[j], 4.0);
         }
-        // the UR5 default torques (150 N m) never loosen the Panda's 87 N m
-        assert_eq!(s.limits.effort[0], arm.limits().torque[0]);
-        // a tighter entry is taken; entry 6 also limits joint 7
-        c.limits.velocity[0] = 0.5;
-        c.limits.velocity[5] = 0.4;
-        c.limits.position_max[2] = 1.0;
-        let t = Limits7::of(&c, arm);
-        assert_eq!(t.speed[0], 0.5);
-        assert_eq!(t.speed[5], 0.4);
-        assert_eq!(t.speed[6], 0.4);
-        assert_eq!(t.q_max[2], 1.0);
+        // joint 4 keeps its 87 N m (the UR5 default's 4th entry, 28 N m, is a wrist's)
+        assert_eq!(s.limits.effort[3], 87.0);
+        // the shipped demo configuration (`vcc demo --robot robots/panda.urdf`) leaves the
+        // arrays out: the same limits
+        let mut demo = Config::from_toml(include_str!("../../configs/rt-demo.toml")).unwrap();
+        demo.robot.model = Some(PANDA.to_owned());
+        assert_eq!(Limits7::of(&demo, arm).unwrap(), s.limits);
+        // 7 entries: entry j limits joint j + 1, joint 7 alone
+        let c = cfg_limits(
+            "velocity = [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 0.3]
+             acceleration = [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 1.5]
+             torque = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 5.0]
+             position_min = [-2.0, -1.7, -2.8, -3.0, -2.8, 0.0, -1.0]
+             position_max = [2.0, 1.7, 2.8, -0.1, 2.8, 3.7, 1.5]
+",
+        )
+        .unwrap();
+        let t = Limits7::of(&c, arm).unwrap();
+        assert_eq!(t.speed, [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 0.3]);
+        assert_eq!(t.acceleration, [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 1.5]);
+        assert_eq!(t.effort, [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 5.0]);
+        assert_eq!(t.q_min, [-2.0, -1.7, -2.8, -3.0, -2.8, 0.0, -1.0]);
+        assert_eq!(t.q_max, [2.0, 1.7, 2.8, -0.1, 2.8, 3.7, 1.5]);
+        let r = t.joint_state_rules();
+        assert_eq!((r.joints, r.q_min[6], r.q_max[6]), (7, -1.0, 1.5));
+        assert!((r.qdot_max[6] - 1.5 * 0.3).abs() < 1e-15);
+        // one key given, the others the defaults for the Panda
+        let c = cfg_limits("velocity = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.3]\n").unwrap();
+        let t = Limits7::of(&c, arm).unwrap();
+        assert_eq!(t.speed, [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.3]);
+        assert_eq!(t.effort, s.limits.effort);
+        assert_eq!((t.q_min, t.q_max), (s.limits.q_min, s.limits.q_max));
+    }
+
+    #[test]
+    fn a_looser_entry_never_loosens_the_models_limit() {
+        let arm = resolve_redundant(&cfg(), Path::new(".")).unwrap().arm.chain;
+        for (limits, field) in [
+            // joint 7's 2.61 rad/s, joint 4's 87 N m, joint 7's -2.8973 rad, joint 6's 3.7525 rad
+            (
+                "velocity = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.7]\n",
+                "limits.velocity[6]",
+            ),
+            (
+                "torque = [87.0, 87.0, 87.0, 90.0, 12.0, 12.0, 12.0]\n",
+                "limits.torque[3]",
+            ),
+            (
+                "position_min = [-2.0, -1.0, -2.0, -3.0, -2.0, 0.0, -2.9]\n",
+                "limits.position_min[6]",
+            ),
+            (
+                "position_max = [2.0, 1.0, 2.0, -0.1, 2.0, 3.8, 2.0]\n",
+                "limits.position_max[5]",
+            ),
+        ] {
+            let c = cfg_limits(limits).unwrap();
+            let e = Limits7::of(&c, &arm).unwrap_err();
+            assert!(
+                matches!(&e, ConfigError::Invalid { field: f, .. } if f == field),
+                "{limits}: {e}"
+            );
+            // and the set-up (vcc-rt --check: exit 64) refuses it
+            let e = resolve_redundant(&c, Path::new("."))
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with(field), "{e}");
+        }
+        // a tighter range whose upper bound falls below the model's lower one is empty
+        let c = cfg_limits("position_max = [2.0, 1.0, 2.0, -0.1, 2.0, -0.5, 2.0]\n").unwrap();
+        let e = Limits7::of(&c, &arm).unwrap_err().to_string();
+        assert!(e.starts_with("limits.position_max[5]"), "{e}");
+    }
+
+    #[test]
+    fn a_limits_array_must_have_one_entry_per_joint() {
+        // 6 entries on the 7-joint Panda: an error naming the key and both counts
+        let c = cfg_limits("torque = [80.0, 80.0, 80.0, 80.0, 10.0, 10.0]\n").unwrap();
+        let e = resolve_redundant(&c, Path::new(".")).unwrap_err();
+        assert_eq!(
+            e,
+            ConfigError::JointCount {
+                field: "limits.torque",
+                entries: 6,
+                joints: 7
+            }
+        );
+        let text = e.to_string();
+        assert!(
+            text.starts_with("limits.torque: 6 entries, but the arm (robot.model) has 7 joints"),
+            "{text}"
+        );
+        assert!(resolve_any(&c, Path::new(".")).is_err());
+        // 7 entries on the 6-joint UR5 (built-in and from its URDF)
+        let mut c = Config::from_toml(
+            "rig = \"o\"\n[limits]\nvelocity = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n",
+        )
+        .unwrap();
+        let e = crate::setup::resolve(&c, Path::new(".")).unwrap_err();
+        assert_eq!(
+            e,
+            ConfigError::JointCount {
+                field: "limits.velocity",
+                entries: 7,
+                joints: 6
+            }
+        );
+        c.robot.model = Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/ur5.urdf").to_owned());
+        let e = resolve_any(&c, Path::new(".")).unwrap_err().to_string();
+        assert!(
+            e.starts_with("limits.velocity: 7 entries, but the arm (robot.model) has 6 joints"),
+            "{e}"
+        );
+        // 5 or 8 entries: a parse error naming the key
+        for n in [5, 8] {
+            let list = vec!["1.0"; n].join(", ");
+            let e = Config::from_toml(&format!("[limits]\nacceleration = [{list}]\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with(&format!(
+                    "limits.acceleration: invalid length {n}, expected an array of 6 or 7 entries"
+                )),
+                "{e}"
+            );
+        }
+    }
+
+    /// Runs the Panda's cycle from the start pose to Servoing (100 cycles of 1 ms), then `cycles`
+    /// more with the start features every 33 cycles; returns the cycle, the largest joint-7
+    /// command while servoing and the time of the next cycle.
+    fn servo_from_start(c: &Config, cycles: u64) -> (RedundantCycle, f64, u64) {
+        let s = resolve_redundant(c, Path::new(".")).unwrap();
+        let mut cy = RedundantCycle::new(c, &s).unwrap();
+        let t0 = vcc_ipc::clock::monotonic_ns();
+        let ms = 1_000_000;
+        let mut v7: f64 = 0.0;
+        for k in 0..100 + cycles {
+            let t = t0 + k * ms;
+            let f = (k % 33 == 0).then(|| features(&s, &s.goal, k + 1, t));
+            let (cmd, _) = cy.step(t, f, Some(joint(&Q_START_7, k + 1, t)), 0);
+            if cy.state() == State::Servoing {
+                v7 = v7.max(cmd.values[6].abs());
+            }
+        }
+        assert_eq!(cy.state(), State::Servoing);
+        (cy, v7, t0 + (100 + cycles) * ms)
+    }
+
+    #[test]
+    fn a_tighter_joint_7_speed_limit_reaches_the_shaper_and_the_joint_state_checks() {
+        let tight = cfg_limits("velocity = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.01]\n").unwrap();
+        // the law asks joint 7 for more than 0.01 rad/s with the defaults (1 rad/s) ...
+        let (_, v7_default, _) = servo_from_start(&cfg(), 200);
+        assert!(v7_default > 0.02, "{v7_default}");
+        // ... and the tightened limit holds it to 0.01 rad/s
+        let (_, v7_tight, _) = servo_from_start(&tight, 200);
+        assert!(v7_tight <= 0.01 + 1e-12, "{v7_tight}");
+        assert!(v7_tight > 0.009, "{v7_tight}");
+        // a measured joint-7 speed of 0.016 rad/s is over 1.5 x 0.01 (the tightened limit's
+        // overspeed threshold): a fault; under the model's 2.61 rad/s (and the default 1 rad/s)
+        // it is not
+        let speeding = |c: &Config, qdot7: f64| {
+            let (mut cy, _, t) = servo_from_start(c, 10);
+            let mut js = joint(&Q_START_7, 1000, t);
+            js.msg.qdot[6] = qdot7;
+            let (_, tr) = cy.step(t, None, Some(js), 0);
+            (tr.map(|t| (t.to, t.reason)), cy.state())
+        };
+        assert_eq!(
+            speeding(&tight, 0.016),
+            (Some((State::Fault, Reason::LimitViolated)), State::Fault)
+        );
+        assert_eq!(speeding(&tight, 0.014), (None, State::Servoing));
+        assert_eq!(speeding(&cfg(), 0.016), (None, State::Servoing));
     }
 
     #[test]

@@ -73,9 +73,9 @@ impl Shaper {
     /// A shaper of the 6-joint `[limits]` for control period `dt` (s) at standstill.
     pub fn new(limits: &LimitsConfig, dt: f64) -> Self {
         Self::with_limits(
-            limits.velocity,
-            limits.acceleration,
-            limits.torque,
+            limits.velocity.six(),
+            limits.acceleration.six(),
+            limits.torque.six(),
             limits.hold_deceleration,
             dt,
         )
@@ -184,12 +184,13 @@ impl<const N: usize> Shaper<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::JointValues;
 
     fn limits() -> LimitsConfig {
         LimitsConfig {
-            velocity: [1.0, 1.0, 1.0, 2.0, 2.0, 2.0],
-            acceleration: [10.0; JOINTS],
-            torque: [150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
+            velocity: JointValues::default6([1.0, 1.0, 1.0, 2.0, 2.0, 2.0]),
+            acceleration: JointValues::default6([10.0; JOINTS]),
+            torque: JointValues::default6([150.0, 150.0, 150.0, 28.0, 28.0, 28.0]),
             hold_deceleration: 2.0,
             ..LimitsConfig::default()
         }
