@@ -178,6 +178,14 @@ pub trait LoopCycle {
     fn session(&self) -> u64;
     /// The counters (cycles, intake, commands).
     fn counters(&self) -> &Counters;
+    /// The counters, to count a publication.
+    fn counters_mut(&mut self) -> &mut Counters;
+    /// The last command message built (published, or attempted).
+    fn last_command(&self) -> &JointCommand;
+    /// The newest accepted joint state.
+    fn last_joint(&self) -> Option<&JointState>;
+    /// Cycles since the last accepted joint state (`u64::MAX` = none yet).
+    fn cycles_since_joint(&self) -> u64;
     /// The state machine.
     fn supervisor(&self) -> &Supervisor;
     /// The state.
@@ -214,8 +222,13 @@ pub trait LoopCycle {
     /// One shutdown step over `ports`: polls the joint state, publishes the next ramp command
     /// (stamped after the poll); true once at rest.
     fn ramp_step(&mut self, ports: &CyclePorts) -> bool;
-    /// Publishes the final hold command over `ports`.
-    fn publish_hold(&mut self, ports: &CyclePorts, now_ns: u64);
+    /// The final hold command at `now_ns` (CLOCK_MONOTONIC, ns).
+    fn hold_command(&mut self, now_ns: u64) -> JointCommand;
+    /// Publishes the final hold command ([`LoopCycle::hold_command`]) over `ports`.
+    fn publish_hold(&mut self, ports: &CyclePorts, now_ns: u64) {
+        let hold = self.hold_command(now_ns);
+        ports.publish(&hold, self.counters_mut());
+    }
     /// The target intake's counters.
     fn target_counters(&self) -> TargetCounters;
     /// The feature and joint-state validators' stream counters.
@@ -239,6 +252,18 @@ impl LoopCycle for Cycle {
     }
     fn counters(&self) -> &Counters {
         &self.counters
+    }
+    fn counters_mut(&mut self) -> &mut Counters {
+        &mut self.counters
+    }
+    fn last_command(&self) -> &JointCommand {
+        Cycle::last_command(self)
+    }
+    fn last_joint(&self) -> Option<&JointState> {
+        Cycle::last_joint(self)
+    }
+    fn cycles_since_joint(&self) -> u64 {
+        Cycle::cycles_since_joint(self)
     }
     fn supervisor(&self) -> &Supervisor {
         Cycle::supervisor(self)
@@ -284,9 +309,8 @@ impl LoopCycle for Cycle {
         ports.publish(&cmd, &mut self.counters);
         at_rest
     }
-    fn publish_hold(&mut self, ports: &CyclePorts, now_ns: u64) {
-        let hold = self.hold_command(now_ns);
-        ports.publish(&hold, &mut self.counters);
+    fn hold_command(&mut self, now_ns: u64) -> JointCommand {
+        Cycle::hold_command(self, now_ns)
     }
     fn target_counters(&self) -> TargetCounters {
         *Cycle::target_counters(self)

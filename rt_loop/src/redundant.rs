@@ -545,16 +545,6 @@ impl RedundantCycle {
         self.shaper.last_velocity()
     }
 
-    /// The last command message built (published, or attempted).
-    pub fn last_command(&self) -> &JointCommand {
-        &self.last_command
-    }
-
-    /// The newest valid joint state.
-    pub fn last_joint(&self) -> Option<&JointState> {
-        self.joint.last()
-    }
-
     /// The VCC features of the held frame (`None` before the first frame).
     pub fn held_features(&self) -> Option<&MarkerFeatures> {
         self.held.as_ref()
@@ -563,11 +553,6 @@ impl RedundantCycle {
     /// The visual reference (the configuration's goal).
     pub fn reference(&self) -> &VisualReference {
         &self.reference
-    }
-
-    /// Cycles since the last valid joint state (`u64::MAX` = none yet).
-    pub fn cycles_since_joint(&self) -> u64 {
-        self.joint.since()
     }
 
     /// The law (its diagnostics).
@@ -762,6 +747,18 @@ impl LoopCycle for RedundantCycle {
     fn counters(&self) -> &Counters {
         &self.counters
     }
+    fn counters_mut(&mut self) -> &mut Counters {
+        &mut self.counters
+    }
+    fn last_command(&self) -> &JointCommand {
+        &self.last_command
+    }
+    fn last_joint(&self) -> Option<&JointState> {
+        self.joint.last()
+    }
+    fn cycles_since_joint(&self) -> u64 {
+        self.joint.since()
+    }
     fn supervisor(&self) -> &Supervisor {
         &self.supervisor
     }
@@ -833,9 +830,8 @@ impl LoopCycle for RedundantCycle {
         ports.publish(&cmd, &mut self.counters);
         at_rest
     }
-    fn publish_hold(&mut self, ports: &CyclePorts, now_ns: u64) {
-        let hold = self.hold_command(now_ns);
-        ports.publish(&hold, &mut self.counters);
+    fn hold_command(&mut self, now_ns: u64) -> JointCommand {
+        RedundantCycle::hold_command(self, now_ns)
     }
     fn target_counters(&self) -> TargetCounters {
         TargetCounters::default()

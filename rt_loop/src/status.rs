@@ -29,7 +29,23 @@ struct Common<'a> {
     since_joint: u64,
     last_joint: Option<&'a JointState>,
     counters: &'a Counters,
-    targets: &'a TargetCounters,
+    targets: TargetCounters,
+}
+
+impl<'a> Common<'a> {
+    /// What `cycle` (of either joint count) has for the status.
+    fn of<C: LoopCycle>(cycle: &'a C) -> Self {
+        Self {
+            supervisor: cycle.supervisor(),
+            command: cycle.last_command(),
+            conditioning: cycle.conditioning(),
+            since_features: cycle.cycles_since_features(),
+            since_joint: cycle.cycles_since_joint(),
+            last_joint: cycle.last_joint(),
+            counters: cycle.counters(),
+            targets: cycle.target_counters(),
+        }
+    }
 }
 
 /// The visual error and `cond(J_X)` of a measurement of the held frame.
@@ -128,20 +144,7 @@ impl StatusBuilder {
     /// The next status at `now_ns` (CLOCK_MONOTONIC, ns) from the cycle and the loop's timing.
     pub fn build(&mut self, cycle: &Cycle, stats: &LoopStats, now_ns: u64) -> ControllerStatus {
         cycle.fill_status(&mut self.msg);
-        self.common(
-            &Common {
-                supervisor: cycle.supervisor(),
-                command: cycle.last_command(),
-                conditioning: cycle.conditioning(),
-                since_features: cycle.cycles_since_features(),
-                since_joint: cycle.cycles_since_joint(),
-                last_joint: cycle.last_joint(),
-                counters: &cycle.counters,
-                targets: cycle.target_counters(),
-            },
-            stats,
-            now_ns,
-        );
+        self.common(&Common::of(cycle), stats, now_ns);
         let s = &mut self.msg;
         let ctrl = cycle.controller();
         s.controller = controller_code(ctrl.kind());
@@ -200,21 +203,7 @@ impl StatusBuilder {
         now_ns: u64,
     ) -> ControllerStatus {
         cycle.fill_status(&mut self.msg);
-        let targets = TargetCounters::default();
-        self.common(
-            &Common {
-                supervisor: cycle.supervisor(),
-                command: cycle.last_command(),
-                conditioning: cycle.conditioning(),
-                since_features: cycle.cycles_since_features(),
-                since_joint: cycle.cycles_since_joint(),
-                last_joint: cycle.last_joint(),
-                counters: &cycle.counters,
-                targets: &targets,
-            },
-            stats,
-            now_ns,
-        );
+        self.common(&Common::of(cycle), stats, now_ns);
         let s = &mut self.msg;
         s.controller = controller_code(vcc_core::control::ControllerKind::Kinematic);
         clear_error(s);
