@@ -34,6 +34,28 @@ fn bad_config_exits_64_and_names_the_field() {
             "[limits]\nposition_max = [7.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n",
             "limits.position_max[0]: must be in [-6.283185307179586, 6.283185307179586], got 7.0",
         ),
+        // one entry per joint: 7 for the built-in 6-joint UR5, 6 for the 7-joint Panda
+        (
+            "[limits]\nvelocity = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5]\n",
+            "limits.velocity: 7 entries, but the arm (robot.model) has 6 joints",
+        ),
+        (
+            concat!(
+                "[robot]\nmodel = \"",
+                env!("CARGO_MANIFEST_DIR"),
+                "/../robots/panda.urdf\"\n[limits]\ntorque = [80.0, 80.0, 80.0, 80.0, 10.0, 10.0]\n"
+            ),
+            "limits.torque: 6 entries, but the arm (robot.model) has 7 joints",
+        ),
+        // and a 7th entry looser than the Panda's 2.61 rad/s
+        (
+            concat!(
+                "[robot]\nmodel = \"",
+                env!("CARGO_MANIFEST_DIR"),
+                "/../robots/panda.urdf\"\n[limits]\nvelocity = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 3.0]\n"
+            ),
+            "limits.velocity[6]: must be in (0, 2.61], got 3.0",
+        ),
     ];
     for (i, (text, want)) in cases.iter().enumerate() {
         let p = dir.join(format!("bad{i}.toml"));

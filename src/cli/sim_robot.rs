@@ -266,7 +266,7 @@ fn mujoco_args<const N: usize>(
 }
 
 /// The built-in plant's 6 per-joint values for `N` joints: joint `j` takes entry `min(j, 5)` (a
-/// 7th joint the wrist's, as `vcc_rt::redundant::Limits7` extends the 6-joint `[limits]`).
+/// 7th joint the wrist's).
 fn per_joint<const N: usize>(v: &Vec6) -> impl Iterator<Item = f64> + '_ {
     (0..N).map(|j| v[j.min(JOINTS - 1)])
 }
