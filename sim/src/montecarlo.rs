@@ -123,6 +123,21 @@ impl PoseBox {
         Some(Self::from_workspace(&b, facing_zyz_deg))
     }
 
+    /// The box `vcc montecarlo --rig NAME --seed S` samples for the built-in rig `name`, the
+    /// `parallel` rig included: [`PoseBox::builtin`], or for `parallel` the rig's workspace with
+    /// the facing rotation at the box centre ([`vcc_core::robot::placement::facing_pose`]) as
+    /// for a rig file. `None` for an unknown name or without a facing rotation there.
+    pub fn of_builtin_rig(name: &str) -> Option<Self> {
+        if let Some(b) = Self::builtin(name) {
+            return Some(b);
+        }
+        let truth = vcc_core::rigs::builtin(name)?;
+        let ws = vcc_core::rigs::builtin_workspace(name)?;
+        let f = vcc_core::robot::placement::facing_pose(&truth, &ws.centre).ok()?;
+        let zyz = vcc_core::so3::zyz_from_rotation(&f.r).map(f64::to_degrees);
+        Some(Self::from_workspace(&ws, zyz.into()))
+    }
+
     /// The pose region over a position box (m, frame 0) with the facing rotation `F` given as ZYZ
     /// angles in deg.
     pub fn from_workspace(b: &vcc_core::rigs::WorkspaceBox, facing_zyz_deg: [f64; 3]) -> Self {

@@ -13,7 +13,7 @@ use vcc_core::features_ls::{LsqLaw, LsqPreset, SwitchConfig};
 use vcc_core::marker::{SquareMarker, StereoObservation};
 use vcc_core::rigs::RigSetup;
 use vcc_core::servo::{Law, Method, Twist};
-use vcc_core::so3::{angle, exp, orthonormalize, zyz_from_rotation};
+use vcc_core::so3::{angle, exp, orthonormalize};
 use vcc_core::vcc::VccModel;
 use vcc_sim::montecarlo::{PoseBox, StudyConfig, pose_pair};
 use vcc_sim::scenario::ObjectPose;
@@ -21,9 +21,7 @@ use vcc_sim::scenario::ObjectPose;
 /// The parallel rig and its Monte Carlo settings (`vcc montecarlo --rig parallel --seed 1`).
 fn parallel() -> (RigSetup, StudyConfig) {
     let truth = vcc_core::rigs::builtin("parallel").unwrap();
-    let ws = vcc_core::rigs::builtin_workspace("parallel").unwrap();
-    let f = vcc_core::robot::placement::facing_pose(&truth, &ws.centre).unwrap();
-    let pb = PoseBox::from_workspace(&ws, zyz_from_rotation(&f.r).map(f64::to_degrees).into());
+    let pb = PoseBox::of_builtin_rig("parallel").unwrap();
     (truth, StudyConfig::protocol(1000, 1, pb))
 }
 

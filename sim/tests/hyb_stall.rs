@@ -8,7 +8,7 @@
 
 use vcc_core::features_ls::{LsqLaw, LsqPreset, SwitchConfig};
 use vcc_core::marker::{SquareMarker, StereoObservation};
-use vcc_core::so3::{angle, exp, orthonormalize, zyz_from_rotation};
+use vcc_core::so3::{angle, exp, orthonormalize};
 use vcc_core::vcc::VccModel;
 use vcc_sim::montecarlo::{PoseBox, StudyConfig, perturbed_rig, pose_pair};
 use vcc_sim::outcome::{CONVERGED_ANG_DEG, CONVERGED_POS};
@@ -18,9 +18,7 @@ use vcc_sim::outcome::{CONVERGED_ANG_DEG, CONVERGED_POS};
 /// 0.5 deg at T) and whether the law ended in the far mode.
 fn run_pair(i: usize, change: impl Fn(&mut SwitchConfig)) -> (bool, bool) {
     let truth = vcc_core::rigs::builtin("parallel").unwrap();
-    let ws = vcc_core::rigs::builtin_workspace("parallel").unwrap();
-    let f = vcc_core::robot::placement::facing_pose(&truth, &ws.centre).unwrap();
-    let pb = PoseBox::from_workspace(&ws, zyz_from_rotation(&f.r).map(f64::to_degrees).into());
+    let pb = PoseBox::of_builtin_rig("parallel").unwrap();
     let cfg = StudyConfig::protocol(1000, 1, pb);
     let (mut pose, goal) = pose_pair(&truth, &cfg, i).unwrap();
     let est = perturbed_rig(&truth, 1, i % 20);

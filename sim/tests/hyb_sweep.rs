@@ -16,7 +16,7 @@ use rand::distr::Distribution as _;
 use rayon::prelude::*;
 use vcc_core::features_ls::{LsqLaw, LsqPreset};
 use vcc_core::marker::{SquareMarker, StereoObservation};
-use vcc_core::so3::{angle, exp, orthonormalize, zyz_from_rotation};
+use vcc_core::so3::{angle, exp, orthonormalize};
 use vcc_core::vcc::VccModel;
 use vcc_sim::montecarlo::{PoseBox, StudyConfig, perturbed_rig, pose_pair};
 
@@ -32,11 +32,7 @@ fn env(k: &str, d: f64) -> f64 {
 fn hyb_sweep() {
     let rig = std::env::var("RIG").unwrap_or_else(|_| "parallel".into());
     let truth = vcc_core::rigs::builtin(&rig).unwrap();
-    let pb = PoseBox::builtin(&rig).unwrap_or_else(|| {
-        let ws = vcc_core::rigs::builtin_workspace(&rig).unwrap();
-        let f = vcc_core::robot::placement::facing_pose(&truth, &ws.centre).unwrap();
-        PoseBox::from_workspace(&ws, zyz_from_rotation(&f.r).map(f64::to_degrees).into())
-    });
+    let pb = PoseBox::of_builtin_rig(&rig).unwrap();
     let cfg = StudyConfig::protocol(1000, 1, pb);
     let calib = env("CALIB", 1.0) > 0.5;
     let sigma = env("NOISE", 0.0);
