@@ -280,7 +280,18 @@ fn camera_sigkill_holds_within_3_frames_then_recovers() {
     let d = TestDomain::new("rt-camkill");
     let _robot = robot(&d);
     let cam = camera(&d);
-    let mut rtp = rt(&d);
+    // The joint-state staleness limit raised from 20 to 80 cycles (below the features' 84):
+    // on a loaded machine a 20 ms stall of sim-robot in the window after the SIGKILL made the
+    // loop hold for `joint_state_stale` first, and the `features_stale` line this test times
+    // never came (seen once with all test binaries running in parallel).
+    let cfg = derived_config(
+        "camkill",
+        &[(
+            "joint_state_stale_cycles = 20",
+            "joint_state_stale_cycles = 80",
+        )],
+    );
+    let mut rtp = RtProcess::spawn(&["--config", cfg.to_str().unwrap(), "--domain", &d.name]);
     let (_, _) = rtp
         .wait_line(0, LONG, |l| l.contains("waiting -> servoing"))
         .unwrap_or_else(|| panic!("never servoing: {:#?}", rtp.lines()));
@@ -344,6 +355,7 @@ fn camera_sigkill_holds_within_3_frames_then_recovers() {
             && l.contains("holding->servoing")),
         "{lines:#?}"
     );
+    let _ = std::fs::remove_file(&cfg);
 }
 
 #[test]
