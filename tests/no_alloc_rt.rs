@@ -39,6 +39,50 @@ const N: u64 = 10_000;
 const PERIOD_NS: u64 = 1_000_000;
 const T0: u64 = 1_000_000_000_000;
 
+/// The loop's ports on `domain` and the test's side of them (producers of frames, joint
+/// states and targets, a command watcher), all connected.
+struct Harness {
+    node: vcc_ipc::IpcNode,
+    f_pub: vcc_ipc::Publisher<StereoFeatures>,
+    j_pub: vcc_ipc::Publisher<JointState>,
+    t_pub: vcc_ipc::Publisher<Target>,
+    c_sub: vcc_ipc::Subscriber<JointCommand>,
+    ports: CyclePorts,
+}
+
+impl Harness {
+    fn new(domain: &vcc_ipc::Domain, name: &str) -> Self {
+        let (node, _) = vcc_ipc::create_node(domain, name).unwrap();
+        let f_t = Topic::<StereoFeatures>::open(&node, domain).unwrap();
+        let j_t = Topic::<JointState>::open(&node, domain).unwrap();
+        let c_t = Topic::<JointCommand>::open(&node, domain).unwrap();
+        let t_t = Topic::<Target>::open(&node, domain).unwrap();
+        let t_pub = t_t.publisher().unwrap();
+        let f_pub = f_t.publisher().unwrap();
+        let j_pub = j_t.publisher().unwrap();
+        let c_sub = c_t.subscriber(None).unwrap();
+        let ports = CyclePorts {
+            features: f_t.subscriber(Some(1)).unwrap(),
+            joints: j_t.subscriber(Some(1)).unwrap(),
+            commands: c_t.publisher().unwrap(),
+            targets: t_t.subscriber(None).unwrap(),
+        };
+        t_pub.update_connections().unwrap();
+        f_pub.update_connections().unwrap();
+        j_pub.update_connections().unwrap();
+        ports.update_connections().unwrap();
+        c_sub.update_connections().unwrap();
+        Self {
+            node,
+            f_pub,
+            j_pub,
+            t_pub,
+            c_sub,
+            ports,
+        }
+    }
+}
+
 fn run(kind: &str, hold: &str) {
     let td = ipc_support::TestDomain::new(&format!("noalloc-{kind}-{hold}"));
     let domain = td.domain();
@@ -67,26 +111,14 @@ fn run(kind: &str, hold: &str) {
         ),
     );
 
-    let (node, _) = vcc_ipc::create_node(&domain, "ut-rt-noalloc").unwrap();
-    let f_t = Topic::<StereoFeatures>::open(&node, &domain).unwrap();
-    let j_t = Topic::<JointState>::open(&node, &domain).unwrap();
-    let c_t = Topic::<JointCommand>::open(&node, &domain).unwrap();
-    let t_t = Topic::<Target>::open(&node, &domain).unwrap();
-    let t_pub = t_t.publisher().unwrap();
-    let f_pub = f_t.publisher().unwrap();
-    let j_pub = j_t.publisher().unwrap();
-    let c_sub = c_t.subscriber(None).unwrap();
-    let ports = CyclePorts {
-        features: f_t.subscriber(Some(1)).unwrap(),
-        joints: j_t.subscriber(Some(1)).unwrap(),
-        commands: c_t.publisher().unwrap(),
-        targets: t_t.subscriber(None).unwrap(),
-    };
-    t_pub.update_connections().unwrap();
-    f_pub.update_connections().unwrap();
-    j_pub.update_connections().unwrap();
-    ports.update_connections().unwrap();
-    c_sub.update_connections().unwrap();
+    let Harness {
+        node,
+        f_pub,
+        j_pub,
+        t_pub,
+        c_sub,
+        ports,
+    } = Harness::new(&domain, "ut-rt-noalloc");
 
     // The frame of the arm at rest at Q_START (the controller then commands towards the goal).
     let q = Vec6::from(Q_START);
@@ -365,24 +397,14 @@ fn redundant_cycle_does_not_allocate() {
     let mut stats = LoopStats::new();
     let mut last_status = ControllerStatus::default();
     let mut phases = 0u64;
-    let (node, _) = vcc_ipc::create_node(&domain, "ut-rt-noalloc7").unwrap();
-    let f_t = Topic::<StereoFeatures>::open(&node, &domain).unwrap();
-    let j_t = Topic::<JointState>::open(&node, &domain).unwrap();
-    let c_t = Topic::<JointCommand>::open(&node, &domain).unwrap();
-    let t_t = Topic::<Target>::open(&node, &domain).unwrap();
-    let f_pub = f_t.publisher().unwrap();
-    let j_pub = j_t.publisher().unwrap();
-    let c_sub = c_t.subscriber(None).unwrap();
-    let ports = CyclePorts {
-        features: f_t.subscriber(Some(1)).unwrap(),
-        joints: j_t.subscriber(Some(1)).unwrap(),
-        commands: c_t.publisher().unwrap(),
-        targets: t_t.subscriber(None).unwrap(),
-    };
-    f_pub.update_connections().unwrap();
-    j_pub.update_connections().unwrap();
-    ports.update_connections().unwrap();
-    c_sub.update_connections().unwrap();
+    let Harness {
+        node,
+        f_pub,
+        j_pub,
+        c_sub,
+        ports,
+        ..
+    } = Harness::new(&domain, "ut-rt-noalloc7");
     let obs =
         StereoObservation::project(&s.rig.setup.rig, &s.marker, &s.start.t, &s.start.r).unwrap();
     let mut frame = StereoFeatures::default();

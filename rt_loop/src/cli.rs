@@ -82,6 +82,23 @@ fn config_error(msg: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(exit::CONFIG)
 }
 
+/// The rig check at start-up, for either arm: printed with `--check`, else logged as warnings
+/// when it does not recommend the VCC laws; `Err` (exit 64) when the goal's conditioning is
+/// refused (`safety.cond_enter`).
+fn act_on_report(report: &CheckReport, check: bool) -> Result<(), ExitCode> {
+    if check {
+        print!("{report}");
+    } else if report.recommendation != Recommendation::Vcc {
+        for line in report.to_string().lines() {
+            log::warn!("rig check: {line}");
+        }
+    }
+    match report.goal_refusal("safety.cond_enter") {
+        Some(refusal) => Err(config_error(refusal)),
+        None => Ok(()),
+    }
+}
+
 struct Built {
     cycle: Cycle,
     setup: Setup,
@@ -226,15 +243,8 @@ pub fn run(args: Args) -> ExitCode {
         Ok(r) => r,
         Err(e) => return config_error(e),
     };
-    if args.check {
-        print!("{report}");
-    } else if report.recommendation != Recommendation::Vcc {
-        for line in report.to_string().lines() {
-            log::warn!("rig check: {line}");
-        }
-    }
-    if let Some(refusal) = report.goal_refusal("safety.cond_enter") {
-        return config_error(refusal);
+    if let Err(code) = act_on_report(&report, args.check) {
+        return code;
     }
     let built = match build(&cfg, prepared) {
         Ok(b) => b,
@@ -315,15 +325,8 @@ fn run_seven(cfg: &Config, args: &Args) -> ExitCode {
         Ok(r) => r,
         Err(e) => return config_error(e),
     };
-    if args.check {
-        print!("{report}");
-    } else if report.recommendation != Recommendation::Vcc {
-        for line in report.to_string().lines() {
-            log::warn!("rig check: {line}");
-        }
-    }
-    if let Some(refusal) = report.goal_refusal("safety.cond_enter") {
-        return config_error(refusal);
+    if let Err(code) = act_on_report(&report, args.check) {
+        return code;
     }
     let cycle = match RedundantCycle::new(cfg, &s) {
         Ok(c) => c,

@@ -187,6 +187,33 @@ impl Proc {
         Ok(Self { name, child })
     }
 
+    /// Starts the loop: `rt_exe` (`vcc` with the `rt` subcommand, or `--rt-exe`) with the
+    /// demo's configuration, domain and summary path; its output in `log`.
+    fn spawn_rt(
+        args: &DemoOptions,
+        config: &Path,
+        domain: &str,
+        summary: &Path,
+        log: &Path,
+    ) -> Result<Self, DemoError> {
+        let (exe, prefix): (&Path, &[&str]) = match &args.rt_exe {
+            Some(p) => (p, &[]),
+            None => (&args.vcc_exe, &["rt"]),
+        };
+        let config = config.display().to_string();
+        let summary = summary.display().to_string();
+        let rest = [
+            "--config",
+            &config,
+            "--domain",
+            domain,
+            "--summary",
+            &summary,
+        ];
+        let argv: Vec<&str> = prefix.iter().copied().chain(rest).collect();
+        Self::spawn("vcc-rt", exe, &argv, log)
+    }
+
     fn alive(&mut self) -> bool {
         matches!(self.child.try_wait(), Ok(None))
     }
@@ -374,10 +401,6 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
     let vcc = args.vcc_exe.clone();
     // The loop runs as `vcc rt` (this executable) unless --rt-exe names a vcc-rt binary, so that
     // `cargo run -- demo` on a fresh clone needs nothing else built.
-    let (rt_exe, rt_prefix): (PathBuf, &[&str]) = match &args.rt_exe {
-        Some(p) => (p.clone(), &[]),
-        None => (vcc.clone(), &["rt"]),
-    };
     let summary_path = tmp.join("summary.json");
     let _ = std::fs::remove_file(&summary_path);
     let drop_p = args.drop.to_string();
@@ -475,20 +498,13 @@ pub fn run(args: &DemoOptions, out: &mut dyn Write) -> Result<DemoOutcome, DemoE
     } else {
         None
     };
-    let summary_str = summary_path.display().to_string();
-    let rt_args: Vec<&str> = rt_prefix
-        .iter()
-        .copied()
-        .chain([
-            "--config",
-            &config_str,
-            "--domain",
-            &domain_name,
-            "--summary",
-            &summary_str,
-        ])
-        .collect();
-    let mut rt = Proc::spawn("vcc-rt", &rt_exe, &rt_args, &tmp.join("vcc-rt.log"))?;
+    let mut rt = Proc::spawn_rt(
+        args,
+        &config_path,
+        &domain_name,
+        &summary_path,
+        &tmp.join("vcc-rt.log"),
+    )?;
 
     let node = start_node(&domain, "vcc-demo")?;
     let pose_sub = Topic::<MarkerPose>::open(&node, &domain)?.subscriber(None)?;

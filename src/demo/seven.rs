@@ -12,7 +12,7 @@
 //! [`vcc_rt::redundant`] for what remains).
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use vcc_core::Vec3;
@@ -87,7 +87,6 @@ pub(super) fn run(
     let config_str = config_path.display().to_string();
     let summary_path = tmp.join("summary.json");
     let _ = std::fs::remove_file(&summary_path);
-    let summary_str = summary_path.display().to_string();
     writeln!(
         out,
         "demo: domain `{domain_name}`, rig `{}` ({}), 7-joint arm `{}`, the redundant kinematic \
@@ -102,10 +101,6 @@ pub(super) fn run(
     )?;
     out.flush()?;
     let vcc = args.vcc_exe.clone();
-    let (rt_exe, rt_prefix): (PathBuf, &[&str]) = match &args.rt_exe {
-        Some(p) => (p.clone(), &[]),
-        None => (vcc.clone(), &["rt"]),
-    };
     let drop_p = args.drop.to_string();
     let python = args
         .python
@@ -152,19 +147,13 @@ pub(super) fn run(
         ],
         &tmp.join("sim-camera.log"),
     )?;
-    let rt_args: Vec<&str> = rt_prefix
-        .iter()
-        .copied()
-        .chain([
-            "--config",
-            &config_str,
-            "--domain",
-            &domain_name,
-            "--summary",
-            &summary_str,
-        ])
-        .collect();
-    let mut rt = Proc::spawn("vcc-rt", &rt_exe, &rt_args, &tmp.join("vcc-rt.log"))?;
+    let mut rt = Proc::spawn_rt(
+        args,
+        &config_path,
+        &domain_name,
+        &summary_path,
+        &tmp.join("vcc-rt.log"),
+    )?;
 
     let node = start_node(domain, "vcc-demo")?;
     let pose_sub = Topic::<MarkerPose>::open(&node, domain)?.subscriber(None)?;
