@@ -202,12 +202,14 @@ fn forward_dynamics_error(c: &Chain, q: &Vec6, qd: &Vec6, qdd: &Vec6) -> f64 {
 
 /// Relative error of `g(q)` against central differences of the potential energy.
 fn gravity_fd_error(c: &Chain, q: &Vec6) -> f64 {
-    let h = 1e-6;
+    // five-point stencil (truncation O(h^4)) at h = 1e-3: the two-point difference at h = 1e-6
+    // it replaces had a rounding error of ~eps |U| / h ~ 1e-8, at the tolerance (one random
+    // proptest case in CI reached 1.36e-8)
+    let h = 1e-3;
     let g = c.gravity(q).unwrap();
+    let u = |k: usize, s: f64| c.potential_energy(&(q + unit(k) * s)).unwrap();
     let fd = Vec6::from_fn(|k, _| {
-        (c.potential_energy(&(q + unit(k) * h)).unwrap()
-            - c.potential_energy(&(q - unit(k) * h)).unwrap())
-            / (2.0 * h)
+        (u(k, -2.0 * h) - 8.0 * u(k, -h) + 8.0 * u(k, h) - u(k, 2.0 * h)) / (12.0 * h)
     });
     (g - fd).norm() / g.norm().max(1.0)
 }
@@ -265,6 +267,15 @@ fn angles() -> impl Strategy<Value = [f64; 6]> {
 
 fn speeds() -> impl Strategy<Value = [f64; 6]> {
     prop::array::uniform6(-PI..PI)
+}
+
+/// The proptest case that reached 1.36e-8 with the two-point difference (CI, stop 13).
+#[test]
+fn gravity_gradient_at_a_case_that_failed_the_two_point_difference() {
+    let q = v6([-2.7429784683488605, 3.0433643566763067, 0.0, 0.0, 0.0, 0.0]);
+    let e = gravity_fd_error(&chain(1), &q);
+    println!("gravity fd error {e:e}");
+    assert!(e < 1e-8, "{e:e}");
 }
 
 fn accels() -> impl Strategy<Value = [f64; 6]> {
